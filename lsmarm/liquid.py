@@ -1,0 +1,496 @@
+"""Liquid structure: the :class:`LiquidSpec` network description, its builders and damage.
+
+A ``LiquidSpec`` is plain data (numpy arrays + parameters + step semantics); every backend simulates
+it the same way (the semantics are written down once, in :mod:`lsmarm.params`).
+
+Builders:
+- :func:`bee_liquid` re-creates the author's chapter 4-7 liquids bit for bit from their five seeds
+  (FACTS section 1); :func:`bee_constants` gives their per-neuron constants.
+- :func:`brian_era_liquid` re-creates the chapter-3 liquid (FACTS section 2).
+- :func:`maass_liquid` is the general builder for new experiments.
+
+Damage (chapter 7; FACTS section 3) is a set of pure functions returning masks; a :class:`Damage`
+bundles them for a backend's ``reset``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .params import (BEE_PARAMS, BRIAN_ERA_PARAMS, ConnectionParams, LIFParams, check_delay_rule,
+                     check_semantics, delay_steps)
+
+GRID = (20, 5, 6)
+N_NEURONS = 600
+N_INHIBITORY = 120
+
+SPEC_FORMAT_VERSION = 1
+
+
+@dataclass(eq=False)
+class LiquidSpec:
+    """A liquid of LIF neurons: structure, parameters and step semantics.
+
+    positions: (N, 3) grid coordinates (grid units). inhibitory: (N,) bool.
+    pre, post: (S,) int64 synapse end points. weight: (S,) float64 nA, signed (negative from
+    inhibitory neurons). delay: (S,) float64 ms (nominal; converted to steps by ``delay_rule``).
+    U, D, F: (S,) Tsodyks-Markram parameters (D and F in ms), used when ``stp`` is true.
+    i_offset, v_reset: optional (N,) per-neuron constants fixed for the liquid (nA, mV); when None
+    they are drawn per trial from the ranges in ``params`` (:func:`trial_constants`).
+    v_reset_per_spike: draw a new reset voltage from ``params.v_reset`` at every spike (chapter 3).
+    """
+
+    positions: np.ndarray
+    inhibitory: np.ndarray
+    pre: np.ndarray
+    post: np.ndarray
+    weight: np.ndarray
+    delay: np.ndarray
+    U: np.ndarray
+    D: np.ndarray
+    F: np.ndarray
+    params: LIFParams = BEE_PARAMS
+    semantics: str = "bee"
+    stp: bool = False
+    delay_rule: str = "truncate"
+    i_offset: np.ndarray | None = None
+    v_reset: np.ndarray | None = None
+    v_reset_per_spike: bool = False
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.positions = np.ascontiguousarray(self.positions, dtype=np.float64)
+        self.inhibitory = np.ascontiguousarray(self.inhibitory, dtype=bool)
+        n = self.inhibitory.shape[0]
+        if self.positions.shape != (n, 3):
+            raise ValueError(f"positions must be shaped ({n}, 3), got {self.positions.shape}")
+        self.pre = np.ascontiguousarray(self.pre, dtype=np.int64)
+        self.post = np.ascontiguousarray(self.post, dtype=np.int64)
+        s = self.pre.shape[0]
+        for name in ("post", "weight", "delay", "U", "D", "F"):
+            arr = np.ascontiguousarray(getattr(self, name), dtype=np.int64 if name == "post" else np.float64)
+            if arr.shape != (s,):
+                raise ValueError(f"{name} must be shaped ({s},) like pre, got {arr.shape}")
+            setattr(self, name, arr)
+        if s and (self.pre.min() < 0 or self.pre.max() >= n or self.post.min() < 0 or self.post.max() >= n):
+            raise ValueError(f"synapse end points must be neuron indices in [0, {n - 1}]")
+        if not np.all(np.isfinite(self.weight)):
+            raise ValueError("weight contains NaN or infinity")
+        if np.any(self.delay < 0):
+            raise ValueError("delay must be >= 0 ms")
+        for name in ("i_offset", "v_reset"):
+            arr = getattr(self, name)
+            if arr is not None:
+                arr = np.ascontiguousarray(arr, dtype=np.float64)
+                if arr.shape != (n,):
+                    raise ValueError(f"{name} must be shaped ({n},), got {arr.shape}")
+                setattr(self, name, arr)
+        check_semantics(self.semantics)
+        check_delay_rule(self.delay_rule)
+
+    @property
+    def n(self) -> int:
+        """Number of neurons."""
+        return int(self.inhibitory.shape[0])
+
+    @property
+    def n_synapses(self) -> int:
+        """Number of synapses."""
+        return int(self.pre.shape[0])
+
+    @property
+    def tau_refrac(self) -> np.ndarray:
+        """(N,) refractory period per neuron (ms)."""
+        return np.where(self.inhibitory, self.params.tau_refrac_I, self.params.tau_refrac_E)
+
+    def delay_steps(self) -> np.ndarray:
+        """(S,) transmission delays in whole steps, by ``delay_rule``."""
+        return delay_steps(self.delay, self.params.dt, self.delay_rule)
+
+    def replace(self, **changes) -> "LiquidSpec":
+        """A copy with ``changes`` applied."""
+        return dataclasses.replace(self, **changes)
+
+    def checksum(self) -> str:
+        """SHA-256 of the synapse list (pre, post, weight as float32, delay), for reproduction tests."""
+        h = hashlib.sha256()
+        for arr in (self.pre.astype("<i8"), self.post.astype("<i8"), self.weight.astype("<f4"),
+                    self.delay.astype("<f8")):
+            h.update(arr.tobytes())
+        return h.hexdigest()
+
+    # ----- persistence -----
+    def save(self, path: str | Path) -> Path:
+        """Write the spec to one ``.npz`` file (arrays + a JSON header); returns the path."""
+        path = Path(path)
+        header = {
+            "format": "lsmarm.LiquidSpec", "version": SPEC_FORMAT_VERSION,
+            "params": dataclasses.asdict(self.params), "semantics": self.semantics, "stp": self.stp,
+            "delay_rule": self.delay_rule, "v_reset_per_spike": self.v_reset_per_spike, "meta": self.meta,
+        }
+        arrays = {k: getattr(self, k) for k in ("positions", "inhibitory", "pre", "post", "weight",
+                                                "delay", "U", "D", "F")}
+        for k in ("i_offset", "v_reset"):
+            if getattr(self, k) is not None:
+                arrays[k] = getattr(self, k)
+        with open(path, "wb") as f:
+            np.savez(f, header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8), **arrays)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "LiquidSpec":
+        """Read a spec written by :meth:`save`; refuses other files with a message."""
+        with np.load(path, allow_pickle=False) as z:
+            if "header" not in z:
+                raise ValueError(f"{path}: not a LiquidSpec file (no header)")
+            header = json.loads(bytes(z["header"]).decode())
+            if header.get("format") != "lsmarm.LiquidSpec" or header.get("version") != SPEC_FORMAT_VERSION:
+                raise ValueError(f"{path}: unsupported format {header.get('format')!r} "
+                                 f"version {header.get('version')!r}")
+            p = header["params"]
+            params = LIFParams(**{k: tuple(v) if isinstance(v, list) else v for k, v in p.items()})
+            arrays = {k: z[k] for k in z.files if k != "header"}
+        return cls(params=params, semantics=header["semantics"], stp=header["stp"],
+                   delay_rule=header["delay_rule"], v_reset_per_spike=header["v_reset_per_spike"],
+                   meta=header["meta"], **arrays)
+
+
+# --------------------------------------------------------------------------------------------------
+# per-trial constants
+
+
+@dataclass(frozen=True)
+class TrialConstants:
+    """Per-trial neuron constants: initial v (mV), i_offset (nA), v_reset (mV), all (N,)."""
+
+    v_init: np.ndarray
+    i_offset: np.ndarray
+    v_reset: np.ndarray
+
+
+def trial_constants(spec: LiquidSpec, rng: np.random.Generator) -> TrialConstants:
+    """Draw the constants a trial starts with: initial v always; i_offset and v_reset where the spec
+    does not fix them. Every backend gets them from here, so the same seed gives the same trial."""
+    p = spec.params
+    n = spec.n
+    v_init = rng.uniform(p.v_init[0], p.v_init[1], n)
+    i_off = spec.i_offset if spec.i_offset is not None else rng.uniform(p.i_offset[0], p.i_offset[1], n)
+    v_res = spec.v_reset if spec.v_reset is not None else rng.uniform(p.v_reset[0], p.v_reset[1], n)
+    return TrialConstants(v_init, np.array(i_off, dtype=np.float64), np.array(v_res, dtype=np.float64))
+
+
+# --------------------------------------------------------------------------------------------------
+# geometry
+
+
+def bee_positions(n: int = N_NEURONS, grid: Sequence[int] = GRID) -> np.ndarray:
+    """Bee's grid: index c -> (c % gx, (c // gx) % gy, c // (gx gy)), unit spacing."""
+    gx, gy, _ = grid
+    c = np.arange(n)
+    return np.stack([c % gx, (c // gx) % gy, c // (gx * gy)], axis=1).astype(np.float64)
+
+
+def brian_era_positions() -> np.ndarray:
+    """Chapter 3: neuron n = 30 i + 6 j + k sits at (i - 10, j, k - 3), i < 20, j < 5, k < 6."""
+    n = np.arange(N_NEURONS)
+    i, j, k = n // 30, (n // 6) % 5, n % 6
+    return np.stack([i - 10, j, k - 3], axis=1).astype(np.float64)
+
+
+def _type_index(pre_inh: np.ndarray, post_inh: np.ndarray) -> np.ndarray:
+    """0 EE, 1 EI, 2 IE, 3 II (first letter = pre)."""
+    return 2 * pre_inh.astype(np.int64) + post_inh.astype(np.int64)
+
+
+def _table(conn: ConnectionParams, name: str) -> np.ndarray:
+    t = getattr(conn, name)
+    return np.array([t["EE"], t["EI"], t["IE"], t["II"]], dtype=np.float64)
+
+
+# --------------------------------------------------------------------------------------------------
+# Bee (chapters 4-7)
+
+
+def _check_seeds(seeds: Sequence[int], threads: int) -> list[int]:
+    seeds = [int(s) for s in seeds]
+    if len(seeds) != 5:
+        raise ValueError(f"seeds must be 5 integers (Bee streams 0-4), got {len(seeds)}")
+    if any(s < 0 or s + threads > 2**32 - 1 for s in seeds):
+        raise ValueError(f"seeds must be in [0, 2**32 - 1 - threads], got {seeds}")
+    if threads < 1 or N_NEURONS % threads:
+        raise ValueError(f"threads={threads} is out of range; allowed a divisor of {N_NEURONS} >= 1")
+    return seeds
+
+
+def bee_shuffle(seed: int) -> np.ndarray:
+    """Bee's E/I choice: a Fisher-Yates shuffle of 0..N-1 driven by stream 2 of thread 0.
+
+    The first :data:`N_INHIBITORY` shuffled indices are the inhibitory neurons."""
+    rs = np.random.RandomState(seed)
+    sh = np.arange(N_NEURONS)
+    for i in range(N_NEURONS - 1, 0, -1):
+        j = int(rs.random_sample() * (i + 1))
+        sh[i], sh[j] = sh[j], sh[i]
+    return sh
+
+
+def bee_liquid(seeds: Sequence[int], threads: int = 5, params: LIFParams = BEE_PARAMS,
+               conn: ConnectionParams | None = None) -> LiquidSpec:
+    """Re-create one of the author's Bee liquids from its five seeds (FACTS section 1).
+
+    seeds: [R0..R4] (R1 i_offset/v_reset, R2 E/I choice, R3 connections; R0 initial v and R4 noise
+    are per-trial). threads: Bee's worker threads (the experiments used 5; the liquid depends on it).
+    Returns a ``"bee"`` spec with fixed per-neuron i_offset and v_reset (:func:`bee_constants`).
+    """
+    seeds = _check_seeds(seeds, threads)
+    conn = conn or ConnectionParams()
+    pos = bee_positions()
+    sh = bee_shuffle(seeds[2])
+    inh = np.zeros(N_NEURONS, dtype=bool)
+    inh[sh[:N_INHIBITORY]] = True
+    # shuffled position i is inhibitory iff i < N_INHIBITORY
+    sh_inh = np.arange(N_NEURONS) < N_INHIBITORY
+    d2 = ((pos[sh][:, None, :] - pos[sh][None, :, :]) ** 2).sum(-1)
+    C = _table(conn, "C")[_type_index(sh_inh[:, None], sh_inh[None, :])]
+    A = _table(conn, "A")[_type_index(sh_inh[:, None], sh_inh[None, :])]
+    p = C * np.exp(-d2 / conn.lam ** 2)
+    p32 = p.astype(np.float32)
+    per_thread = N_NEURONS // threads
+    pre, post, weight = [], [], []
+    for t in range(threads):
+        rs = np.random.RandomState(seeds[3] + t)
+        for i in range(t * per_thread, (t + 1) * per_thread):
+            cand = np.nonzero(p[i] >= conn.cutoff)[0]
+            for j in cand:
+                u = np.float32(rs.random_sample())
+                if u <= p32[i, j]:
+                    g = rs.standard_normal()
+                    w = np.float32(A[i, j] * abs(g * conn.weight_sd + 1.0))
+                    pre.append(sh[i])
+                    post.append(sh[j])
+                    weight.append(w)
+    s = len(pre)
+    i_off, v_res = bee_constants(seeds, threads, params)
+    return LiquidSpec(
+        positions=pos, inhibitory=inh, pre=np.array(pre), post=np.array(post),
+        weight=np.array(weight, dtype=np.float32).astype(np.float64), delay=np.zeros(s),
+        U=np.zeros(s), D=np.zeros(s), F=np.zeros(s), params=params, semantics="bee", stp=False,
+        i_offset=i_off, v_reset=v_res, meta={"builder": "bee_liquid", "seeds": seeds, "threads": threads},
+    )
+
+
+def bee_constants(seeds: Sequence[int], threads: int = 5, params: LIFParams = BEE_PARAMS):
+    """Per-neuron (i_offset nA, v_reset mV) of a Bee liquid: stream 1, thread t's slice of neurons
+    [t N/threads, (t+1) N/threads) drawing i_offset then v_reset per neuron (float32)."""
+    seeds = _check_seeds(seeds, threads)
+    per_thread = N_NEURONS // threads
+    i_off = np.empty(N_NEURONS, dtype=np.float32)
+    v_res = np.empty(N_NEURONS, dtype=np.float32)
+    lo_i, hi_i = params.i_offset
+    lo_v, hi_v = params.v_reset
+    for t in range(threads):
+        rs = np.random.RandomState(seeds[1] + t)
+        for n in range(t * per_thread, (t + 1) * per_thread):
+            i_off[n] = lo_i + (hi_i - lo_i) * rs.random_sample()
+            v_res[n] = lo_v + (hi_v - lo_v) * rs.random_sample()
+    return i_off.astype(np.float64), v_res.astype(np.float64)
+
+
+def bee_initial_v(seed: int, threads: int = 5, params: LIFParams = BEE_PARAMS) -> np.ndarray:
+    """Initial membrane voltages (mV) of a Bee trial from stream 0 (thread t's slice, float32)."""
+    per_thread = N_NEURONS // threads
+    v = np.empty(N_NEURONS, dtype=np.float32)
+    lo, hi = params.v_init
+    for t in range(threads):
+        rs = np.random.RandomState(int(seed) + t)
+        for n in range(t * per_thread, (t + 1) * per_thread):
+            v[n] = lo + (hi - lo) * rs.random_sample()
+    return v.astype(np.float64)
+
+
+# --------------------------------------------------------------------------------------------------
+# Brian era (chapter 3)
+
+
+def brian_era_liquid(seed: int = 93200, params: LIFParams = BRIAN_ERA_PARAMS,
+                     conn: ConnectionParams | None = None, stp: bool = True,
+                     delay_rule: str = "truncate") -> LiquidSpec:
+    """Re-create the chapter-3 liquid (FACTS section 2) from its structure seed.
+
+    One RandomState: 120 inhibitory neurons popped from [0..599]; then for every ordered pair (i, j)
+    in row-major order U, D, F ~ |N(mean, mean/2)|, W ~ |N(A, A/2)| (negative from inhibitory pre)
+    and the acceptance number ``random_sample() <= p``, p = C exp(-(D/lambda)^2), no cut-off.
+    Returns an ``"exact"`` spec with STP, nominal delays (EE 1.5 ms, others 0.8 ms) and a reset
+    voltage redrawn at every spike; i_offset is drawn per trial.
+    """
+    conn = conn or ConnectionParams()
+    rs = np.random.RandomState(int(seed))
+    pos = brian_era_positions()
+    pool = list(range(N_NEURONS))
+    inh = np.zeros(N_NEURONS, dtype=bool)
+    for _ in range(N_INHIBITORY):
+        inh[pool.pop(rs.randint(0, len(pool)))] = True
+    d2 = ((pos[:, None, :] - pos[None, :, :]) ** 2).sum(-1)
+    tix = _type_index(inh[:, None], inh[None, :])
+    p = _table(conn, "C")[tix] * np.exp(-d2 / conn.lam ** 2)
+    mU, mD, mF, mA = (_table(conn, k) for k in ("U", "D", "F", "A"))
+    mA = np.abs(mA)
+    sd = conn.weight_sd
+    pre, post, U, D, F, W = [], [], [], [], [], []
+    normal, sample = rs.normal, rs.random_sample
+    for i in range(N_NEURONS):
+        pi, ti = p[i], tix[i]
+        for j in range(N_NEURONS):
+            t = ti[j]
+            loc = (mU[t], mD[t], mF[t], mA[t])
+            u, d, f, w = np.abs(normal(loc, (loc[0] * sd, loc[1] * sd, loc[2] * sd, loc[3] * sd)))
+            if sample() <= pi[j]:
+                pre.append(i)
+                post.append(j)
+                U.append(u)
+                D.append(d)
+                F.append(f)
+                W.append(-w if inh[i] else w)
+    pre = np.array(pre)
+    post = np.array(post)
+    dtab = _table(conn, "delay")
+    delay = dtab[_type_index(inh[pre], inh[post])]
+    return LiquidSpec(
+        positions=pos, inhibitory=inh, pre=pre, post=post, weight=np.array(W), delay=delay,
+        U=np.array(U), D=np.array(D), F=np.array(F), params=params, semantics="exact", stp=stp,
+        delay_rule=delay_rule, v_reset_per_spike=True,
+        meta={"builder": "brian_era_liquid", "seed": int(seed)},
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# general builder
+
+
+def maass_liquid(shape: Sequence[int] = GRID, params: LIFParams = BEE_PARAMS,
+                 rng: np.random.Generator | int | None = None, conn: ConnectionParams | None = None,
+                 inhibitory_fraction: float = 0.2, semantics: str = "bee", stp: bool = False,
+                 fixed_constants: bool = True) -> LiquidSpec:
+    """A fresh Maass-2002 liquid on a grid of ``shape`` (grid units), vectorised.
+
+    Every ordered pair (self-pairs included) connects with p = C exp(-(D/lambda)^2) (pairs below
+    ``conn.cutoff`` skipped); weights A |1 + weight_sd N(0, 1)|; U, D, F ~ |N(mean, mean/2)|.
+    ``fixed_constants`` draws i_offset and v_reset once for the liquid (as Bee does).
+    """
+    conn = conn or ConnectionParams()
+    rng = np.random.default_rng(rng)
+    shape = tuple(int(s) for s in shape)
+    if len(shape) != 3 or min(shape) < 1:
+        raise ValueError(f"shape must be 3 positive integers, got {shape}")
+    if not 0.0 <= inhibitory_fraction <= 1.0:
+        raise ValueError(f"inhibitory_fraction={inhibitory_fraction} is out of range; allowed [0, 1]")
+    check_semantics(semantics)
+    n = int(np.prod(shape))
+    pos = bee_positions(n, shape)
+    inh = np.zeros(n, dtype=bool)
+    inh[rng.permutation(n)[: int(round(inhibitory_fraction * n))]] = True
+    d2 = ((pos[:, None, :] - pos[None, :, :]) ** 2).sum(-1)
+    tix = _type_index(inh[:, None], inh[None, :])
+    p = _table(conn, "C")[tix] * np.exp(-d2 / conn.lam ** 2)
+    p[p < conn.cutoff] = 0.0
+    pre, post = np.nonzero(rng.random((n, n)) < p)
+    t = tix[pre, post]
+    s = pre.size
+    w = _table(conn, "A")[t] * np.abs(1.0 + conn.weight_sd * rng.standard_normal(s))
+
+    def stp_draw(name):
+        m = _table(conn, name)[t]
+        return np.abs(m + 0.5 * m * rng.standard_normal(s))
+
+    i_off = rng.uniform(*params.i_offset, n) if fixed_constants else None
+    v_res = rng.uniform(*params.v_reset, n) if fixed_constants else None
+    return LiquidSpec(
+        positions=pos, inhibitory=inh, pre=pre, post=post, weight=w, delay=_table(conn, "delay")[t],
+        U=stp_draw("U"), D=stp_draw("D"), F=stp_draw("F"), params=params, semantics=semantics, stp=stp,
+        i_offset=i_off, v_reset=v_res, v_reset_per_spike=(semantics == "exact"),
+        meta={"builder": "maass_liquid", "shape": list(shape)},
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# damage (chapter 7)
+
+
+@dataclass(frozen=True)
+class Damage:
+    """Damage applied to one liquid at ``reset`` without rebuilding it.
+
+    synapse_alive: (S,) bool, False = weight set to 0. neuron_alive: (N,) bool, False = never
+    updated, never spikes, filter reads 0. None means intact.
+    """
+
+    synapse_alive: np.ndarray | None = None
+    neuron_alive: np.ndarray | None = None
+
+    def validate(self, spec: LiquidSpec) -> "Damage":
+        """Check the mask shapes against ``spec``; return self."""
+        for name, n in (("synapse_alive", spec.n_synapses), ("neuron_alive", spec.n)):
+            m = getattr(self, name)
+            if m is not None and np.shape(m) != (n,):
+                raise ValueError(f"{name} must be shaped ({n},), got {np.shape(m)}")
+        return self
+
+
+def _check_fraction(name: str, value: float) -> float:
+    if not 0.0 <= float(value) <= 1.0:
+        raise ValueError(f"{name}={value} is out of range; allowed [0, 1]")
+    return float(value)
+
+
+def drop_synapses(spec: LiquidSpec, fraction: float, rng: np.random.Generator) -> np.ndarray:
+    """Synapse mask with ``round(fraction * n)`` of the excitatory-pre and, separately, of the
+    inhibitory-pre synapses removed at random (chapter 7 connection decimation)."""
+    fraction = _check_fraction("fraction", fraction)
+    alive = np.ones(spec.n_synapses, dtype=bool)
+    from_inh = spec.inhibitory[spec.pre]
+    for group in (np.nonzero(~from_inh)[0], np.nonzero(from_inh)[0]):
+        k = int(round(fraction * group.size))
+        alive[rng.choice(group, size=k, replace=False)] = False
+    return alive
+
+
+def kill_neurons(spec: LiquidSpec, k: int, rng: np.random.Generator) -> np.ndarray:
+    """Neuron mask with ``k`` random neurons killed (chapter 7 neuron decimation)."""
+    if not 0 <= int(k) <= spec.n:
+        raise ValueError(f"k={k} is out of range; allowed [0, {spec.n}]")
+    alive = np.ones(spec.n, dtype=bool)
+    alive[rng.choice(spec.n, size=int(k), replace=False)] = False
+    return alive
+
+
+def damage_neurons_per_column(specs: Sequence[LiquidSpec], k: int, rng: np.random.Generator) -> list[Damage]:
+    """Kill ``k`` neurons in every column (liquid) of an ensemble."""
+    return [Damage(neuron_alive=kill_neurons(s, k, rng)) for s in specs]
+
+
+def damage_one_column(specs: Sequence[LiquidSpec], k: int, rng: np.random.Generator) -> list[Damage]:
+    """Kill ``k`` neurons in one randomly chosen column; the others stay intact."""
+    c = int(rng.integers(len(specs)))
+    return [Damage(neuron_alive=kill_neurons(s, k, rng)) if i == c else Damage() for i, s in enumerate(specs)]
+
+
+def damage_synapses_per_column(specs: Sequence[LiquidSpec], fraction: float,
+                               rng: np.random.Generator) -> list[Damage]:
+    """Remove ``fraction`` of each column's E and of its I synapses."""
+    return [Damage(synapse_alive=drop_synapses(s, fraction, rng)) for s in specs]
+
+
+def kill_columns(n_columns: int, d: int, rng: np.random.Generator) -> np.ndarray:
+    """(n_columns,) bool mask with ``d`` whole columns disconnected at random."""
+    if not 0 <= int(d) < int(n_columns):
+        raise ValueError(f"d={d} is out of range; allowed [0, {int(n_columns) - 1}]")
+    alive = np.ones(int(n_columns), dtype=bool)
+    alive[rng.choice(int(n_columns), size=int(d), replace=False)] = False
+    return alive

@@ -1,0 +1,11 @@
+// The lsmarm._kernel extension module: one PYBIND11_MODULE, each source file registers its part.
+#include <pybind11/pybind11.h>
+
+namespace py = pybind11;
+
+void register_dtw(py::module_ &m);
+
+PYBIND11_MODULE(_kernel, m) {
+    m.doc() = "lsmarm native kernel: DTW, LSM simulators and the SpiNNaker integer core";
+    register_dtw(m);
+}
