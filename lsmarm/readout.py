@@ -1,0 +1,188 @@
+"""Readouts: the membrane low-pass filter over spikes and linear estimators on the filtered states.
+
+Filter (FACTS section 1; tau 30 ms): per neuron a value ``m`` and the time ``t_last`` of its last
+spike; on a spike at time t: ``m = m exp(-(t - t_last)/tau) + 1; t_last = t``; read at time t:
+``m exp(-(t - t_last)/tau)``. Step k is at time ``t = k dt`` (ms). A neuron that never spiked reads 0.
+
+Readouts follow scikit-learn: hyper-parameters in ``__init__``, learned ``coef_`` (n_out, n_in) and
+``intercept_`` (n_out,) as plain arrays, ``fit``/``predict``. The robot command is
+``bias + (state . coef + intercept) * range`` (:meth:`LinearReadout.command`).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+FILTER_TAU_MS = 30.0
+
+
+def filter_states(spikes: np.ndarray, dt: float = 2.0, tau: float = FILTER_TAU_MS,
+                  t0_step: int = 0) -> np.ndarray:
+    """Filtered states (T, N) of a (T, N) spike raster, read after each step's spikes (closed form).
+
+    Row k is the filter read at t = (k + t0_step) dt having fed the spikes of steps <= k."""
+    spikes = np.asarray(spikes, dtype=bool)
+    T, N = spikes.shape
+    m = np.zeros(N)
+    t_last = np.full(N, -np.inf)
+    out = np.empty((T, N))
+    for k in range(T):
+        t = (k + t0_step) * dt
+        s = spikes[k]
+        if s.any():
+            m[s] = m[s] * np.exp(-(t - t_last[s]) / tau) + 1.0
+            t_last[s] = t
+        out[k] = np.where(np.isfinite(t_last), m * np.exp(-(t - t_last) / tau), 0.0)
+    return out
+
+
+class MembraneFilter:
+    """The same filter, stepwise: ``update(spikes, t)`` feeds one step's spikes and returns the read."""
+
+    def __init__(self, n: int, tau: float = FILTER_TAU_MS):
+        if tau <= 0:
+            raise ValueError(f"tau={tau} is out of range; allowed (0, inf) ms")
+        self.tau = float(tau)
+        self.m = np.zeros(n)
+        self.t_last = np.full(n, -np.inf)
+
+    def update(self, spikes: np.ndarray, t: float) -> np.ndarray:
+        """Feed the (N,) bool spikes of the step at time t (ms); return the (N,) read at t."""
+        s = np.asarray(spikes, dtype=bool)
+        self.m[s] = self.m[s] * np.exp(-(t - self.t_last[s]) / self.tau) + 1.0
+        self.t_last[s] = t
+        return self.read(t)
+
+    def read(self, t: float) -> np.ndarray:
+        """(N,) filter value at time t (ms)."""
+        live = np.isfinite(self.t_last)
+        out = np.zeros_like(self.m)
+        out[live] = self.m[live] * np.exp(-(t - self.t_last[live]) / self.tau)
+        return out
+
+
+# --------------------------------------------------------------------------------------------------
+# estimators
+
+
+def _check_xy(X, y):
+    X = np.asarray(X, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    if X.ndim != 2:
+        raise ValueError(f"X must be 2-D (samples, features), got shape {X.shape}")
+    if y.ndim == 1:
+        y = y[:, None]
+    if y.shape[0] != X.shape[0]:
+        raise ValueError(f"X and y must have the same number of rows, got {X.shape[0]} and {y.shape[0]}")
+    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(y))):
+        raise ValueError("X and y must be finite (no NaN or infinity)")
+    return X, y
+
+
+class LinearReadout:
+    """A fitted linear map states -> normalised outputs, with optional de-normalisation.
+
+    coef_: (n_out, n_in). intercept_: (n_out,). bias, range: (n_out,) de-normalisation (rad)."""
+
+    coef_: np.ndarray
+    intercept_: np.ndarray
+
+    def __init__(self, bias: Sequence[float] | None = None, range_: Sequence[float] | None = None):
+        self.bias = None if bias is None else np.asarray(bias, dtype=np.float64)
+        self.range_ = None if range_ is None else np.asarray(range_, dtype=np.float64)
+
+    @classmethod
+    def from_arrays(cls, coef, intercept, bias=None, range_=None) -> "LinearReadout":
+        """A readout from stored weights (e.g. the author's pickles)."""
+        r = cls(bias, range_)
+        r.coef_ = np.atleast_2d(np.asarray(coef, dtype=np.float64))
+        r.intercept_ = np.atleast_1d(np.asarray(intercept, dtype=np.float64))
+        if r.intercept_.shape[0] != r.coef_.shape[0]:
+            raise ValueError(f"intercept has {r.intercept_.shape[0]} outputs, coef {r.coef_.shape[0]}")
+        return r
+
+    def predict(self, X) -> np.ndarray:
+        """(T, n_in) states -> (T, n_out) normalised outputs."""
+        X = np.asarray(X, dtype=np.float64)
+        return X @ self.coef_.T + self.intercept_
+
+    def command(self, X) -> np.ndarray:
+        """(T, n_in) states -> (T, n_out) de-normalised outputs: bias + predict(X) * range."""
+        if self.bias is None or self.range_ is None:
+            raise ValueError("this readout has no bias/range; set them to de-normalise")
+        return self.bias + self.predict(X) * self.range_
+
+    def score(self, X, y) -> float:
+        """Coefficient of determination R^2 of the normalised outputs (uniform average)."""
+        from sklearn.metrics import r2_score
+
+        X, y = _check_xy(X, y)
+        return float(r2_score(y, self.predict(X)))
+
+
+class RidgeReadout(LinearReadout):
+    """Ridge regression with intercept (chapters 5-7: alpha = 1), multi-output, scikit-learn solver."""
+
+    def __init__(self, alpha: float = 1.0, bias=None, range_=None):
+        if not alpha >= 0:
+            raise ValueError(f"alpha={alpha} is out of range; allowed [0, inf)")
+        super().__init__(bias, range_)
+        self.alpha = float(alpha)
+
+    def fit(self, X, y) -> "RidgeReadout":
+        """Fit on (T, n_in) states and (T, n_out) normalised targets."""
+        from sklearn.linear_model import Ridge
+
+        X, y = _check_xy(X, y)
+        m = Ridge(alpha=self.alpha, fit_intercept=True).fit(X, y)
+        self.coef_ = np.atleast_2d(m.coef_)
+        self.intercept_ = np.atleast_1d(m.intercept_)
+        return self
+
+
+class NoisyOLSReadout(LinearReadout):
+    """Chapter 3: ordinary least squares with intercept on X + N(0, x_noise) and y + N(0, y_noise)."""
+
+    def __init__(self, x_noise: float = 0.1, y_noise: float = 0.01, seed: int | None = 0,
+                 bias=None, range_=None):
+        if x_noise < 0 or y_noise < 0:
+            raise ValueError(f"x_noise={x_noise}, y_noise={y_noise}: both must be >= 0")
+        super().__init__(bias, range_)
+        self.x_noise, self.y_noise, self.seed = float(x_noise), float(y_noise), seed
+
+    def fit(self, X, y) -> "NoisyOLSReadout":
+        """Fit on (T, n_in) states and (T, n_out) targets with the added noise."""
+        from sklearn.linear_model import LinearRegression
+
+        X, y = _check_xy(X, y)
+        rng = np.random.default_rng(self.seed)
+        Xn = X + rng.normal(0.0, self.x_noise, X.shape)
+        yn = y + rng.normal(0.0, self.y_noise, y.shape)
+        m = LinearRegression(fit_intercept=True).fit(Xn, yn)
+        self.coef_ = np.atleast_2d(m.coef_)
+        self.intercept_ = np.atleast_1d(m.intercept_)
+        return self
+
+
+def monolithic_design(states: Sequence[np.ndarray]) -> np.ndarray:
+    """Concatenate per-liquid state matrices (T, N_k) in liquid order into one (T, sum N_k)."""
+    states = [np.asarray(s, dtype=np.float64) for s in states]
+    if len({s.shape[0] for s in states}) != 1:
+        raise ValueError("every liquid's state matrix must have the same number of rows")
+    return np.concatenate(states, axis=1)
+
+
+def baxter_training_rows(filtered: np.ndarray, theta: np.ndarray, bias: np.ndarray,
+                         range_: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Chapters 4-7 training rows of one teacher-forced trial (FACTS section 3).
+
+    filtered: (T, N) states after each step; theta: (T, J) teacher joints (rad). Returns X (T-1, N)
+    with row 0 all zeros and row i the state after step i, and y = (theta[1:] - bias)/range."""
+    filtered = np.asarray(filtered, dtype=np.float64)
+    T = theta.shape[0]
+    X = np.zeros((T - 1, filtered.shape[1]))
+    X[1:] = filtered[1:T - 1]
+    y = (np.asarray(theta[1:T]) - bias) / range_
+    return X, y
