@@ -1,0 +1,7 @@
+"""Tasks: chapter-3/4 minimum-jerk lines and the chapter 5-7 shapes (FACTS section 4)."""
+
+from .shapes import SHAPES, shape_path
+from .trajectories import ARM_LINES, arm_line, baxter_line, minimum_jerk, minimum_jerk_segments
+
+__all__ = ["ARM_LINES", "SHAPES", "arm_line", "baxter_line", "minimum_jerk", "minimum_jerk_segments",
+           "shape_path"]
