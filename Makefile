@@ -1,0 +1,56 @@
+# lsmarm: every command a user types. Each target works from a fresh clone (it installs first).
+PYTHON   ?= python3
+VENV     ?= .venv
+PY       := $(VENV)/bin/python
+STAMP    := $(VENV)/.lsmarm-installed
+OUT      ?= results
+WORKERS  ?=
+AUTHOR_DATA ?= $(if $(wildcard ../shared/author-data),../shared/author-data,)
+export LSMARM_AUTHOR_DATA ?= $(AUTHOR_DATA)
+export MPLBACKEND ?= Agg
+
+.PHONY: help install test test-slow demo chapter3 chapter4 chapter5 chapter6 chapter7 figures bench \
+        equivalence spinnaker export clean
+
+NOT_BUILT := chapter3 chapter4 chapter6 chapter7 spinnaker export
+
+help: ## list the targets
+	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 14
+	@echo "not built yet (exit non-zero): $(NOT_BUILT)"
+
+$(STAMP): pyproject.toml native/CMakeLists.txt $(wildcard native/*.cpp native/*.hpp)
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[test]"
+	@touch $@
+
+install: $(STAMP) ## create .venv (if missing) and install lsmarm with its test extra (builds the C++ kernel)
+
+test: install ## the fast test suite (what CI runs)
+	$(PY) -m pytest -q
+
+test-slow: install ## the slow tests (reduced chapters, thesis-scale checks)
+	$(PY) -m pytest -q -m slow
+
+demo: install ## quick chapter-5 demo: the square, parallel vs serial, reduced training
+	$(PY) -m chapters.ch5 --demo --out $(OUT) $(if $(WORKERS),--workers $(WORKERS))
+
+$(NOT_BUILT): install
+	@echo "make $@: not built yet (see the open issues); nothing was run" >&2; exit 2
+
+chapter5: install ## chapter 5 at the thesis's trial counts: report and figures in figures/ch5/
+	$(PY) -m chapters.ch5 --out $(OUT) $(if $(WORKERS),--workers $(WORKERS))
+
+figures: install ## regenerate the robot figures (chapter figures come with make chapterN)
+	$(PY) -m lsmarm.robots.figures --out figures/robots
+
+bench: install ## benchmarks: figures/bench/bench.json and a table
+	$(PY) -m lsmarm.bench --out figures/bench
+
+equivalence: install ## backend equivalence suite and report in figures/equivalence/
+	$(PY) -m lsmarm.equivalence --out figures/equivalence
+
+clean: ## remove the build, the venv, results and regenerated figures
+	rm -rf build $(VENV) $(OUT) .pytest_cache .hypothesis
+	find figures -mindepth 1 ! -name README.md -delete 2>/dev/null || true
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +

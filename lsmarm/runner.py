@@ -1,0 +1,120 @@
+"""Trials, seeds and the worker pool.
+
+A trial is a pure function ``fn(context, condition, seed) -> {field: array}`` of its configuration
+(``context`` shared by all trials, ``condition`` the condition's own settings) and its seed. Seeds
+derive from (experiment, condition, trial) with :class:`numpy.random.SeedSequence`, so a result does
+not depend on the number of workers or on the order trials run in. :func:`run_trials` runs the
+missing trials of every condition on a process pool (``workers`` defaults to the cores), shows a
+progress bar, stores finished batches as they complete (:class:`lsmarm.results.ResultStore`) and,
+run again, skips the trials already stored.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from .results import ResultStore, iter_batches
+
+_CONTEXT: Any = None
+
+
+def _name_key(name: str) -> int:
+    return int.from_bytes(hashlib.sha256(name.encode()).digest()[:4], "little")
+
+
+def trial_seed(experiment: str, condition: str, trial: int, root: int = 0) -> int:
+    """The seed (uint32) of one trial, from (root, experiment, condition, trial) via SeedSequence."""
+    if int(trial) < 0:
+        raise ValueError(f"trial={trial} is out of range; allowed [0, inf)")
+    ss = np.random.SeedSequence([int(root), _name_key(experiment), _name_key(condition), int(trial)])
+    return int(ss.generate_state(1, dtype=np.uint32)[0])
+
+
+def default_workers() -> int:
+    """The number of cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - non-Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def check_workers(workers: int | None) -> int:
+    """Validate ``workers`` (None = all cores)."""
+    if workers is None:
+        return default_workers()
+    if int(workers) < 1 or int(workers) > 256:
+        raise ValueError(f"workers={workers} is out of range; allowed [1, 256]")
+    return int(workers)
+
+
+def _init_worker(context: Any) -> None:
+    global _CONTEXT
+    _CONTEXT = context
+
+
+def _run_batch(fn: Callable, condition: Mapping, items: Sequence[tuple[int, int]]):
+    return {t: fn(_CONTEXT, condition, seed) for t, seed in items}
+
+
+def run_trials(fn: Callable[[Any, Mapping, int], Mapping[str, Any]], store: ResultStore, context: Any,
+               conditions: Mapping[str, Mapping], n_trials: int | Mapping[str, int], workers: int | None = None,
+               batch_size: int = 4, progress: bool = True, root_seed: int = 0,
+               desc: str | None = None) -> dict[str, dict[int, dict[str, np.ndarray]]]:
+    """Run ``n_trials`` trials of every condition, resuming from ``store``; return all stored results.
+
+    fn: a top-level (picklable) function ``fn(context, condition, seed)``. context: data every trial
+    reads (sent once to each worker). conditions: {name: settings}. n_trials: per condition, or one
+    number for all. workers: processes (1 runs in this process). batch_size: trials per stored batch.
+    """
+    workers = check_workers(workers)
+    if batch_size < 1:
+        raise ValueError(f"batch_size={batch_size} is out of range; allowed [1, inf)")
+    todo: list[tuple[str, list[tuple[int, int]]]] = []
+    total = 0
+    for name, cond in conditions.items():
+        n = n_trials[name] if isinstance(n_trials, Mapping) else n_trials
+        if int(n) < 0:
+            raise ValueError(f"n_trials={n} is out of range; allowed [0, inf)")
+        seeds = {t: trial_seed(store.experiment, name, t, root_seed) for t in range(int(n))}
+        store.record_seeds(name, seeds)
+        done = store.done(name)
+        missing = [(t, seeds[t]) for t in range(int(n)) if t not in done]
+        for b in iter_batches(missing, batch_size):
+            todo.append((name, b))
+        total += len(missing)
+
+    bar = None
+    if progress and total:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, desc=desc or store.experiment, unit="trial")
+    t0 = time.perf_counter()
+    try:
+        if workers == 1 or len(todo) <= 1:
+            _init_worker(context)
+            for name, items in todo:
+                store.save_batch(name, _run_batch(fn, conditions[name], items))
+                if bar:
+                    bar.update(len(items))
+        elif todo:
+            with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker,
+                                     initargs=(context,)) as pool:
+                futures = {pool.submit(_run_batch, fn, conditions[name], items): (name, items)
+                           for name, items in todo}
+                for fut in as_completed(futures):
+                    name, items = futures[fut]
+                    store.save_batch(name, fut.result())
+                    if bar:
+                        bar.update(len(items))
+    finally:
+        if bar:
+            bar.close()
+    if total:
+        store.note(trials_run=total, workers=workers, seconds=round(time.perf_counter() - t0, 3))
+    return {name: store.load(name) for name in conditions}

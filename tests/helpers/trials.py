@@ -1,0 +1,20 @@
+"""Top-level trial functions for the runner tests (picklable for the process pool)."""
+
+import os
+import time
+
+import numpy as np
+
+
+def noisy_trial(context, condition, seed):
+    rng = np.random.default_rng(seed)
+    return {"x": rng.normal(condition["mu"], context["sd"], 8), "seed": np.int64(seed)}
+
+
+def slow_trial(context, condition, seed):
+    marker = context.get("marker")
+    if marker:
+        with open(marker, "a") as f:
+            f.write(f"{seed}\n")
+    time.sleep(context.get("sleep", 0.0))
+    return {"v": np.float64(seed % 1000)}

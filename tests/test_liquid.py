@@ -1,0 +1,99 @@
+import numpy as np
+import pytest
+
+from lsmarm.liquid import (Damage, LiquidSpec, bee_constants, bee_liquid, damage_one_column, drop_synapses,
+                           kill_columns, kill_neurons, maass_liquid, trial_constants)
+
+
+def test_bee_triangle_liquid0_reproduces_the_author(bee_spec):
+    from_inh = bee_spec.inhibitory[bee_spec.pre]
+    assert int(from_inh.sum()) == 263
+    assert int((~from_inh).sum()) == 925
+    assert bee_spec.inhibitory.sum() == 120
+    assert bee_spec.checksum() == "83749985f3c5b131221e10cbd204d193efef58feb7226abbb44f7aa2ce329aaf"
+    # weights are folded Gaussians around A with the sign of the presynaptic type
+    assert np.all(bee_spec.weight[from_inh] < 0) and np.all(bee_spec.weight[~from_inh] > 0)
+    autapses = np.mean(bee_spec.pre == bee_spec.post)
+    assert 0.10 < autapses < 0.16
+
+
+def test_bee_liquid_depends_on_threads_and_seeds():
+    a = bee_liquid([1, 2, 3, 4, 5])
+    b = bee_liquid([1, 2, 3, 4, 5], threads=1)
+    assert a.checksum() != b.checksum()
+    with pytest.raises(ValueError, match="seeds must be 5"):
+        bee_liquid([1, 2, 3])
+    with pytest.raises(ValueError, match="threads=7"):
+        bee_liquid([1, 2, 3, 4, 5], threads=7)
+
+
+def test_bee_constants_ranges(bee_spec):
+    i_off, v_res = bee_constants([1604, 4865, 5606, 394, 3298])
+    assert np.array_equal(i_off, bee_spec.i_offset)
+    assert 13.5 <= i_off.min() and i_off.max() <= 14.5
+    assert 13.8 <= v_res.min() and v_res.max() <= 14.49
+
+
+def test_brian_era_liquid_reproduces_chapter3(brian_era_spec):
+    s = brian_era_spec
+    from_inh = s.inhibitory[s.pre]
+    assert int((~from_inh).sum()) == 1015 and int(from_inh.sum()) == 304
+    assert s.checksum() == "07062622694823732e66b6c5f216e6ee64f9b29c2ed514b87244465f1e0e0da7"
+    assert s.semantics == "exact" and s.stp and s.v_reset_per_spike
+    ee = (~from_inh) & ~s.inhibitory[s.post]
+    assert np.allclose(s.delay[ee], 1.5) and np.allclose(s.delay[~ee], 0.8)
+    assert np.all(s.delay_steps() == 0)  # Brian 1.4 truncation at 2 ms
+    assert np.all(s.U >= 0) and np.all(s.D >= 0) and np.all(s.F >= 0)
+
+
+def test_spec_roundtrip(tmp_path, bee_spec):
+    p = bee_spec.save(tmp_path / "liq.npz")
+    back = LiquidSpec.load(p)
+    assert back.checksum() == bee_spec.checksum()
+    assert back.params == bee_spec.params and back.semantics == "bee"
+    assert np.array_equal(back.v_reset, bee_spec.v_reset)
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(Exception):
+        LiquidSpec.load(tmp_path / "bad.npz")
+
+
+def test_spec_validation(bee_spec):
+    with pytest.raises(ValueError, match="post must be shaped"):
+        bee_spec.replace(post=bee_spec.post[:-1])
+    with pytest.raises(ValueError, match="neuron indices"):
+        bee_spec.replace(pre=bee_spec.pre + 600)
+
+
+def test_maass_liquid_statistics():
+    s = maass_liquid(rng=3)
+    assert s.n == 600 and s.inhibitory.sum() == 120
+    assert 900 < s.n_synapses < 1500
+    s2 = maass_liquid(rng=3)
+    assert s.checksum() == s2.checksum()
+
+
+def test_trial_constants(bee_spec):
+    c1 = trial_constants(bee_spec, np.random.default_rng(1))
+    c2 = trial_constants(bee_spec, np.random.default_rng(1))
+    assert np.array_equal(c1.v_init, c2.v_init)
+    assert np.array_equal(c1.i_offset, bee_spec.i_offset)
+    assert 13.5 <= c1.v_init.min() and c1.v_init.max() <= 14.9
+
+
+def test_damage(bee_spec, rng):
+    alive = drop_synapses(bee_spec, 0.5, rng)
+    from_inh = bee_spec.inhibitory[bee_spec.pre]
+    assert (~alive[from_inh]).sum() == round(0.5 * from_inh.sum())
+    assert (~alive[~from_inh]).sum() == round(0.5 * (~from_inh).sum())
+    n_alive = kill_neurons(bee_spec, 60, rng)
+    assert (~n_alive).sum() == 60
+    d = damage_one_column([bee_spec] * 5, 30, rng)
+    assert sum(x.neuron_alive is not None for x in d) == 1
+    cols = kill_columns(5, 2, rng)
+    assert cols.sum() == 3
+    with pytest.raises(ValueError, match="d=5"):
+        kill_columns(5, 5, rng)
+    with pytest.raises(ValueError, match="fraction=1.5"):
+        drop_synapses(bee_spec, 1.5, rng)
+    with pytest.raises(ValueError, match="neuron_alive must be shaped"):
+        Damage(neuron_alive=np.ones(3, bool)).validate(bee_spec)

@@ -1,0 +1,99 @@
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from lsmarm.metrics import dtw, dtw_reference, error_distance, nce, path_length, summarise, welch, z_max_delta
+from lsmarm.tasks import ARM_LINES, arm_line, baxter_line, minimum_jerk, shape_path
+
+
+@pytest.mark.parametrize("name, n, first, corner", [
+    ("square", 1000, (-0.0833, -0.0833), (249, (0.0833, -0.0833))),
+    ("triangle", 1002, (-0.0833, -0.0833), (333, (0.0833, -0.0833))),
+    ("circle", 1000, (0.0833, 0.0), (999, (0.0833, 0.0))),
+])
+def test_shapes_sample_counts_and_points(name, n, first, corner):
+    p = shape_path(name)
+    assert p.shape == (n, 2)
+    assert np.allclose(p[0], first)
+    i, pt = corner
+    assert np.allclose(p[i], pt, atol=1e-4)
+    rel = shape_path(name, relative=True)
+    assert np.array_equal(rel[0], [0, 0])
+    with pytest.raises(ValueError, match="shape="):
+        shape_path("hexagon")
+
+
+def test_shapes_match_author_data(author_data):
+    import pickle
+
+    for name in ("square", "triangle", "circle"):
+        with open(author_data / "IJCNN2016" / name / f"{name}.pickle", "rb") as f:
+            ref = np.asarray(pickle.load(f, encoding="latin1"))
+        assert np.abs(shape_path(name) - ref).max() <= 1e-4 + 1e-12
+
+
+@pytest.mark.parametrize("number", sorted(ARM_LINES))
+def test_arm_lines(number):
+    for mt, n in ((500.0, 250), (1000.0, 500), (2000.0, 1000)):
+        p = arm_line(number, mt)
+        assert p.shape == (n, 2)
+        a, b = ARM_LINES[number]
+        assert np.allclose(p[0], a)
+        assert np.linalg.norm(p[-1] - b) < 1e-5 * np.linalg.norm(np.subtract(b, a)) + 1e-6
+    q = baxter_line(number)
+    assert np.array_equal(q[0], [0, 0])
+    assert np.allclose(q[-1] * 3, np.subtract(*ARM_LINES[number][::-1]), atol=1e-5)
+
+
+def test_minimum_jerk_profile():
+    x = minimum_jerk([0.0], [1.0], 500.0)[:, 0]
+    assert x[0] == 0 and np.all(np.diff(x) >= 0) and x[125] == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="movement time"):
+        minimum_jerk([0.0], [1.0], 0.0)
+
+
+def test_nce_hand_computed():
+    ideal = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    test = ideal + [0.0, 0.5]
+    assert path_length(ideal) == 2.0
+    assert nce(ideal, test) == pytest.approx(0.25)
+    test2 = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 3.0]])
+    assert nce(ideal, test2) == pytest.approx(0.5)
+    assert np.allclose(error_distance(ideal, test2), [0, 0, 3])
+    with pytest.raises(ValueError, match="zero length"):
+        nce(np.zeros((3, 2)), np.zeros((3, 2)))
+
+
+finite = st.floats(-10, 10, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.float64, st.tuples(st.integers(1, 12), st.just(2)), elements=finite),
+       arrays(np.float64, st.tuples(st.integers(1, 15), st.just(2)), elements=finite))
+def test_dtw_matches_brute_force(a, b):
+    assert dtw(a, b) == pytest.approx(dtw_reference(a, b), rel=1e-12, abs=1e-12)
+
+
+def test_dtw_properties_and_errors(rng):
+    a = rng.random((50, 2))
+    assert dtw(a, a) == 0.0
+    # the diagonal path costs 50 * 0.1; the optimal path can only be cheaper
+    assert 0.0 < dtw(a, a + [0.1, 0]) <= 5.0 + 1e-12
+    big_a, big_b = rng.random((1002, 2)), rng.random((2001, 2))
+    assert dtw(big_a, big_b) == pytest.approx(dtw(big_b, big_a), rel=1e-12)
+    with pytest.raises(ValueError, match="same number of columns"):
+        dtw(np.zeros((3, 2)), np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="NaN"):
+        dtw(np.full((3, 2), np.nan), np.zeros((3, 2)))
+
+
+def test_stats():
+    r = welch([1, 2, 3, 4], [10, 11, 12, 13])
+    assert r.p < 1e-3 and r.t < 0
+    s = summarise([1.0, 2.0, 3.0])
+    assert s.mean == 2.0 and s.ci_low < 2.0 < s.ci_high
+    assert z_max_delta([0.7399, 0.7410, 0.7390], 0.7399) == pytest.approx(0.0011)
+    with pytest.raises(ValueError, match="at least 2"):
+        welch([1], [2, 3])
