@@ -186,3 +186,55 @@ def baxter_training_rows(filtered: np.ndarray, theta: np.ndarray, bias: np.ndarr
     X[1:] = filtered[1:T - 1]
     y = (np.asarray(theta[1:T]) - bias) / range_
     return X, y
+
+
+class RidgeAccumulator:
+    """Ridge regression with intercept from sufficient statistics, fed in batches.
+
+    ``partial_fit(X, y)`` accumulates n, sum X, sum y, X'X, X'y and y'y; ``readout()`` solves
+    ``(Xc'Xc + alpha I) B = Xc'yc`` on the centred statistics -- the same estimator as
+    scikit-learn's ``Ridge(alpha, fit_intercept=True)`` -- without holding every row in memory
+    (chapter 5 trains on 99,900 x 600 rows per liquid, the monolithic readout on 99,900 x 3000).
+    """
+
+    def __init__(self, alpha: float = 1.0):
+        if not alpha >= 0:
+            raise ValueError(f"alpha={alpha} is out of range; allowed [0, inf)")
+        self.alpha = float(alpha)
+        self.n = 0
+        self.sx = self.sy = self.xtx = self.xty = self.yty = None
+
+    def partial_fit(self, X, y) -> "RidgeAccumulator":
+        """Add rows X (T, n_in) with targets y (T, n_out)."""
+        X, y = _check_xy(X, y)
+        if self.n == 0:
+            self.sx = np.zeros(X.shape[1])
+            self.sy = np.zeros(y.shape[1])
+            self.xtx = np.zeros((X.shape[1], X.shape[1]))
+            self.xty = np.zeros((X.shape[1], y.shape[1]))
+            self.yty = np.zeros(y.shape[1])
+        elif X.shape[1] != self.sx.shape[0] or y.shape[1] != self.sy.shape[0]:
+            raise ValueError(f"X must have {self.sx.shape[0]} columns and y {self.sy.shape[0]}")
+        self.n += X.shape[0]
+        self.sx += X.sum(0)
+        self.sy += y.sum(0)
+        self.xtx += X.T @ X
+        self.xty += X.T @ y
+        self.yty += (y * y).sum(0)
+        return self
+
+    def readout(self, bias=None, range_=None) -> tuple[LinearReadout, dict]:
+        """The fitted readout and its training fit {n_rows, r2 (per output), rmse (per output)}."""
+        if self.n < 2:
+            raise ValueError("RidgeAccumulator needs at least 2 rows before readout()")
+        mx, my = self.sx / self.n, self.sy / self.n
+        cxx = self.xtx - self.n * np.outer(mx, mx)
+        cxy = self.xty - self.n * np.outer(mx, my)
+        cyy = self.yty - self.n * my * my
+        B = np.linalg.solve(cxx + self.alpha * np.eye(cxx.shape[0]), cxy)
+        sse = cyy - 2 * np.einsum("io,io->o", B, cxy) + np.einsum("io,ij,jo->o", B, cxx, B)
+        sse = np.maximum(sse, 0.0)
+        r = LinearReadout.from_arrays(B.T, my - mx @ B, bias, range_)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r2 = np.where(cyy > 0, 1.0 - sse / cyy, np.nan)
+        return r, {"n_rows": int(self.n), "r2": r2, "rmse": np.sqrt(sse / self.n)}

@@ -112,3 +112,20 @@ def test_training_rows_and_monolithic(rng):
     assert np.allclose(y[0], 0)
     M = monolithic_design([X, 2 * X])
     assert M.shape == (999, 1200) and np.array_equal(M[:, 600:], 2 * X)
+
+
+def test_ridge_accumulator_equals_sklearn(rng):
+    from sklearn.linear_model import Ridge
+
+    from lsmarm.readout import RidgeAccumulator
+
+    X = rng.random((3000, 40))
+    y = X @ rng.normal(size=(40, 4)) + rng.normal(0, 0.1, (3000, 4))
+    acc = RidgeAccumulator(alpha=1.0)
+    for k in range(0, 3000, 700):
+        acc.partial_fit(X[k:k + 700], y[k:k + 700])
+    r, fit = acc.readout()
+    ref = Ridge(alpha=1.0).fit(X, y)
+    assert np.allclose(r.coef_, ref.coef_, atol=1e-8) and np.allclose(r.intercept_, ref.intercept_, atol=1e-8)
+    r2 = 1 - ((y - ref.predict(X)) ** 2).sum(0) / ((y - y.mean(0)) ** 2).sum(0)
+    assert np.allclose(fit["r2"], r2, atol=1e-8)
