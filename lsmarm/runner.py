@@ -1,7 +1,8 @@
 """Trials, seeds and the worker pool.
 
-A trial is a pure function ``fn(context, condition, seed) -> {field: array}`` of its configuration
-(``context`` shared by all trials, ``condition`` the condition's own settings) and its seed. Seeds
+A trial is a pure function ``fn(context, condition, trial, seed) -> {field: array}`` of its
+configuration (``context`` shared by all trials, ``condition`` the condition's own settings, the
+trial's index within its condition) and its seed. Seeds
 derive from (experiment, condition, trial) with :class:`numpy.random.SeedSequence`, so a result does
 not depend on the number of workers or on the order trials run in. :func:`run_trials` runs the
 missing trials of every condition on a process pool (``workers`` defaults to the cores), shows a
@@ -59,16 +60,16 @@ def _init_worker(context: Any) -> None:
 
 
 def _run_batch(fn: Callable, condition: Mapping, items: Sequence[tuple[int, int]]):
-    return {t: fn(_CONTEXT, condition, seed) for t, seed in items}
+    return {t: fn(_CONTEXT, condition, t, seed) for t, seed in items}
 
 
-def run_trials(fn: Callable[[Any, Mapping, int], Mapping[str, Any]], store: ResultStore, context: Any,
+def run_trials(fn: Callable[[Any, Mapping, int, int], Mapping[str, Any]], store: ResultStore, context: Any,
                conditions: Mapping[str, Mapping], n_trials: int | Mapping[str, int], workers: int | None = None,
                batch_size: int = 4, progress: bool = True, root_seed: int = 0,
                desc: str | None = None) -> dict[str, dict[int, dict[str, np.ndarray]]]:
     """Run ``n_trials`` trials of every condition, resuming from ``store``; return all stored results.
 
-    fn: a top-level (picklable) function ``fn(context, condition, seed)``. context: data every trial
+    fn: a top-level (picklable) function ``fn(context, condition, trial, seed)``. context: data every trial
     reads (sent once to each worker). conditions: {name: settings}. n_trials: per condition, or one
     number for all. workers: processes (1 runs in this process). batch_size: trials per stored batch.
     """

@@ -6,12 +6,12 @@ import time
 import numpy as np
 
 
-def noisy_trial(context, condition, seed):
+def noisy_trial(context, condition, trial, seed):
     rng = np.random.default_rng(seed)
     return {"x": rng.normal(condition["mu"], context["sd"], 8), "seed": np.int64(seed)}
 
 
-def slow_trial(context, condition, seed):
+def slow_trial(context, condition, trial, seed):
     marker = context.get("marker")
     if marker:
         with open(marker, "a") as f:
