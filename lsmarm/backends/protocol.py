@@ -62,13 +62,18 @@ class TrialResult:
 @dataclass
 class TrialSetup:
     """How one liquid starts a trial: seed, noise sigma (nA; None = the spec's ``i_noise``),
-    optional shared noise (steps, N) nA, optional constants and damage."""
+    optional shared noise (steps, N) nA, optional constants and damage.
+
+    reset_draws: optional (steps, N) reset voltages (mV) for the ``exact`` semantics with a reset
+    redrawn at every spike: a neuron spiking in step k resets to ``reset_draws[k, i]`` (past the
+    end the last row repeats); None = the backend's own generator draws them."""
 
     seed: int
     noise_sigma: float | None = None
     noise: np.ndarray | None = None
     constants: TrialConstants | None = None
     damage: Damage | None = None
+    reset_draws: np.ndarray | None = None
 
 
 @dataclass
