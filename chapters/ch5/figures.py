@@ -1,0 +1,185 @@
+"""Chapter 5 figures, named after the thesis's (PNG + PDF in figures/ch5/).
+
+5.4 shapes; 5.5 triangle joints and X/Y; 5.6 input normalisation; 5.7-5.12 overlaid trials;
+5.13-5.18 X and Y against time; 5.19-5.21 trials and their DTW costs; 5.22-5.27 Z against time;
+``baxter_square`` a rendered image of Baxter having drawn the best parallel square.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from lsmarm.encoding import normalise  # noqa: E402
+from lsmarm.tasks import shape_path  # noqa: E402
+
+from .experiment import MODES  # noqa: E402
+
+DT_S = 0.002
+COLOURS = {"square": "tab:green", "circle": "tab:blue", "triangle": "tab:red"}
+OVERLAY = {("square", "parallel"): "5.7", ("square", "serial"): "5.8", ("triangle", "parallel"): "5.9",
+           ("triangle", "serial"): "5.10", ("circle", "parallel"): "5.11", ("circle", "serial"): "5.12"}
+XY_TIME = {("square", "parallel"): "5.13", ("square", "serial"): "5.14", ("circle", "parallel"): "5.15",
+           ("circle", "serial"): "5.16", ("triangle", "parallel"): "5.17", ("triangle", "serial"): "5.18"}
+DTW_FIG = {"square": "5.19", "circle": "5.20", "triangle": "5.21"}
+Z_TIME = {("square", "parallel"): "5.22", ("square", "serial"): "5.23", ("circle", "parallel"): "5.24",
+          ("circle", "serial"): "5.25", ("triangle", "parallel"): "5.26", ("triangle", "serial"): "5.27"}
+MODE_LABEL = {"parallel": "parallel (five liquids, shared feedback)", "serial": "serial (averaged copies)"}
+
+
+def _save(fig, folder: Path, name: str) -> list[Path]:
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = [folder / f"{name}.png", folder / f"{name}.pdf"]
+    fig.savefig(paths[0], dpi=120, bbox_inches="tight")
+    fig.savefig(paths[1], bbox_inches="tight")
+    plt.close(fig)
+    return paths
+
+
+def fig_shapes(folder: Path) -> list[Path]:
+    """5.4: the three shapes (m)."""
+    fig, ax = plt.subplots(figsize=(5, 5))
+    for s in ("square", "circle", "triangle"):
+        p = shape_path(s)
+        ax.plot(p[:, 0], p[:, 1], color=COLOURS[s], label=s)
+    ax.set(xlabel="X (m)", ylabel="Y (m)", title="Figure 5.4: shapes taught to the robot", aspect="equal")
+    ax.legend()
+    return _save(fig, folder, "fig5_4_shapes")
+
+
+def fig_triangle_teacher(folder: Path, setup) -> list[Path]:
+    """5.5: the triangle's X and Y and joints S0, S1, E1, W1 against time."""
+    p = shape_path("triangle")[: setup.teacher.shape[0]]
+    t = np.arange(p.shape[0]) * DT_S
+    fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    axes[0].plot(t, p[:, 0], label="X")
+    axes[0].plot(t, p[:, 1], label="Y")
+    axes[0].set(ylabel="position (m)", title="Figure 5.5: triangle, Cartesian and joint trajectories")
+    axes[0].legend()
+    for j, name in enumerate(("S0", "S1", "E1", "W1")):
+        axes[1].plot(t, setup.teacher[:, j], label=name)
+    axes[1].set(xlabel="time (s)", ylabel="joint angle (rad)")
+    axes[1].legend(ncol=4)
+    return _save(fig, folder, "fig5_5_triangle_joints")
+
+
+def fig_normalisation(folder: Path, setup) -> list[Path]:
+    """5.6: a joint before and after the bias/range normalisation that fits the code's range."""
+    t = np.arange(setup.teacher.shape[0]) * DT_S
+    norm = normalise(setup.teacher, setup.bias, setup.range_)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for j, name in enumerate(("S0", "S1", "E1", "W1")):
+        axes[0].plot(t, setup.teacher[:, j], label=name)
+        axes[1].plot(t, norm[:, j], label=name)
+    axes[0].set(xlabel="time (s)", ylabel="joint angle (rad)", title="raw")
+    axes[1].set(xlabel="time (s)", ylabel="normalised value (1)", title="normalised (input code spans [-1, 1])")
+    axes[1].axhline(1, ls=":", c="k")
+    axes[1].axhline(-1, ls=":", c="k")
+    axes[1].legend(ncol=2)
+    fig.suptitle(f"Figure 5.6: input normalisation ({setup.shape})")
+    return _save(fig, folder, "fig5_6_normalisation")
+
+
+def fig_overlay(folder: Path, shape: str, mode: str, setup, a) -> list[Path]:
+    """5.7-5.12: every trial's pen XY overlaid on the shape."""
+    fig, ax = plt.subplots(figsize=(5, 5))
+    for k, tip in enumerate(a["tips"][mode]):
+        xy = tip[:, :2] + a["offset"]
+        ax.plot(xy[:, 0], xy[:, 1], lw=0.8, label=f"trial {k}")
+    ax.plot(setup.reference[:, 0], setup.reference[:, 1], "k--", lw=1.5, label="original")
+    num = OVERLAY[(shape, mode)]
+    ax.set(xlabel="X (m)", ylabel="Y (m)", aspect="equal", title=f"Figure {num}: {shape}, {MODE_LABEL[mode]}")
+    ax.legend(fontsize=6, ncol=2)
+    return _save(fig, folder, f"fig{num.replace('.', '_')}_{shape}_{mode}_overlay")
+
+
+def fig_xy_time(folder: Path, shape: str, mode: str, setup, a) -> list[Path]:
+    """5.13-5.18: X and Y against time for every trial."""
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    for tip in a["tips"][mode]:
+        xy = tip[:, :2] + a["offset"]
+        t = np.arange(xy.shape[0]) * DT_S
+        axes[0].plot(t, xy[:, 0], lw=0.7)
+        axes[1].plot(t, xy[:, 1], lw=0.7)
+    tr = np.arange(setup.reference.shape[0]) * DT_S
+    axes[0].plot(tr, setup.reference[:, 0], "k--")
+    axes[1].plot(tr, setup.reference[:, 1], "k--")
+    num = XY_TIME[(shape, mode)]
+    axes[0].set(ylabel="X (m)", title=f"Figure {num}: {shape}, {MODE_LABEL[mode]}")
+    axes[1].set(ylabel="Y (m)", xlabel="time (s)")
+    return _save(fig, folder, f"fig{num.replace('.', '_')}_{shape}_{mode}_xy_time")
+
+
+def fig_dtw(folder: Path, shape: str, setup, a) -> list[Path]:
+    """5.19-5.21: all trials (top) and their normalised DTW costs (bottom)."""
+    fig, axes = plt.subplots(2, 1, figsize=(6, 8), gridspec_kw={"height_ratios": [2, 1]})
+    styles = {"parallel": dict(color="tab:blue", ls=":", marker="o"), "serial": dict(color="tab:red", ls="--", marker="s")}
+    for m in MODES:
+        for tip in a["tips"][m]:
+            xy = tip[:, :2] + a["offset"]
+            axes[0].plot(xy[:, 0], xy[:, 1], color=styles[m]["color"], lw=0.6, alpha=0.7)
+        axes[1].plot(np.arange(len(a["norm"][m])), a["norm"][m], ms=4,
+                     label=f"{m}: mean {np.mean(a['norm'][m]):.2f}", **styles[m])
+    axes[0].plot(setup.reference[:, 0], setup.reference[:, 1], "k--", lw=1.5)
+    axes[0].set(xlabel="X (m)", ylabel="Y (m)", aspect="equal",
+                title=f"Figure {DTW_FIG[shape]}: {shape}, all trials (blue parallel, red serial)")
+    axes[1].set(xlabel="trial", ylabel="normalised DTW cost (1)")
+    axes[1].legend()
+    return _save(fig, folder, f"fig{DTW_FIG[shape].replace('.', '_')}_{shape}_dtw")
+
+
+def fig_z(folder: Path, shape: str, mode: str, a) -> list[Path]:
+    """5.22-5.27: pen height against time with the original height and the max / min reached."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    z = 1000.0 * a["tips"][mode][:, :, 2]
+    t = np.arange(z.shape[1]) * DT_S
+    for row in z:
+        ax.plot(t, row, lw=0.7)
+    z0 = 1000.0 * a["z0"]
+    ax.axhline(z0, ls="--", c="k", label=f"Z original {z0:.2f} mm")
+    ax.axhline(z.max(), ls=":", c="gray", label=f"Z max {z.max():.2f} mm")
+    ax.axhline(z.min(), ls=":", c="gray", label=f"Z min {z.min():.2f} mm")
+    num = Z_TIME[(shape, mode)]
+    ax.set(xlabel="time (s)", ylabel="pen tip Z (mm)", title=f"Figure {num}: {shape}, {MODE_LABEL[mode]}")
+    ax.legend(fontsize=7)
+    return _save(fig, folder, f"fig{num.replace('.', '_')}_{shape}_{mode}_z")
+
+
+def fig_baxter_render(folder: Path, result: dict, a) -> list[Path]:
+    """A rendered image of Baxter having drawn the best parallel square (needs offscreen GL)."""
+    from lsmarm.robots import render
+
+    best = int(np.argmin(a["square"]["raw"]["parallel"]))
+    trial = list(result["tests"]["square-parallel"].values())[best]
+    path = folder / "baxter_square_parallel.png"
+    render.render_drawing(trial["command"], path)
+    return [path]
+
+
+def make_all(result: dict, analysis: dict, folder: str | Path) -> tuple[list[Path], list[str]]:
+    """Every chapter-5 figure this run's shapes allow; returns (paths, warnings)."""
+    folder = Path(folder)
+    paths: list[Path] = []
+    warnings: list[str] = []
+    shapes = result["shapes"]
+    paths += fig_shapes(folder)
+    if "triangle" in shapes:
+        paths += fig_triangle_teacher(folder, shapes["triangle"])
+    paths += fig_normalisation(folder, shapes[next(iter(shapes))])
+    for shape, a in analysis.items():
+        for m in MODES:
+            paths += fig_overlay(folder, shape, m, shapes[shape], a)
+            paths += fig_xy_time(folder, shape, m, shapes[shape], a)
+            paths += fig_z(folder, shape, m, a)
+        paths += fig_dtw(folder, shape, shapes[shape], a)
+    if "square" in analysis:
+        try:
+            paths += fig_baxter_render(folder, result, analysis)
+        except Exception as e:  # offscreen GL is optional: say so instead of failing the chapter
+            warnings.append(f"Baxter rendering skipped: {type(e).__name__}: {e}")
+    return paths, warnings

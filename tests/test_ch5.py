@@ -1,0 +1,61 @@
+"""Chapter 5: configuration, command line, a tiny end-to-end run, and (slow) the reduced chapter."""
+
+import json
+
+import numpy as np
+import pytest
+
+from chapters.ch5 import experiment, report
+from chapters.ch5.__main__ import main
+from chapters.ch5.config import THESIS, Ch5Config
+
+
+def test_thesis_config_is_the_thesis():
+    assert (THESIS.train_trials, THESIS.test_trials, THESIS.steps, THESIS.noise_sigma) == (100, 10, 2000, 1.0)
+    assert THESIS.shapes == ("square", "triangle", "circle")
+
+
+@pytest.mark.parametrize("kw, msg", [
+    ({"shapes": ("hexagon",)}, "unknown shapes"),
+    ({"train_trials": 0}, "train_trials=0 is out of range"),
+    ({"test_trials": 1}, "test_trials=1"),
+    ({"noise_sigma": -1.0}, "noise_sigma=-1.0"),
+    ({"backend": "nest"}, "backend='nest'"),
+    ({"readouts": "author", "liquids": "random"}, "needs liquids='thesis'"),
+])
+def test_bad_config_is_refused(kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        Ch5Config(**kw)
+
+
+def test_cli_refuses_bad_values(capsys):
+    assert main(["--trials", "0", "--quiet"]) == 2
+    assert "test_trials=0 is out of range" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["--backend", "nest"])
+
+
+def test_tiny_run_end_to_end(tmp_path):
+    cfg = Ch5Config(shapes=("square",), train_trials=2, test_trials=2, steps=60, n_liquids=2)
+    res = experiment.run(cfg, out=tmp_path / "r", workers=1, progress=False)
+    a = experiment.analyse(res)["square"]
+    for m in ("parallel", "serial"):
+        assert a["raw"][m].shape == (2,) and np.all(a["raw"][m] > 0)
+        assert a["tips"][m].shape == (2, 61, 3)
+    assert max(a["norm"]["parallel"].max(), a["norm"]["serial"].max()) == pytest.approx(1.0)
+    md, js = report.write(res, experiment.analyse(res), tmp_path / "fig")
+    rows = json.loads(js.read_text())["rows"]
+    assert {"quantity", "thesis", "ours", "ci_low", "ci_high", "verdict"} <= set(rows[0])
+    assert "square parallel: normalised DTW mean" in md.read_text()
+    # resuming the same configuration runs nothing new and gives the same numbers
+    res2 = experiment.run(cfg, out=tmp_path / "r", workers=1, progress=False)
+    b = experiment.analyse(res2)["square"]
+    assert np.array_equal(a["raw"]["parallel"], b["raw"]["parallel"])
+
+
+@pytest.mark.slow
+def test_reduced_chapter_parallel_beats_serial_on_the_square(tmp_path):
+    cfg = Ch5Config(shapes=("square",), train_trials=20, test_trials=6)
+    res = experiment.run(cfg, out=tmp_path, workers=2, progress=False)
+    a = experiment.analyse(res)["square"]
+    assert a["raw"]["parallel"].mean() < a["raw"]["serial"].mean()
