@@ -1,0 +1,743 @@
+"""Brian2 reference backend: the readable simulator every faster backend is checked against.
+
+Builds any :class:`~lsmarm.liquid.LiquidSpec` in Brian2's runtime mode (the ``cython`` target when a
+compiler works, ``numpy`` otherwise; :attr:`Brian2Backend.target` says which), with the step
+semantics of :mod:`lsmarm.params` made explicit by Brian2's schedule. Units inside Brian2 are SI
+(V, A, F, s); the protocol's arrays are in mV, nA, nF, ms as everywhere else.
+
+A Brian2 time step has the slots ``start, groups, thresholds, synapses, resets, end`` (each with
+``before_``/``after_`` variants); objects in a slot run by ``order``, then by name. Every liquid of an
+ensemble is one block of a single ``NeuronGroup`` (so one compiled code serves any number of liquids).
+
+``"bee"`` (``method='euler'``), Brian step k = Bee step k, line by line (FACTS section 1)::
+
+    slot / order              object                         Bee line
+    start          0  liquid thresholder  v >= v_thresh     4. spike check on v as step k-1 left it
+    start          1  liquid resetter     v = v_reset_i;    4. reset, timer = tau_refrac
+                                          timer = tau_refrac
+    start          2  run_regularly       ie += -ie/tau_syn_E*dt;  1. forward-Euler current decay
+                                          ii += -ii/tau_syn_I*dt
+    thresholds     0  input thresholder   fire (flags set at the end of step k-1)
+    synapses       0  recurrent Synapses, delay = 1 step: ie/ii += w for the spikes of step k-1
+                                                            2. delivery one step later
+    synapses       1  input Synapses, delay 0: ie += w     3. this step's external input
+    after_synapses 0  run_regularly       i_noise = sigma randn()  or  noise_ta(t, i)
+                                                            4. the noise draw
+    after_synapses 1  state updater, euler: dv/dt = [timer <= 0] [alive] ((ie + ii + i_offset
+                      + i_noise)/c_m + (v_rest - v)/tau_m)  4. if timer > 0 v stays v_reset_i,
+                                                               else v += (...) dt
+    after_synapses 2  run_regularly       v = clip(v, -v_thresh, v_thresh);
+                                          timer = clip(timer, 0, inf) - dt   4. clamp, timer
+    end            0  network_operation   read step k's spikes, filter, readout, set the next inputs
+
+The hold needs the explicit timer: Brian's own refractoriness holds nothing at dt = 2 ms (FACTS 8).
+
+``"exact"`` (``method='exact'``), the chapter-3 Brian 1.4 rules made explicit (FACTS sections 2, 8)::
+
+    start          0  run_regularly       i_noise = sigma randn()  or  noise_ta(t, i)
+    start          1  run_regularly       v_next = lo + (hi - lo) rand()  or  reset_ta(t, i)
+                                          (only with a reset redrawn at every spike)
+    groups         0  state updater, exact over dt with the currents piecewise constant; v is held
+                      (unless refractory) while timer > 0 or the neuron is dead
+    after_groups   0  run_regularly       timer = clip(timer - dt, 0, inf)
+    thresholds     0  liquid thresholder  v > v_thresh (and not held)
+    thresholds     0  input thresholder   fire
+    synapses       0  recurrent Synapses, delays of ``spec.delay_steps()`` whole steps (0 steps: the
+                      spike changes v from the next step), Tsodyks-Markram on_pre when ``spec.stp``
+    synapses       1  input Synapses, delay 0
+    resets         0  liquid resetter     v = v_next; timer = dt   (one-step hold)
+    end            0  network_operation
+
+Tsodyks-Markram (thesis Listing 2.1 in Brian2 syntax, FACTS 2 and 8; u = U, x = 1 at the start)::
+
+    u = U + (u - U) exp(-(t - t_last)/tau_f);  x = 1 + (x - 1) exp(-(t - t_last)/tau_d)
+    ie_post += w u x   (ii_post from inhibitory neurons);  x *= 1 - u;  u += U (1 - u);  t_last = t
+
+Randomness: the per-trial constants come from :func:`lsmarm.liquid.trial_constants` like every
+backend. The noise current (and the exact semantics' reset voltage drawn at every spike) is either
+Brian2's own generator, seeded from the trial seeds, or a supplied (steps, N) array (a ``TimedArray``,
+row k used during step k, the last row repeating past the end; see
+:class:`~lsmarm.backends.protocol.TrialSetup` ``noise`` and ``reset_draws``). Supplied arrays are padded
+to a fixed number of rows (a power of two >= 1024) so that the compiled code does not change with the
+trial length.
+
+Compiled code: Brian2 caches the compiled extensions on disk (``~/.cython/brian_extensions``); this
+module also reuses its networks within a process (:meth:`Brian2Backend.closed_loop` keeps one network
+per ensemble layout). :attr:`Brian2Backend.timings` and :func:`compile_report` report what the first
+run of each network cost (code generation plus compilation on a cold cache), it is not hidden.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from ..encoding import PopulationCode
+from ..liquid import LiquidSpec, TrialConstants, trial_constants
+from ..readout import FILTER_TAU_MS, MembraneFilter
+from .protocol import Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_mode
+
+TARGETS = ("auto", "cython", "numpy")
+SUPPORTED_SEMANTICS = ("bee", "exact")
+_MIN_ROWS = 1024
+
+_TARGET_CACHE: dict = {}
+_NETWORK_CACHE: dict = {}
+COMPILE_LOG: list = []
+"""One record per network built in this process: {key, target, semantics, n, build_s, first_run_s}."""
+
+
+def _b2():
+    """Import brian2 lazily (it takes ~1 s) and quiet its logger's console output."""
+    import brian2
+
+    brian2.BrianLogger.log_level_warn()
+    return brian2
+
+
+def resolve_target(target: str = "auto") -> str:
+    """The Brian2 code-generation target: ``"cython"`` when asked or when ``"auto"`` finds a working
+    compiler, else ``"numpy"``; raises ``ValueError`` for an unknown target or cython without a
+    compiler."""
+    if target not in TARGETS:
+        raise ValueError(f"target={target!r} is not allowed; choose one of {TARGETS}")
+    if target == "numpy":
+        return "numpy"
+    if "cython" not in _TARGET_CACHE:
+        _b2()
+        from brian2.codegen.runtime.cython_rt import CythonCodeObject
+
+        _TARGET_CACHE["cython"] = bool(CythonCodeObject.is_available())
+    if _TARGET_CACHE["cython"]:
+        return "cython"
+    if target == "cython":
+        raise ValueError("target='cython' is not available: Brian2's test compilation failed")
+    return "numpy"
+
+
+def _codeobj_class(target: str):
+    if target == "cython":
+        from brian2.codegen.runtime.cython_rt import CythonCodeObject
+
+        return CythonCodeObject
+    from brian2.codegen.runtime.numpy_rt import NumpyCodeObject
+
+    return NumpyCodeObject
+
+
+def _rows_bucket(steps: int) -> int:
+    """Rows of a padded TimedArray: the smallest power of two >= max(steps, 1024)."""
+    r = _MIN_ROWS
+    while r < steps:
+        r *= 2
+    return r
+
+
+def _padded(arr: np.ndarray, rows: int) -> np.ndarray:
+    """(steps, n) -> (rows, n), the last row repeated (the protocol's 'past its end' rule)."""
+    out = np.empty((rows, arr.shape[1]))
+    out[: arr.shape[0]] = arr
+    out[arr.shape[0]:] = arr[-1]
+    return out
+
+
+def _check_compatible(specs: Sequence[LiquidSpec]) -> LiquidSpec:
+    """All liquids of one network share parameters, semantics, STP and delay rule; returns specs[0]."""
+    if len(specs) < 1:
+        raise ValueError("specs must hold at least one LiquidSpec")
+    s0 = specs[0]
+    for k, s in enumerate(specs):
+        if s.semantics not in SUPPORTED_SEMANTICS:
+            raise ValueError(f"specs[{k}].semantics={s.semantics!r} is not supported by the brian2 backend; "
+                             f"choose one of {SUPPORTED_SEMANTICS}")
+        for attr in ("params", "semantics", "stp", "delay_rule", "v_reset_per_spike"):
+            if getattr(s, attr) != getattr(s0, attr):
+                raise ValueError(f"specs[{k}].{attr}={getattr(s, attr)!r} differs from specs[0]; one Brian2 "
+                                 "network needs the same parameters and semantics for every liquid")
+    return s0
+
+
+# --------------------------------------------------------------------------------------------------
+# the network
+
+
+@dataclass
+class _Layout:
+    """Where each liquid sits in the stacked groups."""
+
+    n: list
+    offset: np.ndarray          # (L + 1,) neuron offsets
+    n_inputs: int               # per liquid
+    projections: list = field(default_factory=list)
+
+
+class _BrianNetwork:
+    """One Brian2 network of L stacked liquids (one NeuronGroup) with their input groups.
+
+    Built once per (specs, code, target); every trial restores the stored initial state and writes the
+    trial's constants, noise source and damage into the Brian2 variables."""
+
+    def __init__(self, specs: Sequence[LiquidSpec], code: PopulationCode | None, target: str):
+        b2 = _b2()
+        t0 = time.perf_counter()
+        self.specs = list(specs)
+        self.spec0 = s0 = _check_compatible(self.specs)
+        self.code = code
+        self.target = target
+        self.semantics = s0.semantics
+        p = s0.params
+        self.dt_ms = float(p.dt)
+        L = len(self.specs)
+        ns = [s.n for s in self.specs]
+        offset = np.concatenate([[0], np.cumsum(ns)]).astype(np.int64)
+        n_tot = int(offset[-1])
+        n_in = code.n_inputs if code is not None else 0
+        self.layout = _Layout(ns, offset, n_in, [code.projection(s.inhibitory) if code is not None else None
+                                                 for s in self.specs])
+        self.n_total = n_tot
+        cls = _codeobj_class(target)
+        ms, mV, nA, nF, second = b2.ms, b2.mV, b2.nA, b2.nF, b2.second
+        dt = p.dt * ms
+        self.dt = dt
+        self.per_spike = bool(s0.v_reset_per_spike) and s0.semantics == "exact"
+        namespace = {
+            "tau_m": p.tau_m * ms, "c_m": p.cm * nF, "tau_syn_E": p.tau_syn_E * ms,
+            "tau_syn_I": p.tau_syn_I * ms, "v_rest": p.v_rest * mV, "v_thresh": p.v_thresh * mV,
+            "v_reset_lo": p.v_reset[0] * mV, "v_reset_hi": p.v_reset[1] * mV,
+        }
+        self._rows = 0
+        self._noise_ta = None
+        self._reset_ta = None
+        common = """
+            ie : amp
+            ii : amp
+            i_offset : amp
+            i_noise : amp
+            sigma_noise : amp
+            timer : second
+            v_next : volt
+            tau_refrac : second
+            alive : boolean
+        """
+        if self.semantics == "bee":
+            eqs = ("dv/dt = int(timer <= 0*second) * int(alive) * ((ie + ii + i_offset + i_noise)/c_m"
+                   " + (v_rest - v)/tau_m) : volt\n" + common)
+            G = b2.NeuronGroup(n_tot, eqs, method="euler", threshold="v >= v_thresh and alive",
+                               reset="v = v_next\ntimer = tau_refrac", namespace=namespace, dt=dt,
+                               codeobj_class=cls, name="liquid")
+            G.thresholder["spike"].when, G.thresholder["spike"].order = "start", 0
+            G.resetter["spike"].when, G.resetter["spike"].order = "start", 1
+            decay = G.run_regularly("ie += -ie/tau_syn_E*dt\nii += -ii/tau_syn_I*dt", when="start", order=2,
+                                    name="liquid_decay")
+            G.state_updater.when, G.state_updater.order = "after_synapses", 1
+            noise_when, noise_order = "after_synapses", 0
+            clamp = G.run_regularly("v = clip(v, -v_thresh, v_thresh)\ntimer = clip(timer, 0*second, inf*second) - dt",
+                                    when="after_synapses", order=2, name="liquid_clamp_timer")
+            extra = [decay, clamp]
+            rec_delay = dt
+        else:
+            eqs = ("dv/dt = ((ie + ii + i_offset + i_noise)/c_m + (v_rest - v)/tau_m) : volt (unless refractory)\n"
+                   "die/dt = -ie/tau_syn_E : amp\ndii/dt = -ii/tau_syn_I : amp\n"
+                   + common.replace("ie : amp\n", "").replace("ii : amp\n", ""))
+            G = b2.NeuronGroup(n_tot, eqs, method="exact", threshold="v > v_thresh",
+                               refractory="timer > 0*second or not alive",
+                               reset="v = v_next\ntimer = dt", namespace=namespace, dt=dt,
+                               codeobj_class=cls, name="liquid")
+            tick = G.run_regularly("timer = clip(timer - dt, 0*second, inf*second)", when="after_groups",
+                                   order=0, name="liquid_timer")
+            noise_when, noise_order = "start", 0
+            extra = [tick]
+            rec_delay = None
+        self.G = G
+        # noise: own generator or a supplied TimedArray (toggled per trial; only the active one compiles)
+        self.noise_own = G.run_regularly("i_noise = sigma_noise*randn()", when=noise_when, order=noise_order,
+                                         name="liquid_noise_own")
+        self.noise_supplied = G.run_regularly("i_noise = noise_ta(t, i)", when=noise_when, order=noise_order,
+                                              name="liquid_noise_supplied")
+        self.noise_supplied.active = False
+        self.reset_own = self.reset_supplied = None
+        if self.per_spike:
+            self.reset_own = G.run_regularly("v_next = v_reset_lo + (v_reset_hi - v_reset_lo)*rand()",
+                                             when="start", order=1, name="liquid_reset_own")
+            self.reset_supplied = G.run_regularly("v_next = reset_ta(t, i)", when="start", order=1,
+                                                  name="liquid_reset_supplied")
+            self.reset_supplied.active = False
+        self._set_timed_arrays(_MIN_ROWS)
+        # recurrent synapses: E-pre into ie, I-pre into ii, created stably sorted by (pre, spec order)
+        pre_all, post_all, w_all, d_all, tm = [], [], [], [], {"U": [], "D": [], "F": []}
+        for li, s in enumerate(self.specs):
+            order = np.argsort(s.pre, kind="stable")
+            pre_all.append(s.pre[order] + offset[li])
+            post_all.append(s.post[order] + offset[li])
+            w_all.append(s.weight[order])
+            d_all.append(s.delay_steps()[order])
+            for k in tm:
+                tm[k].append(getattr(s, k)[order])
+        pre_all = np.concatenate(pre_all)
+        post_all = np.concatenate(post_all)
+        self.w_all = np.concatenate(w_all)
+        d_all = np.concatenate(d_all)
+        inh_all = np.concatenate([s.inhibitory for s in self.specs])
+        self.inh_all = inh_all
+        self.syn_liquid = np.concatenate([np.full(s.n_synapses, li) for li, s in enumerate(self.specs)])
+        # spec synapse index of every created synapse (for damage masks given in spec order)
+        self.syn_spec_index = np.concatenate([np.argsort(s.pre, kind="stable") for s in self.specs])
+        self.syn = {}
+        stp = bool(s0.stp) and self.semantics == "exact"
+        for kind, target_var in (("E", "ie"), ("I", "ii")):
+            sel = np.nonzero(inh_all[pre_all] == (kind == "I"))[0]
+            if stp:
+                model = "w : amp\nU : 1\ntau_d : second\ntau_f : second\nu : 1\nx : 1\nt_last : second"
+                on_pre = ("u = U + (u - U)*exp(-(t - t_last)/tau_f)\n"
+                          "x = 1 + (x - 1)*exp(-(t - t_last)/tau_d)\n"
+                          f"{target_var}_post += w*u*x\n"
+                          "x *= 1 - u\n"
+                          "u += U*(1 - u)\n"
+                          "t_last = t")
+            else:
+                model = "w : amp"
+                on_pre = f"{target_var}_post += w"
+            S = b2.Synapses(G, G, model, on_pre=on_pre, dt=dt, codeobj_class=cls, name=f"recurrent_{kind}",
+                            **({"delay": rec_delay} if rec_delay is not None else {}))
+            if sel.size:
+                S.connect(i=pre_all[sel], j=post_all[sel])
+                if rec_delay is None:
+                    S.delay = d_all[sel] * dt
+                if stp:
+                    S.U = np.concatenate(tm["U"])[sel]
+                    S.tau_d = np.concatenate(tm["D"])[sel] * ms
+                    S.tau_f = np.concatenate(tm["F"])[sel] * ms
+            S.pre.order = 0
+            self.syn[kind] = (S, sel)
+        objs = [G, *extra, self.syn["E"][0], self.syn["I"][0]]
+        # inputs: a group of virtual input neurons per liquid firing where the flag is set
+        self.inp = None
+        if n_in:
+            self.inp = b2.NeuronGroup(L * n_in, "fire : boolean", threshold="fire", reset="", dt=dt, codeobj_class=cls,
+                                      name="inputs")
+            ipre, ipost, iw = [], [], []
+            for li, proj in enumerate(self.layout.projections):
+                counts = np.diff(proj.start)
+                ipre.append(np.repeat(np.arange(n_in), counts) + li * n_in)
+                ipost.append(proj.post + offset[li])
+                iw.append(proj.weight)
+            Sin = b2.Synapses(self.inp, G, "w : amp", on_pre="ie_post += w", dt=dt, codeobj_class=cls,
+                              name="input_synapses")
+            Sin.connect(i=np.concatenate(ipre), j=np.concatenate(ipost))
+            Sin.w = np.concatenate(iw) * nA
+            Sin.pre.order = 1
+            objs += [self.inp, Sin]
+            self.inp_fire = None
+        self._driver = None
+        op = b2.NetworkOperation(self._end_of_step, dt=dt, when="end", order=0, name="end_of_step")
+        objs.append(op)
+        self.net = b2.Network(*objs)
+        self.net.store("built")
+        self.build_s = time.perf_counter() - t0
+        self.first_run_s = None
+        self._arrays = None
+
+    # ----- timed arrays with a fixed name and padded shape (no recompilation per trial length)
+    def _set_timed_arrays(self, rows: int, noise: np.ndarray | None = None, resets: np.ndarray | None = None):
+        b2 = _b2()
+        if rows != self._rows:
+            z = np.zeros((rows, self.n_total))
+            self._noise_ta = b2.TimedArray(z * b2.nA, dt=self.dt, name="noise_ta")
+            self._reset_ta = b2.TimedArray(z * b2.mV, dt=self.dt, name="reset_ta")
+            self.G.namespace["noise_ta"] = self._noise_ta
+            self.G.namespace["reset_ta"] = self._reset_ta
+            self._rows = rows
+        # values in SI, in place (the compiled code reads the array it was given)
+        if noise is not None:
+            self._noise_ta.values[:] = _padded(noise, rows) * 1e-9
+        if resets is not None:
+            self._reset_ta.values[:] = _padded(resets, rows) * 1e-3
+
+    def _arr(self, name: str, group=None):
+        """The live numpy array behind a Brian2 variable (runtime device), for fast reads/writes."""
+        g = self.G if group is None else group
+        return g.variables[name].get_value()
+
+    # ----- trial set-up
+    def reset(self, setups: Sequence[TrialSetup], steps_hint: int = _MIN_ROWS) -> None:
+        """Restore the built state, then write every liquid's constants, noise source and damage."""
+        b2 = _b2()
+        if len(setups) != len(self.specs):
+            raise ValueError(f"setups must have one TrialSetup per liquid ({len(self.specs)}), got {len(setups)}")
+        self.net.restore("built")
+        p = self.spec0.params
+        L, off = len(self.specs), self.layout.offset
+        v = np.empty(self.n_total)
+        i_off = np.empty(self.n_total)
+        v_res = np.empty(self.n_total)
+        sigma = np.empty(self.n_total)
+        alive = np.ones(self.n_total, dtype=bool)
+        syn_alive = np.ones(self.w_all.size, dtype=bool)
+        supplied = [s.noise is not None for s in setups]
+        if any(supplied) and not all(supplied):
+            raise ValueError("noise must be supplied for every liquid or for none")
+        rsupplied = [getattr(s, "reset_draws", None) is not None for s in setups]
+        if any(rsupplied) and not all(rsupplied):
+            raise ValueError("reset_draws must be supplied for every liquid or for none")
+        if any(rsupplied) and not self.per_spike:
+            raise ValueError("reset_draws are only used by the 'exact' semantics with v_reset_per_spike")
+        noise_rows = []
+        reset_rows = []
+        syn_start = np.concatenate([[0], np.cumsum([s.n_synapses for s in self.specs])])
+        for li, (spec, st) in enumerate(zip(self.specs, setups)):
+            if not isinstance(st, TrialSetup):
+                raise ValueError(f"setups[{li}] must be a TrialSetup, got {type(st).__name__}")
+            c = st.constants if st.constants is not None else trial_constants(spec, np.random.default_rng(st.seed))
+            if not isinstance(c, TrialConstants):
+                raise ValueError(f"setups[{li}].constants must be TrialConstants")
+            sl = slice(off[li], off[li + 1])
+            v[sl], i_off[sl], v_res[sl] = c.v_init, c.i_offset, c.v_reset
+            sg = p.i_noise if st.noise_sigma is None else float(st.noise_sigma)
+            if not sg >= 0:
+                raise ValueError(f"setups[{li}].noise_sigma={st.noise_sigma} is out of range; allowed [0, inf) nA")
+            sigma[sl] = sg
+            if st.damage is not None:
+                d = st.damage.validate(spec)
+                if d.neuron_alive is not None:
+                    alive[sl] = np.asarray(d.neuron_alive, dtype=bool)
+                if d.synapse_alive is not None:
+                    m = np.asarray(d.synapse_alive, dtype=bool)
+                    order = np.argsort(spec.pre, kind="stable")
+                    syn_alive[syn_start[li]:syn_start[li + 1]] = m[order]
+            if st.noise is not None:
+                a = np.asarray(st.noise, dtype=np.float64)
+                if a.ndim != 2 or a.shape[1] != spec.n or a.shape[0] < 1:
+                    raise ValueError(f"setups[{li}].noise must be shaped (steps, {spec.n}), got {a.shape}")
+                noise_rows.append(a)
+            if rsupplied[li]:
+                a = np.asarray(st.reset_draws, dtype=np.float64)
+                if a.ndim != 2 or a.shape[1] != spec.n or a.shape[0] < 1:
+                    raise ValueError(f"setups[{li}].reset_draws must be shaped (steps, {spec.n}), got {a.shape}")
+                reset_rows.append(a)
+        self._arr("v")[:] = v * 1e-3
+        self._arr("i_offset")[:] = i_off * 1e-9
+        self._arr("v_next")[:] = v_res * 1e-3
+        self._arr("sigma_noise")[:] = sigma * 1e-9
+        self._arr("alive")[:] = alive
+        self._arr("tau_refrac")[:] = np.concatenate([s.tau_refrac for s in self.specs]) * 1e-3
+        # damage: dead synapses carry no weight
+        for kind in ("E", "I"):
+            S, sel = self.syn[kind]
+            if sel.size:
+                S.variables["w"].get_value()[:] = self.w_all[sel] * syn_alive[sel] * 1e-9
+                if "u" in S.variables:
+                    S.variables["u"].get_value()[:] = S.variables["U"].get_value()
+                    S.variables["x"].get_value()[:] = 1.0
+                    S.variables["t_last"].get_value()[:] = -1e9
+        # noise / reset draws
+        self.noise_supplied.active = bool(noise_rows)
+        self.noise_own.active = not noise_rows
+        if self.per_spike:
+            self.reset_supplied.active = bool(reset_rows)
+            self.reset_own.active = not reset_rows
+        rows_needed = max([a.shape[0] for a in noise_rows + reset_rows] + [1])
+        rows = _rows_bucket(rows_needed)
+        noise = None
+        if noise_rows:
+            T = max(a.shape[0] for a in noise_rows)
+            noise = np.concatenate([_padded(a, T) for a in noise_rows], axis=1)
+        resets = None
+        if reset_rows:
+            T = max(a.shape[0] for a in reset_rows)
+            resets = np.concatenate([_padded(a, T) for a in reset_rows], axis=1)
+        self._set_timed_arrays(rows, noise, resets)
+        self.alive = alive
+        # Brian2's generator (noise, reset draws): seeded from every liquid's seed
+        seeds = [int(s.seed) & 0xFFFFFFFF for s in setups]
+        self._seed = int(np.random.SeedSequence(seeds).generate_state(1)[0])
+        self._seeded = False
+        self.step_count = 0
+        self.filters = [MembraneFilter(n, FILTER_TAU_MS) for n in self.layout.n]
+
+    # ----- running
+    def set_inputs(self, active: np.ndarray) -> None:
+        """Set the input flags of the next step from (L, G) active global input indices (-1 = silent)."""
+        if self.inp is None:
+            if np.any(np.asarray(active) >= 0):
+                raise ValueError("this network has no input code; active inputs must all be -1")
+            return
+        fire = self._arr("fire", self.inp)
+        fire[:] = False
+        a = np.asarray(active, dtype=np.int64).reshape(len(self.specs), -1)
+        n_in = self.layout.n_inputs
+        if np.any(a >= n_in):
+            raise ValueError(f"active input indices must be in [-1, {n_in - 1}], got max {a.max()}")
+        li, g = np.nonzero(a >= 0)
+        fire[a[li, g] + li * n_in] = True
+
+    def _end_of_step(self):
+        k = self.step_count
+        ss = self._arr("_spikespace")
+        spk = np.zeros(self.n_total, dtype=bool)
+        spk[ss[: ss[-1]]] = True
+        self.step_count += 1
+        if self._driver is not None:
+            self._driver(k, spk)
+
+    def run_steps(self, steps: int, driver) -> None:
+        """Run ``steps`` steps in one ``net.run``; ``driver(k, spikes)`` is called at the end of every
+        step k with the (n_total,) bool spikes of that step (it sets the next inputs)."""
+        b2 = _b2()
+        from brian2.devices.device import get_device
+
+        dev = get_device()
+        outside = np.random.get_state()  # Brian2's generator lives in numpy's global RandomState
+        if not self._seeded:
+            b2.seed(self._seed)
+            self._seeded = True
+        else:
+            dev.set_random_state(self._rstate)
+        self._driver = driver
+        t0 = time.perf_counter()
+        try:
+            self.net.run(steps * self.dt, namespace={})
+        finally:
+            self._driver = None
+            self._rstate = dev.get_random_state()
+            np.random.set_state(outside)
+        el = time.perf_counter() - t0
+        if self.first_run_s is None:
+            self.first_run_s = el
+            COMPILE_LOG.append({"target": self.target, "semantics": self.semantics, "n": self.n_total,
+                                "liquids": len(self.specs), "build_s": self.build_s, "first_run_s": el,
+                                "first_run_steps": int(steps)})
+        self.last_run_s = el
+
+
+def _network(specs: Sequence[LiquidSpec], code: PopulationCode | None, target: str, reuse: bool) -> _BrianNetwork:
+    key = (tuple(id(s) for s in specs), id(code), target)
+    if reuse and key in _NETWORK_CACHE:
+        net, refs = _NETWORK_CACHE[key]
+        if all(a is b for a, b in zip(refs, (*specs, code))):
+            return net
+    net = _BrianNetwork(specs, code, target)
+    if reuse:
+        _NETWORK_CACHE[key] = (net, (*specs, code))
+    return net
+
+
+def clear_networks() -> None:
+    """Forget the networks kept for reuse in this process (the on-disk compiled code stays)."""
+    _NETWORK_CACHE.clear()
+
+
+def compile_report() -> list:
+    """Records of the networks built in this process: target, semantics, size, build and first-run
+    seconds (the first run includes code generation and, on a cold cache, compilation)."""
+    return [dict(r) for r in COMPILE_LOG]
+
+
+# --------------------------------------------------------------------------------------------------
+# the backend
+
+
+class Brian2Backend(Backend):
+    """Brian2 reference simulator of one :class:`LiquidSpec` (see the module docstring).
+
+    options: ``target`` ("auto" | "cython" | "numpy"), ``reuse`` (keep the network for later
+    instances of the same spec and code in this process; default True)."""
+
+    name = "brian2"
+
+    def __init__(self, spec: LiquidSpec, code: PopulationCode | None = None, **options):
+        super().__init__(spec, code, **options)
+        unknown = set(options) - {"target", "reuse"}
+        if unknown:
+            raise ValueError(f"unknown option(s) {sorted(unknown)}; allowed: target, reuse")
+        self.target = resolve_target(options.get("target", "auto"))
+        self._net = _network([spec], code, self.target, bool(options.get("reuse", True)))
+        self._ready = False
+
+    @property
+    def timings(self) -> dict:
+        """Seconds: network build, first run (code generation + compile on a cold cache), last run."""
+        n = self._net
+        return {"target": self.target, "build_s": n.build_s, "first_run_s": n.first_run_s,
+                "last_run_s": getattr(n, "last_run_s", None)}
+
+    def reset(self, setup: TrialSetup) -> None:
+        """Start a trial (constants, state, noise source, damage) from ``setup``."""
+        self._net.reset([setup])
+        self._active_next = None
+        self._ready = True
+
+    def _check_ready(self):
+        if not self._ready:
+            raise ValueError("call reset(setup) before step/run")
+
+    def _check_active(self, active, n_rows=None) -> np.ndarray:
+        a = np.asarray(active, dtype=np.int64)
+        G = self.code.n_groups if self.code is not None else a.shape[-1] if a.ndim else 0
+        if n_rows is None:
+            a = a.reshape(-1)
+            if self.code is not None and a.shape != (G,):
+                raise ValueError(f"active must be shaped ({G},), got {a.shape}")
+        else:
+            if a.ndim != 2 or (self.code is not None and a.shape[1] != G):
+                raise ValueError(f"active must be shaped (T, {G}), got {a.shape}")
+        if np.any(a < -1):
+            raise ValueError("active input indices must be >= -1")
+        return a
+
+    def step(self, active: np.ndarray) -> np.ndarray:
+        """One step (one ``net.run(dt)``, ~50 ms of Brian2 overhead) with (G,) active inputs."""
+        self._check_ready()
+        a = self._check_active(active)
+        net = self._net
+        net.set_inputs(a[None, :])
+        out = {}
+
+        def driver(k, spk):
+            out["s"] = spk
+
+        net.run_steps(1, driver)
+        net.filters[0].update(out["s"], (net.step_count - 1) * net.dt_ms)
+        return out["s"]
+
+    def run(self, active: np.ndarray, record_v: bool = False, filtered: bool = True) -> TrialResult:
+        """A whole open-loop trial of (T, G) active inputs in one ``net.run``."""
+        self._check_ready()
+        a = self._check_active(active, n_rows=True)
+        T = a.shape[0]
+        net = self._net
+        N = self.spec.n
+        spikes = np.zeros((T, N), dtype=bool)
+        filt = np.zeros((T, N)) if filtered else None
+        vrec = np.zeros((T, N)) if record_v else None
+        k0 = net.step_count
+        vv = net._arr("v") if record_v else None
+        filt_obj = net.filters[0]
+
+        def driver(k, spk):
+            r = k - k0
+            spikes[r] = spk
+            if filtered:
+                filt[r] = filt_obj.update(spk, k * net.dt_ms)
+            if record_v:
+                vrec[r] = vv * 1e3
+            if r + 1 < T:
+                net.set_inputs(a[r + 1][None, :])
+
+        if T:
+            net.set_inputs(a[0][None, :])
+            net.run_steps(T, driver)
+        return TrialResult(spikes=spikes, filtered=filt, v=vrec)
+
+    @classmethod
+    def closed_loop(cls, specs: Sequence[LiquidSpec], task: ClosedLoopTask, setups: Sequence[TrialSetup],
+                    record_outputs: bool = False, record_spikes: bool = False, **options) -> ClosedLoopResult:
+        """One closed-loop trial of an ensemble in one Brian2 network and one ``net.run``; the readout,
+        the combination of outputs and the encoding of the next input run in a network operation at
+        the end of every step (see :mod:`lsmarm.backends.protocol`)."""
+        unknown = set(options) - {"target", "reuse"}
+        if unknown:
+            raise ValueError(f"unknown option(s) {sorted(unknown)}; allowed: target, reuse")
+        check_mode(task.mode)
+        specs = list(specs)
+        L = len(specs)
+        if task.mode == "single" and L != 1:
+            raise ValueError(f"mode='single' needs exactly one liquid, got {L}")
+        target = resolve_target(options.get("target", "auto"))
+        net = _network(specs, task.code, target, bool(options.get("reuse", True)))
+        net.reset(list(setups))
+        loop = _Loop(specs, task)
+        steps = int(task.steps)
+        off = net.layout.offset
+        outputs = np.zeros((steps, loop.n_out_rows, loop.J)) if record_outputs else None
+        rasters = [np.zeros((steps, s.n), dtype=bool) for s in specs] if record_spikes else None
+
+        def driver(k, spk):
+            states = []
+            for li in range(L):
+                s_l = spk[off[li]:off[li + 1]]
+                if rasters is not None:
+                    rasters[li][k] = s_l
+                states.append(net.filters[li].update(s_l, k * net.dt_ms))
+            outs = loop.step(k, states)
+            if outputs is not None:
+                outputs[k] = outs
+            if k + 1 < steps:
+                net.set_inputs(loop.active())
+
+        net.set_inputs(loop.active())
+        net.run_steps(steps, driver)
+        return ClosedLoopResult(command=loop.command, outputs=outputs, spikes=rasters)
+
+
+class _Loop:
+    """The closed-loop arithmetic of the protocol (mode, readouts, de-normalisation, encoding)."""
+
+    def __init__(self, specs: Sequence[LiquidSpec], task: ClosedLoopTask):
+        self.task = task
+        self.L = L = len(specs)
+        bias = np.asarray(task.bias, dtype=np.float64)
+        rng_ = np.asarray(task.range_, dtype=np.float64)
+        start = np.asarray(task.start, dtype=np.float64)
+        self.J = J = bias.shape[0]
+        if rng_.shape != (J,) or start.shape != (J,):
+            raise ValueError(f"bias, range_ and start must all be shaped ({J},), got {rng_.shape}, {start.shape}")
+        if np.any(rng_ == 0):
+            raise ValueError(f"range_ must be non-zero for every joint, got {rng_}")
+        if task.code.n_groups != J:
+            raise ValueError(f"the code has {task.code.n_groups} groups, the task {J} joints")
+        self.bias, self.rng_ = bias, rng_
+        alive = np.ones(L, dtype=bool) if task.column_alive is None else np.asarray(task.column_alive, dtype=bool)
+        if alive.shape != (L,) or not alive.any():
+            raise ValueError(f"column_alive must be (L,) = ({L},) bool with at least one True, got {alive}")
+        self.alive = alive
+        ro = list(task.readouts)
+        ns = [s.n for s in specs]
+        if task.mode == "monolithic":
+            if len(ro) != 1:
+                raise ValueError(f"mode='monolithic' needs one readout, got {len(ro)}")
+            coef, icpt = (np.asarray(x, dtype=np.float64) for x in ro[0])
+            if coef.shape != (J, sum(ns)) or icpt.shape != (J,):
+                raise ValueError(f"the monolithic readout must be (({J}, {sum(ns)}), ({J},)), "
+                                 f"got ({coef.shape}, {icpt.shape})")
+            self.readouts = [(coef, icpt)]
+        else:
+            if len(ro) != L:
+                raise ValueError(f"mode={task.mode!r} needs one readout per liquid ({L}), got {len(ro)}")
+            self.readouts = []
+            for li, (coef, icpt) in enumerate(ro):
+                coef, icpt = np.asarray(coef, dtype=np.float64), np.asarray(icpt, dtype=np.float64)
+                if coef.shape != (J, ns[li]) or icpt.shape != (J,):
+                    raise ValueError(f"readouts[{li}] must be (({J}, {ns[li]}), ({J},)), got ({coef.shape}, {icpt.shape})")
+                self.readouts.append((coef, icpt))
+        self.n_out_rows = 1 if task.mode == "monolithic" else L
+        self.command = np.zeros((int(task.steps) + 1, J))
+        self.command[0] = start
+        self.feedback = np.tile(start, (L, 1))
+
+    def active(self) -> np.ndarray:
+        """(L, G) active input indices encoding each liquid's feedback."""
+        norm = (self.feedback - self.bias) / self.rng_
+        return self.task.code.indices(norm)
+
+    def step(self, k: int, states: list) -> np.ndarray:
+        """Outputs of step k from the filtered states; sets command[k + 1] and the next feedback."""
+        mode = self.task.mode
+        if mode == "monolithic":
+            x = np.concatenate([s if a else np.zeros_like(s) for s, a in zip(states, self.alive)])
+            coef, icpt = self.readouts[0]
+            out = self.bias + (coef @ x + icpt) * self.rng_
+            outs = out[None, :]
+            cmd = out
+            self.feedback = np.tile(out, (self.L, 1))
+        else:
+            outs = np.stack([self.bias + (c @ s + b) * self.rng_ for (c, b), s in zip(self.readouts, states)])
+            cmd = outs[self.alive].mean(axis=0)
+            if mode in ("parallel", "modular"):
+                self.feedback = np.tile(cmd, (self.L, 1))
+            else:  # single, serial: each liquid fed its own previous output
+                self.feedback = outs.copy()
+        self.command[k + 1] = cmd
+        return outs
