@@ -539,19 +539,30 @@ def compile_report() -> list:
 # the backend
 
 
+OPTIONS = ("target", "reuse", "threads")
+
+
+def _check_options(options: dict) -> None:
+    unknown = set(options) - set(OPTIONS)
+    if unknown:
+        raise ValueError(f"unknown option(s) {sorted(unknown)}; allowed: {OPTIONS}")
+    th = options.get("threads", 1)
+    if th is not None and int(th) < 1:
+        raise ValueError(f"threads={th} is out of range; allowed [1, inf)")
+
+
 class Brian2Backend(Backend):
     """Brian2 reference simulator of one :class:`LiquidSpec` (see the module docstring).
 
     options: ``target`` ("auto" | "cython" | "numpy"), ``reuse`` (keep the network for later
-    instances of the same spec and code in this process; default True)."""
+    instances of the same spec and code in this process; default True), ``threads`` (accepted for
+    the protocol's sake; Brian2's runtime mode runs in one thread)."""
 
     name = "brian2"
 
     def __init__(self, spec: LiquidSpec, code: PopulationCode | None = None, **options):
         super().__init__(spec, code, **options)
-        unknown = set(options) - {"target", "reuse"}
-        if unknown:
-            raise ValueError(f"unknown option(s) {sorted(unknown)}; allowed: target, reuse")
+        _check_options(options)
         self.target = resolve_target(options.get("target", "auto"))
         self._net = _network([spec], code, self.target, bool(options.get("reuse", True)))
         self._ready = False
@@ -637,9 +648,7 @@ class Brian2Backend(Backend):
         """One closed-loop trial of an ensemble in one Brian2 network and one ``net.run``; the readout,
         the combination of outputs and the encoding of the next input run in a network operation at
         the end of every step (see :mod:`lsmarm.backends.protocol`)."""
-        unknown = set(options) - {"target", "reuse"}
-        if unknown:
-            raise ValueError(f"unknown option(s) {sorted(unknown)}; allowed: target, reuse")
+        _check_options(options)
         check_mode(task.mode)
         specs = list(specs)
         L = len(specs)
@@ -713,14 +722,19 @@ class _Loop:
                     raise ValueError(f"readouts[{li}] must be (({J}, {ns[li]}), ({J},)), got ({coef.shape}, {icpt.shape})")
                 self.readouts.append((coef, icpt))
         self.n_out_rows = 1 if task.mode == "monolithic" else L
+        self._grid = np.array([np.asarray(g, dtype=np.float64) for g in task.code.grids])
+        self._group_base = np.arange(task.code.n_groups) * task.code.group_size
         self.command = np.zeros((int(task.steps) + 1, J))
         self.command[0] = start
         self.feedback = np.tile(start, (L, 1))
 
     def active(self) -> np.ndarray:
-        """(L, G) active input indices encoding each liquid's feedback."""
+        """(L, G) active input indices encoding each liquid's feedback: the same arithmetic as
+        :meth:`PopulationCode.indices` (argmin |grid - value|, first on ties, NaN silent), vectorised
+        over the liquids."""
         norm = (self.feedback - self.bias) / self.rng_
-        return self.task.code.indices(norm)
+        local = np.abs(self._grid[None, :, :] - np.nan_to_num(norm)[:, :, None]).argmin(axis=2)
+        return np.where(np.isnan(norm), -1, local + self._group_base)
 
     def step(self, k: int, states: list) -> np.ndarray:
         """Outputs of step k from the filtered states; sets command[k + 1] and the next feedback."""
