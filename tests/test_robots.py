@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from lsmarm.metrics import nce
 from lsmarm.robots import baxter, planar2dof as p2
 from lsmarm.tasks import ARM_LINES, SHAPES, baxter_line, shape_path
 
@@ -86,18 +87,13 @@ def test_planar_teacher_torques_reproduce_lines(mt_ms):
         tch = p2.teacher(n, mt_ms)
         assert tch.q.shape == tch.tau.shape == (int(mt_ms / 2), 2)
         for engine in ("analytic", "mujoco"):
-            assert p2.curve_error(tch.xy, p2.replay_teacher(tch, engine)) < 0.01, (n, engine)
+            assert nce(tch.xy, p2.replay_teacher(tch, engine)) < 0.01, (n, engine)
 
 
 def test_planar_torque_ranges_match_facts():
     ours = p2.torque_ranges((500.0,))
     for k, (lo, hi) in p2.FACTS_TORQUE_RANGE.items():
         assert abs(ours[k][0] - lo) < 0.01 and abs(ours[k][1] - hi) < 0.01, (k, ours[k])
-
-
-def test_curve_error_definition():
-    ideal = np.column_stack([np.linspace(0, 1, 11), np.zeros(11)])
-    assert p2.curve_error(ideal, ideal + [0.0, 0.1]) == pytest.approx(0.1)
 
 
 # ------------------------------------------------------------------------------ Baxter kinematics

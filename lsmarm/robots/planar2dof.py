@@ -288,19 +288,6 @@ def torque_ranges(mt_ms_values=(500.0,), dt_ms: float = DT_MS) -> dict[str, tupl
             "tau2": (float(taus[:, 1].min()), float(taus[:, 1].max()))}
 
 
-def curve_error(ideal, test) -> float:
-    """Normalised curve error (thesis Eq. 3.2-3.4): mean ||P_ideal(n) - P_test(n)|| over the N samples
-    divided by the ideal path length sum ||P_ideal(n) - P_ideal(n-1)||. Unit-less; paths (N, d) in m."""
-    ideal = np.asarray(ideal, dtype=np.float64)
-    test = np.asarray(test, dtype=np.float64)
-    if ideal.shape != test.shape or ideal.ndim != 2:
-        raise ValueError(f"ideal and test must be equal (N, d) arrays, got {ideal.shape} and {test.shape}")
-    length = float(np.sum(np.linalg.norm(np.diff(ideal, axis=0), axis=1)))
-    if not length > 0:
-        raise ValueError("the ideal path has zero length")
-    return float(np.mean(np.linalg.norm(ideal - test, axis=1)) / length)
-
-
 def replay_teacher(tch: Teacher, engine: str = "analytic") -> np.ndarray:
     """Re-simulate the teacher torques from rest at the first joint sample; returns the (n, 2) hand path
     (m) at the sample times (state before torque k is applied, like ``tch.xy[k]``).
