@@ -241,3 +241,15 @@ def test_render_or_clear_error():
     inked = render.render_baxter(joints[0], ink=tip, width=160, height=120, **cam)
     assert plain.shape == (120, 160, 3) and plain.dtype == np.uint8 and plain.std() > 5
     assert np.mean(np.any(plain != inked, axis=2)) > 0.005      # the trace shows on the table
+
+
+def test_render_without_gl_raises_clear_error(monkeypatch):
+    from lsmarm.robots import render
+    monkeypatch.setattr(render, "_probe", lambda b: f"no {b} library")
+    render.backend.cache_clear()
+    try:
+        assert not render.available()
+        with pytest.raises(render.RenderingUnavailable, match="libosmesa6"):
+            render.render_baxter(baxter.UNTUCK, width=32, height=32)
+    finally:
+        render.backend.cache_clear()

@@ -89,8 +89,6 @@ def _gl_context(width: int, height: int):
     current = os.environ.get("PYOPENGL_PLATFORM")
     if current and current.lower() != b:
         raise RenderingUnavailable(f"PYOPENGL_PLATFORM={current!r} is set but the working backend is {b!r}")
-    if "OpenGL" in sys.modules and not current:
-        pass  # PyOpenGL chose its platform already; the backend import below reports any conflict
     try:
         import importlib
         mod = importlib.import_module(f"mujoco.{b}")
