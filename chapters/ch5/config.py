@@ -48,6 +48,7 @@ AUTHOR_READOUTS_REIMPLEMENTATION = {
 BACKENDS = ("native", "brian2", "spinnaker")
 LIQUIDS = ("thesis", "random")
 READOUTS = ("ours", "author")
+IK_ORIENTATIONS = ("start", "vertical")
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,9 @@ class Ch5Config:
     serial trials per shape. steps: closed-loop steps per test trial. train_steps: teacher samples
     used for training (1000). noise_sigma: noise current SD (nA). alpha: ridge penalty. backend,
     liquids (``thesis`` seeds or ``random``), readouts (``ours`` trained here or the ``author``'s),
-    n_liquids: liquids per ensemble. seed: root seed of every derived seed.
+    n_liquids: liquids per ensemble. seed: root seed of every derived seed. ik: the teacher's pen
+    orientation -- ``start`` holds the start pose's (as the author's V-REP trajectories do, ~2 degrees
+    from vertical), ``vertical`` keeps the pen exactly vertical.
     """
 
     shapes: tuple = SHAPES
@@ -73,6 +76,7 @@ class Ch5Config:
     readouts: str = "ours"
     n_liquids: int = 5
     seed: int = 0
+    ik: str = "start"
 
     def __post_init__(self) -> None:
         shapes = tuple(self.shapes)
@@ -89,7 +93,8 @@ class Ch5Config:
             raise ValueError(f"noise_sigma={self.noise_sigma} is out of range; allowed [0, 100] nA")
         if not self.alpha >= 0:
             raise ValueError(f"alpha={self.alpha} is out of range; allowed [0, inf)")
-        for name, allowed in (("backend", BACKENDS), ("liquids", LIQUIDS), ("readouts", READOUTS)):
+        for name, allowed in (("backend", BACKENDS), ("liquids", LIQUIDS), ("readouts", READOUTS),
+                              ("ik", IK_ORIENTATIONS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name}={getattr(self, name)!r} is not allowed; choose one of {allowed}")
         if self.readouts == "author" and (self.liquids != "thesis" or self.n_liquids != 5):

@@ -59,11 +59,11 @@ class ShapeSetup:
     author_readouts: list | None = None
 
 
-def teacher_joints(shape: str, n: int = 1000) -> np.ndarray:
+def teacher_joints(shape: str, n: int = 1000, orientation: str = "start") -> np.ndarray:
     """Our teacher: the shape's tip path through our Baxter IK, first ``n`` samples (rad)."""
     from lsmarm.robots.baxter import shape_joints
 
-    return np.asarray(shape_joints(shape), dtype=np.float64)[:n]
+    return np.asarray(shape_joints(shape, orientation), dtype=np.float64)[:n]
 
 
 def prepare(config: Ch5Config, author_data: str | Path | None = None) -> dict[str, ShapeSetup]:
@@ -79,7 +79,7 @@ def prepare(config: Ch5Config, author_data: str | Path | None = None) -> dict[st
             seeds = [s[:5] for s in art.seeds]
             author = art.readouts
         else:
-            teacher = teacher_joints(shape, config.train_steps)
+            teacher = teacher_joints(shape, config.train_steps, config.ik)
             bias, rng_ = normalisation(teacher)
             seeds = LIQUID_SEEDS[shape]
             author = None
@@ -201,3 +201,47 @@ def analyse(result: dict) -> dict[str, dict]:
             "welch": welch(raw["parallel"], raw["serial"]),
         }
     return out
+
+
+def extra_outputs(result: dict, analysis: dict, folder: str | Path, author_data: str | Path | None = None) -> dict:
+    """MuJoCo replay of every test trial (DTW by replayed tip beside FK), our teacher against the
+    author's V-REP joints, and the best parallel square as a Baxter playback CSV."""
+    from lsmarm.robots import baxter
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    sections = []
+    lines = ["| shape | mode | raw DTW mean, FK tip (m) | raw DTW mean, MuJoCo replay (m) | "
+             "replay tip error max / RMS (mm) |", "|---|---|---|---|---|"]
+    replay_dtw = {}
+    for shape, a in analysis.items():
+        setup = result["shapes"][shape]
+        for m in MODES:
+            cmds = [r["command"] for r in result["tests"][f"{shape}-{m}"].values()]
+            reps = [baxter.replay(c) for c in cmds]
+            costs = np.array([dtw(setup.reference, r.tip[:, :2] + a["offset"]) for r in reps])
+            err = np.concatenate([r.tip_error for r in reps])
+            replay_dtw[(shape, m)] = costs
+            lines.append(f"| {shape} | {m} | {a['raw'][m].mean():.2f} | {costs.mean():.2f} | "
+                         f"{1000 * err.max():.2f} / {1000 * np.sqrt(np.mean(err ** 2)):.2f} |")
+    sections.append(("MuJoCo replay", "\n".join(lines)))
+    cfg = result["config"]
+    if cfg.readouts == "ours":
+        try:
+            vlines = ["| shape | joint | max |ours - V-REP| (rad) | RMS (rad) |", "|---|---|---|---|"]
+            for shape in analysis:
+                c = baxter.compare_with_vrep(shape, author_data, orientation=cfg.ik)
+                for j, name in enumerate(c["joints"]):
+                    vlines.append(f"| {shape} | {name} | {c['max_abs_rad'][j]:.4f} | {c['rms_rad'][j]:.4f} |")
+            sections.append((f"Our teacher (IK, pen orientation '{cfg.ik}') against the author's V-REP joints "
+                             "(one-sample lag aligned)", "\n".join(vlines)))
+        except FileNotFoundError as e:
+            sections.append(("Teacher against V-REP", f"not compared: {e}"))
+    if "square" in analysis:
+        best = int(np.argmin(analysis["square"]["raw"]["parallel"]))
+        cmd = list(result["tests"]["square-parallel"].values())[best]["command"]
+        csv = folder / "baxter_square_parallel_playback.csv"
+        baxter.write_playback_csv(csv, cmd)
+        sections.append(("Real robot", f"The best parallel square (trial {best}) as a Baxter SDK "
+                         f"joint_position_file_playback.py file: `{csv}`."))
+    return {"sections": sections, "replay_dtw": replay_dtw}
