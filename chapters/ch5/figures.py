@@ -156,9 +156,12 @@ def fig_baxter_render(folder: Path, result: dict, a) -> list[Path]:
 
     best = int(np.argmin(a["square"]["raw"]["parallel"]))
     trial = list(result["tests"]["square-parallel"].values())[best]
-    path = folder / "baxter_square_parallel.png"
-    render.render_drawing(trial["command"], path)
-    return [path]
+    img = render.render_baxter(trial["command"][-1], ink=trial["tip"], width=800, height=600)
+    fig, ax = plt.subplots(figsize=(8, 6))
+    ax.imshow(img)
+    ax.set_axis_off()
+    ax.set_title(f"Baxter after drawing the square (parallel trial {best}, ink = pen tip by FK)")
+    return _save(fig, folder, "baxter_square_parallel")
 
 
 def make_all(result: dict, analysis: dict, folder: str | Path) -> tuple[list[Path], list[str]]:
