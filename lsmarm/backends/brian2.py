@@ -300,19 +300,21 @@ class _BrianNetwork:
             else:
                 model = "w : amp"
                 on_pre = f"{target_var}_post += w"
+            if not sel.size:  # Brian2 cannot push spikes through an empty Synapses object
+                self.syn[kind] = (None, sel)
+                continue
             S = b2.Synapses(G, G, model, on_pre=on_pre, dt=dt, codeobj_class=cls, name=f"recurrent_{kind}",
                             **({"delay": rec_delay} if rec_delay is not None else {}))
-            if sel.size:
-                S.connect(i=pre_all[sel], j=post_all[sel])
-                if rec_delay is None:
-                    S.delay = d_all[sel] * dt
-                if stp:
-                    S.U = np.concatenate(tm["U"])[sel]
-                    S.tau_d = np.concatenate(tm["D"])[sel] * ms
-                    S.tau_f = np.concatenate(tm["F"])[sel] * ms
+            S.connect(i=pre_all[sel], j=post_all[sel])
+            if rec_delay is None:
+                S.delay = d_all[sel] * dt
+            if stp:
+                S.U = np.concatenate(tm["U"])[sel]
+                S.tau_d = np.concatenate(tm["D"])[sel] * ms
+                S.tau_f = np.concatenate(tm["F"])[sel] * ms
             S.pre.order = 0
             self.syn[kind] = (S, sel)
-        objs = [G, *extra, self.syn["E"][0], self.syn["I"][0]]
+        objs = [G, *extra] + [S for S, _ in self.syn.values() if S is not None]
         # inputs: a group of virtual input neurons per liquid firing where the flag is set
         self.inp = None
         if n_in:
@@ -426,7 +428,7 @@ class _BrianNetwork:
         # damage: dead synapses carry no weight
         for kind in ("E", "I"):
             S, sel = self.syn[kind]
-            if sel.size:
+            if S is not None:
                 S.variables["w"].get_value()[:] = self.w_all[sel] * syn_alive[sel] * 1e-9
                 if "u" in S.variables:
                     S.variables["u"].get_value()[:] = S.variables["U"].get_value()
