@@ -1,0 +1,609 @@
+"""A bit-level emulator of sPyNNaker 7.4.1's IF_curr_exp tick, and the ``"spinnaker"`` backend.
+
+The emulator runs a :class:`~spinnaker.description.Description` (its raw s16.15 parameters, derived
+constants and 32-bit synaptic words), not the float LiquidSpec. One tick ``t`` of a liquid
+population, in the order of SPINNAKER.md section 2 (all values raw integers)::
+
+    slot = t & (slots - 1)
+    for type in (exc, inh), every neuron:                          # process_ring_buffers
+        if rb[type][slot] > 0: isyn[type] += decay_s1615(rb << shift[type], init[type])   (wrapping add)
+        rb[type][slot] = 0
+    every live neuron:                                             # neuron_do_timestep_update
+        if timer <= 0:
+            I = exc - inh + i_offset + current      (wrapping adds; current = the NoisyCurrentSource)
+            alpha = mul_k(I, R) + v_rest            (mul_k: 64-bit product >> 15, floor, wrap)
+            V = alpha - mul_k(exp_TC, alpha - V)
+        else: timer -= 1
+        if V >= v_thresh (raw bits): V = v_reset; timer = T_refract; spike
+        isyn[type] = decay_s1615(isyn[type], decay[type])         (floor)
+    delivery: the spikes of tick t in ascending neuron order, then the input source spikes of tick t
+    in ascending order; each source's row of words, in order: slot (t + delay) & (slots - 1) of the
+    target's uint16 ring buffer of the word's type += weight, saturating at 0xFFFF (counted).
+
+Counters, like sPyNNaker's provenance, per core of the population: ``saturations`` (ring-buffer
+additions that saturated), ``wraps`` (adds or multiplies of the neuron update whose int32 result
+wrapped; the chip does not count these, it just wraps), ``spikes``.
+
+The noise is the NoisyCurrentSource arithmetic ``current = mean + mul_k(stdev, z)`` with ``z`` the
+s16.15 rounding of a standard normal draw from a deterministic generator (numpy PCG64 seeded by the
+trial seed; the chip itself uses mars_kiss64 and an inverse-CDF approximation, which we do not copy).
+A supplied noise array (nA) is converted to s16.15 per tick and used as ``current`` directly.
+
+Two cores implement the tick: :class:`NumpyCore` (slow, readable, the reference) and
+:class:`NativeCore` (the C++ integer core ``lsmarm._kernel.SpinCore``, native/spinnaker_core.cpp);
+they agree bit for bit (tests/test_spinnaker_emulator.py).
+
+The host side of the closed loop (encoder, membrane filter, readout, de-normalisation, ensemble
+combination) runs once per tick in float64, exactly as :mod:`lsmarm.backends.protocol` describes.
+An input chosen after tick k-1's readout is sent by the input source at tick k and, with the
+minimum delay of one tick, acts at tick k+1.
+
+Bee-to-SpiNNaker differences (Euler vs closed-form exponentials, the one-step threshold delay, the
+clamp, ...) are listed in :data:`spinnaker.description.BEE_DIFFERENCES`; the emulator always runs the
+chip's semantics, whatever ``spec.semantics`` says.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from lsmarm.encoding import PopulationCode
+from lsmarm.liquid import LiquidSpec, TrialConstants, trial_constants
+from lsmarm.backends.protocol import (Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup,
+                                      check_mode)
+from lsmarm.readout import FILTER_TAU_MS, MembraneFilter
+
+from . import description as D
+from .export import describe
+
+CORES = ("native", "numpy")
+OPTIONS = ("core", "neurons_per_core", "max_expected_summed_weight", "input_delay_ticks", "threads")
+_NOISE_DOMAIN = 0x5350494E  # "SPIN"
+
+_I32 = 2 ** 31
+_M32 = 2 ** 32
+
+
+# --------------------------------------------------------------------------------------------------
+# integer helpers (numpy int64 holding int32 values)
+
+
+def _wrap(x: np.ndarray, counter: np.ndarray | None = None, mask: np.ndarray | None = None) -> np.ndarray:
+    """Wrap int64 values to int32; add 1 to ``counter[i]`` for every element that wrapped."""
+    w = ((x + _I32) % _M32) - _I32
+    if counter is not None:
+        bad = w != x
+        if mask is not None:
+            bad &= mask
+        counter += bad
+    return w
+
+
+def _mul(a: np.ndarray, b: np.ndarray, counter=None, mask=None) -> np.ndarray:
+    """mul_k elementwise: (a * b) >> 15, wrapped to int32 (counted)."""
+    return _wrap((a * b) >> 15, counter, mask)
+
+
+def noise_currents(rng: np.random.Generator, steps: int, n: int, mean_raw: int, stdev_raw: int) -> np.ndarray:
+    """(steps, n) int32 NoisyCurrentSource currents ``mean + mul_k(stdev, z)``, z = s16.15 of N(0, 1)."""
+    z = np.rint(rng.standard_normal((steps, n)) * D.S1615_SCALE).clip(-_I32, _I32 - 1).astype(np.int64)
+    cur = ((int(stdev_raw) * z) >> 15)
+    cur = _wrap(_wrap(cur) + int(mean_raw))
+    return cur.astype(np.int32)
+
+
+def noise_generator(seed: int) -> np.random.Generator:
+    """The emulator's noise generator of a trial: PCG64 seeded by (seed, "SPIN")."""
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(seed) & 0xFFFFFFFFFFFFFFFF, _NOISE_DOMAIN])))
+
+
+# --------------------------------------------------------------------------------------------------
+# the network of one liquid population, as the cores need it
+
+
+class _Net:
+    """Everything one liquid population's cores need from a description (raw integers)."""
+
+    def __init__(self, desc: D.Description, pop: str):
+        p = desc.population(pop)
+        if p["kind"] != "IF_curr_exp":
+            raise ValueError(f"population {pop!r} is a {p['kind']}, not an IF_curr_exp liquid")
+        self.pop = pop
+        self.n = int(p["n"])
+        self.npc = desc.neurons_per_core
+        self.cores = p["cores"]
+        sp = p["synapses"]
+        self.shifts = [int(s) for s in sp["shifts"]]
+        self.slots = int(sp["delay_slots"])
+        self.ibits = int(sp["idx_bits"])
+        self.dbits = int(sp["delay_bits"])
+        prm = desc.neuron_params(pop)
+        der = desc.derived(pop)
+        self.v_rest = prm["v_rest"].astype(np.int64)
+        self.v_thresh = prm["v_thresh"].astype(np.int64)
+        self.i_offset = prm["i_offset"].astype(np.int64)
+        self.v_reset = prm["v_reset"].astype(np.int64)
+        self.v_init = prm["v_init"].astype(np.int64)
+        self.r = der["r_membrane"].astype(np.int64)
+        self.exp_tc = der["exp_tc"].astype(np.int64)
+        self.t_refract = der["t_refract"].astype(np.int64)
+        self.decay = [der["decay_E"].astype(np.int64), der["decay_I"].astype(np.int64)]
+        self.init = [der["init_E"].astype(np.int64), der["init_I"].astype(np.int64)]
+        # incoming projections: from this population (recurrent) and from SpikeSourceArrays (input)
+        self.sources = []  # (kind 0 recurrent / 1 input, n_pre, words, rows, blocks)
+        self.n_inputs = 0
+        for pr in desc.incoming(pop):
+            pre = desc.population(pr["pre"])
+            if pr["pre"] == pop:
+                kind = 0
+            elif pre["kind"] == "SpikeSourceArray":
+                kind = 1
+                if self.n_inputs and self.n_inputs != pre["n"]:
+                    raise ValueError(f"population {pop!r} has two input sources of different sizes")
+                self.n_inputs = int(pre["n"])
+            else:
+                raise ValueError(f"projection {pr['name']!r} connects two liquids; the emulator runs each liquid "
+                                 "population on its own")
+            nm = pr["name"]
+            self.sources.append((kind, int(pre["n"]), desc.arrays[f"{nm}.words"], desc.arrays[f"{nm}.rows"],
+                                 desc.arrays[f"{nm}.blocks"]))
+        self.core_of = np.arange(self.n) // self.npc
+        self.n_cores = len(self.cores)
+
+
+# --------------------------------------------------------------------------------------------------
+# the readable numpy core
+
+
+class NumpyCore:
+    """The tick in plain numpy integer arithmetic (slow, readable; the reference for :class:`NativeCore`)."""
+
+    def __init__(self, desc: D.Description, pop: str):
+        self.net = net = _Net(desc, pop)
+        # rows of words per source neuron, per source kind, in block order (target cores ascending)
+        self.rows = {0: [[] for _ in range(net.n)], 1: [[] for _ in range(net.n_inputs)]}
+        for kind, n_pre, words, rows, blocks in net.sources:
+            for b in blocks:
+                sc, tc, slo, shi, tlo, ro = (int(x) for x in b)
+                for i in range(shi - slo):
+                    a, e = int(rows[ro + i]), int(rows[ro + i + 1])
+                    if e > a:
+                        self.rows[kind][slo + i].append((words[a:e], tlo))
+        self.reset(net.v_init, net.i_offset, net.v_reset, None)
+
+    def reset(self, v_init, i_offset, v_reset, alive) -> None:
+        """Start a trial: raw (N,) v_init, i_offset, v_reset; (N,) bool alive (None = all)."""
+        n = self.net.n
+        self.v = np.asarray(v_init, dtype=np.int64).copy()
+        self.i_off = np.asarray(i_offset, dtype=np.int64).copy()
+        self.v_res = np.asarray(v_reset, dtype=np.int64).copy()
+        self.alive = np.ones(n, bool) if alive is None else np.asarray(alive, bool).copy()
+        self.isyn = np.zeros((2, n), dtype=np.int64)
+        self.timer = np.zeros(n, dtype=np.int64)
+        self.rb = np.zeros((2, self.net.slots, n), dtype=np.int64)
+        self.t = 0
+        self.sat = np.zeros(n, dtype=np.int64)
+        self.wraps = np.zeros(n, dtype=np.int64)
+        self.nspk = np.zeros(n, dtype=np.int64)
+
+    def _deliver(self, word_rows, t: int) -> None:
+        net = self.net
+        mask = net.slots - 1
+        for words, tlo in word_rows:
+            wf, dl, typ, idx = D.decode_words(words, net.ibits, net.dbits)
+            tgt = tlo + idx
+            slot = (t + dl) & mask
+            if np.unique(tgt).size == tgt.size:
+                acc = self.rb[typ, slot, tgt] + wf
+                over = acc > 0xFFFF
+                self.sat[tgt[over]] += 1
+                self.rb[typ, slot, tgt] = np.minimum(acc, 0xFFFF)
+            else:  # repeated targets in one row: add one word at a time
+                for j in range(tgt.size):
+                    acc = self.rb[typ[j], slot[j], tgt[j]] + wf[j]
+                    if acc > 0xFFFF:
+                        self.sat[tgt[j]] += 1
+                        acc = 0xFFFF
+                    self.rb[typ[j], slot[j], tgt[j]] = acc
+
+    def tick(self, inputs: np.ndarray, current: np.ndarray) -> np.ndarray:
+        """One tick with the input source neurons that fire now (indices, -1 ignored) and the (N,) raw
+        current-source currents; returns (N,) bool spikes."""
+        net = self.net
+        t = self.t
+        slot = t & (net.slots - 1)
+        live = self.alive
+        # 1. ring buffers -> synaptic currents
+        for typ in (D.EXC, D.INH):
+            rb = self.rb[typ, slot]
+            add = ((rb << net.shifts[typ]) * net.init[typ]) >> 32
+            self.isyn[typ] = _wrap(self.isyn[typ] + np.where(rb > 0, add, 0), self.wraps, live)
+            self.rb[typ, slot] = 0
+        # 2. neuron update
+        cur = np.asarray(current, dtype=np.int64)
+        upd = live & (self.timer <= 0)
+        I = _wrap(self.isyn[D.EXC] - self.isyn[D.INH], self.wraps, upd)
+        I = _wrap(I + self.i_off, self.wraps, upd)
+        I = _wrap(I + cur, self.wraps, upd)
+        alpha = _wrap(_mul(I, net.r, self.wraps, upd) + net.v_rest, self.wraps, upd)
+        diff = _wrap(alpha - self.v, self.wraps, upd)
+        v_new = _wrap(alpha - _mul(net.exp_tc, diff, self.wraps, upd), self.wraps, upd)
+        self.v = np.where(upd, v_new, self.v)
+        self.timer = np.where(live & ~upd, self.timer - 1, self.timer)
+        spikes = live & (self.v >= net.v_thresh)
+        self.v = np.where(spikes, self.v_res, self.v)
+        self.timer = np.where(spikes, net.t_refract, self.timer)
+        for typ in (D.EXC, D.INH):
+            self.isyn[typ] = np.where(live, (self.isyn[typ] * net.decay[typ]) >> 32, self.isyn[typ])
+        self.nspk += spikes
+        # 3. delivery: this tick's spikes, then this tick's input source spikes
+        for i in np.nonzero(spikes)[0]:
+            self._deliver(self.rows[0][i], t)
+        ins = np.unique(np.asarray(inputs, dtype=np.int64))
+        for u in ins[ins >= 0]:
+            if u >= net.n_inputs:
+                raise ValueError(f"input index {u} is out of range; allowed [-1, {net.n_inputs - 1}]")
+            self._deliver(self.rows[1][u], t)
+        self.t += 1
+        return spikes
+
+    def run(self, inputs: np.ndarray, currents: np.ndarray, record_v: bool = False):
+        """T ticks: (T, G) input indices, (T, N) raw currents; returns (spikes (T, N) bool, v (T, N) int32 | None)."""
+        T = inputs.shape[0]
+        spk = np.zeros((T, self.net.n), dtype=bool)
+        vv = np.zeros((T, self.net.n), dtype=np.int32) if record_v else None
+        for k in range(T):
+            spk[k] = self.tick(inputs[k], currents[k])
+            if record_v:
+                vv[k] = self.v
+        return spk, vv
+
+    def counters(self) -> dict:
+        """Per core: saturations, wraps, spikes (int64 arrays)."""
+        c = self.net.core_of
+        k = self.net.n_cores
+        return {"saturations": np.bincount(c, self.sat, k).astype(np.int64),
+                "wraps": np.bincount(c, self.wraps, k).astype(np.int64),
+                "spikes": np.bincount(c, self.nspk, k).astype(np.int64)}
+
+    def state(self) -> dict:
+        """Raw state: v, isyn_exc, isyn_inh, timer (int32), ring buffers (2, slots, N) uint16, tick."""
+        return {"v": self.v.astype(np.int32), "isyn_exc": self.isyn[0].astype(np.int32),
+                "isyn_inh": self.isyn[1].astype(np.int32), "timer": self.timer.astype(np.int32),
+                "ring": self.rb.astype(np.uint16), "t": self.t}
+
+
+# --------------------------------------------------------------------------------------------------
+# the C++ core
+
+
+class NativeCore:
+    """The same tick in C++ (``lsmarm._kernel.SpinCore``); same interface as :class:`NumpyCore`."""
+
+    def __init__(self, desc: D.Description, pop: str):
+        from lsmarm import _kernel
+
+        if not hasattr(_kernel, "SpinCore"):
+            raise ValueError("lsmarm._kernel has no SpinCore: rebuild the native module (pip install -e .)")
+        self.net = net = _Net(desc, pop)
+        i32 = lambda a: np.ascontiguousarray(a, dtype=np.int32)  # noqa: E731
+        u32 = lambda a: np.ascontiguousarray(a, dtype=np.uint32)  # noqa: E731
+        srcs = [(int(kind), int(n_pre), u32(w), np.ascontiguousarray(r, np.int64), np.ascontiguousarray(b, np.int64))
+                for kind, n_pre, w, r, b in net.sources]
+        self._c = _kernel.SpinCore(net.n, net.npc, net.n_inputs, i32(net.r), i32(net.exp_tc), i32(net.v_rest),
+                                   i32(net.v_thresh), i32(net.t_refract), u32(net.decay[0]), u32(net.decay[1]),
+                                   u32(net.init[0]), u32(net.init[1]), net.shifts[0], net.shifts[1], net.slots,
+                                   net.ibits, net.dbits, srcs)
+        self.reset(net.v_init, net.i_offset, net.v_reset, None)
+
+    def reset(self, v_init, i_offset, v_reset, alive) -> None:
+        """Start a trial (see :meth:`NumpyCore.reset`)."""
+        n = self.net.n
+        a = np.ones(n, np.uint8) if alive is None else np.asarray(alive, bool).astype(np.uint8)
+        self._c.reset(np.ascontiguousarray(v_init, np.int32), np.ascontiguousarray(i_offset, np.int32),
+                      np.ascontiguousarray(v_reset, np.int32), a)
+
+    def tick(self, inputs: np.ndarray, current: np.ndarray) -> np.ndarray:
+        """One tick (see :meth:`NumpyCore.tick`)."""
+        return self._c.tick(np.ascontiguousarray(inputs, np.int64).reshape(-1),
+                            np.ascontiguousarray(current, np.int32)).astype(bool)
+
+    def run(self, inputs: np.ndarray, currents: np.ndarray, record_v: bool = False):
+        """T ticks in one call (see :meth:`NumpyCore.run`)."""
+        spk, vv = self._c.run(np.ascontiguousarray(inputs, np.int64), np.ascontiguousarray(currents, np.int32),
+                              bool(record_v))
+        return spk.astype(bool), (vv if record_v else None)
+
+    def counters(self) -> dict:
+        """Per core: saturations, wraps, spikes."""
+        return {k: np.asarray(v, dtype=np.int64) for k, v in self._c.counters().items()}
+
+    def state(self) -> dict:
+        """Raw state (see :meth:`NumpyCore.state`)."""
+        s = dict(self._c.state())
+        s["ring"] = np.asarray(s["ring"]).reshape(2, self.net.slots, self.net.n)
+        return s
+
+
+def make_core(desc: D.Description, pop: str, core: str = "native"):
+    """A core running population ``pop`` of ``desc``: ``"native"`` (C++) or ``"numpy"`` (reference)."""
+    if core not in CORES:
+        raise ValueError(f"core={core!r} is not allowed; choose one of {CORES}")
+    return NativeCore(desc, pop) if core == "native" else NumpyCore(desc, pop)
+
+
+# --------------------------------------------------------------------------------------------------
+# trial set-up shared by the backend's single-liquid and ensemble paths
+
+
+class _Liquid:
+    """One liquid in a trial: its description, core, trial currents and filter."""
+
+    def __init__(self, spec: LiquidSpec, code: PopulationCode | None, options: dict):
+        self.spec = spec
+        self.code = code
+        self.options = options
+        self.desc = describe([spec], code, neurons_per_core=options.get("neurons_per_core", 256),
+                             max_expected_summed_weight=options.get("max_expected_summed_weight"),
+                             input_delay_ticks=options.get("input_delay_ticks", 1))
+        self.core_name = options.get("core", "native")
+        self.core = make_core(self.desc, "liquid0", self.core_name)
+        self._intact = self.core
+        self.dt = self.desc.dt
+        self.G = code.n_groups if code is not None else 0
+
+    def reset(self, setup: TrialSetup, steps_hint: int = 0) -> None:
+        if not isinstance(setup, TrialSetup):
+            raise ValueError(f"setup must be a TrialSetup, got {type(setup).__name__}")
+        spec = self.spec
+        c = setup.constants if setup.constants is not None else trial_constants(spec, np.random.default_rng(setup.seed))
+        if not isinstance(c, TrialConstants):
+            raise ValueError("setup.constants must be TrialConstants")
+        alive = None
+        self.core = self._intact
+        if setup.damage is not None:
+            dmg = setup.damage.validate(spec)
+            if dmg.neuron_alive is not None:
+                alive = np.asarray(dmg.neuron_alive, bool)
+            if dmg.synapse_alive is not None:
+                sp = self.desc.synapse_params("liquid0")
+                d = describe([spec], self.code, neurons_per_core=self.desc.neurons_per_core,
+                             max_expected_summed_weight=sp["max_expected_summed_weight"],
+                             input_delay_ticks=self.options.get("input_delay_ticks", 1),
+                             synapse_alive=[np.asarray(dmg.synapse_alive, bool)])
+                self.core = make_core(d, "liquid0", self.core_name)
+        self.alive = np.ones(spec.n, bool) if alive is None else alive
+        self.core.reset(D.to_s1615(c.v_init, "v_init"), D.to_s1615(c.i_offset, "i_offset"),
+                        D.to_s1615(c.v_reset, "v_reset"), alive)
+        sigma = spec.params.i_noise if setup.noise_sigma is None else float(setup.noise_sigma)
+        if not sigma >= 0:
+            raise ValueError(f"setup.noise_sigma={setup.noise_sigma} is out of range; allowed [0, inf) nA")
+        self.stdev = int(D.to_s1615(sigma, "noise_sigma"))
+        self.supplied = None
+        if setup.noise is not None:
+            a = np.asarray(setup.noise, dtype=np.float64)
+            if a.ndim != 2 or a.shape[1] != spec.n or a.shape[0] < 1:
+                raise ValueError(f"setup.noise must be shaped (steps, {spec.n}), got {a.shape}")
+            self.supplied = D.to_s1615(a, "noise")
+        self.rng = noise_generator(setup.seed)
+        self.k = 0
+        self.filter = MembraneFilter(spec.n, FILTER_TAU_MS)
+
+    def currents(self, steps: int) -> np.ndarray:
+        """(steps, N) raw currents of the next ``steps`` ticks."""
+        k0 = self.k
+        if self.supplied is not None:
+            rows = np.minimum(np.arange(k0, k0 + steps), self.supplied.shape[0] - 1)
+            out = self.supplied[rows]
+        else:
+            out = noise_currents(self.rng, steps, self.spec.n, 0, self.stdev)
+        self.k += steps
+        return out
+
+    def check_active(self, a: np.ndarray, rows: bool) -> np.ndarray:
+        a = np.asarray(a, dtype=np.int64)
+        if rows:
+            if a.ndim != 2 or a.shape[1] != self.G:
+                raise ValueError(f"active must be shaped (T, {self.G}), got {a.shape}")
+        else:
+            a = a.reshape(-1)
+            if a.shape != (self.G,):
+                raise ValueError(f"active must be shaped ({self.G},), got {a.shape}")
+        n_in = self.code.n_inputs if self.code is not None else 0
+        if a.size and (a.min() < -1 or a.max() >= n_in):
+            raise ValueError(f"active input indices must be in [-1, {n_in - 1}]")
+        return a
+
+
+def _check_options(options: dict) -> dict:
+    unknown = set(options) - set(OPTIONS)
+    if unknown:
+        raise ValueError(f"unknown option(s) {sorted(unknown)}; allowed: {', '.join(OPTIONS)}")
+    return options
+
+
+class SpinnakerBackend(Backend):
+    """Backend ``"spinnaker"``: the LiquidSpec exported to a description and run by the integer emulator.
+
+    options: ``core`` ("native" C++ | "numpy" reference), ``neurons_per_core`` (256),
+    ``max_expected_summed_weight`` ((exc, inh) nA, default the worst case), ``input_delay_ticks`` (1),
+    ``threads`` (accepted for the protocol; the emulator runs on one thread). The emulator always runs
+    the chip's semantics (see the module docstring); ``spec.semantics`` is recorded, not used.
+    After a trial, :meth:`counters` gives the provenance-like counters per core."""
+
+    name = "spinnaker"
+
+    def __init__(self, spec: LiquidSpec, code: PopulationCode | None = None, **options):
+        super().__init__(spec, code, **_check_options(options))
+        self._liq = _Liquid(spec, code, options)
+        self.description = self._liq.desc
+        self._ready = False
+
+    def reset(self, setup: TrialSetup) -> None:
+        """Start a trial: constants (s16.15), noise source, damage."""
+        self._liq.reset(setup)
+        self._ready = True
+
+    def _check_ready(self):
+        if not self._ready:
+            raise ValueError("call reset(setup) before step/run")
+
+    def step(self, active: np.ndarray) -> np.ndarray:
+        """One tick with (G,) active input indices (sent now, acting next tick); (N,) bool spikes."""
+        self._check_ready()
+        L = self._liq
+        a = L.check_active(active, rows=False)
+        cur = L.currents(1)[0]
+        k = L.k - 1
+        s = L.core.tick(a, cur)
+        L.filter.update(s, k * L.dt)
+        return s
+
+    def run(self, active: np.ndarray, record_v: bool = False, filtered: bool = True) -> TrialResult:
+        """A whole open-loop trial of (T, G) active inputs; v in mV (s16.15 decoded, after each tick)."""
+        self._check_ready()
+        L = self._liq
+        a = L.check_active(active, rows=True)
+        T = a.shape[0]
+        k0 = L.k
+        cur = L.currents(T)
+        spk, vv = L.core.run(a, cur, record_v)
+        # the stepwise filter continues across run/step calls; row r is read at t = (k0 + r) dt
+        reads = [L.filter.update(spk[r], (k0 + r) * L.dt) for r in range(T)]
+        filt = (np.stack(reads) if T else np.zeros((0, self.spec.n))) if filtered else None
+        return TrialResult(spikes=spk, filtered=filt, v=None if vv is None else D.from_s1615(vv))
+
+    def counters(self) -> dict:
+        """Per core of the liquid: saturations, wraps, spikes (int64 arrays)."""
+        return self._liq.core.counters()
+
+    @classmethod
+    def closed_loop(cls, specs: Sequence[LiquidSpec], task: ClosedLoopTask, setups: Sequence[TrialSetup],
+                    record_outputs: bool = False, record_spikes: bool = False, **options) -> ClosedLoopResult:
+        """One closed-loop trial (protocol semantics) with every liquid on the emulator and the host loop
+        in float64. The result has an extra attribute ``counters``: per liquid the per-core counters."""
+        _check_options(options)
+        check_mode(task.mode)
+        specs = list(specs)
+        L = len(specs)
+        if task.mode == "single" and L != 1:
+            raise ValueError(f"mode='single' needs exactly one liquid, got {L}")
+        if len(setups) != L:
+            raise ValueError(f"setups must have one TrialSetup per liquid ({L}), got {len(setups)}")
+        liqs = _ensemble(specs, task.code, options)
+        for lq, st in zip(liqs, setups):
+            lq.reset(st)
+        loop = HostLoop(specs, task)
+        steps = int(task.steps)
+        cur = [lq.currents(steps) for lq in liqs]
+        outputs = np.zeros((steps, loop.n_out_rows, loop.J)) if record_outputs else None
+        rasters = [np.zeros((steps, s.n), dtype=bool) for s in specs] if record_spikes else None
+        dt = liqs[0].dt
+        for k in range(steps):
+            act = loop.active()
+            states = []
+            for li, lq in enumerate(liqs):
+                s = lq.core.tick(act[li], cur[li][k])
+                if rasters is not None:
+                    rasters[li][k] = s
+                states.append(lq.filter.update(s, k * dt))
+            outs = loop.step(k, states)
+            if outputs is not None:
+                outputs[k] = outs
+        res = ClosedLoopResult(command=loop.command, outputs=outputs, spikes=rasters)
+        res.counters = [lq.core.counters() for lq in liqs]
+        return res
+
+
+_ENSEMBLE_CACHE: dict = {}
+
+
+def _ensemble(specs, code, options) -> list:
+    """One :class:`_Liquid` per spec; the same spec object shares its description and core (serial mode
+    uses 5 copies of one liquid, which must still be 5 independent cores)."""
+    key_opts = tuple(sorted((k, repr(v)) for k, v in options.items() if k != "threads"))
+    out = []
+    used = {}
+    for s in specs:
+        key = (id(s), id(code), key_opts, used.get(id(s), 0))
+        used[id(s)] = used.get(id(s), 0) + 1
+        hit = _ENSEMBLE_CACHE.get(key)
+        if hit is None or hit[0] is not s or hit[1] is not code:
+            hit = (s, code, _Liquid(s, code, options))
+            _ENSEMBLE_CACHE[key] = hit
+        out.append(hit[2])
+    if len(_ENSEMBLE_CACHE) > 64:
+        _ENSEMBLE_CACHE.clear()
+    return out
+
+
+class HostLoop:
+    """The host side of the closed loop (protocol semantics): encoder input, readout, de-normalisation,
+    ensemble combination, in float64."""
+
+    def __init__(self, specs: Sequence[LiquidSpec], task: ClosedLoopTask):
+        self.task = task
+        self.L = L = len(specs)
+        bias = np.asarray(task.bias, dtype=np.float64)
+        rng_ = np.asarray(task.range_, dtype=np.float64)
+        start = np.asarray(task.start, dtype=np.float64)
+        self.J = J = bias.shape[0]
+        if rng_.shape != (J,) or start.shape != (J,):
+            raise ValueError(f"bias, range_ and start must all be shaped ({J},), got {rng_.shape}, {start.shape}")
+        if np.any(rng_ == 0):
+            raise ValueError(f"range_ must be non-zero for every joint, got {rng_}")
+        if task.code.n_groups != J:
+            raise ValueError(f"the code has {task.code.n_groups} groups, the task {J} joints")
+        self.bias, self.rng_ = bias, rng_
+        alive = np.ones(L, dtype=bool) if task.column_alive is None else np.asarray(task.column_alive, dtype=bool)
+        if alive.shape != (L,) or not alive.any():
+            raise ValueError(f"column_alive must be (L,) = ({L},) bool with at least one True, got {alive}")
+        self.alive = alive
+        ro = list(task.readouts)
+        ns = [s.n for s in specs]
+        if task.mode == "monolithic":
+            if len(ro) != 1:
+                raise ValueError(f"mode='monolithic' needs one readout, got {len(ro)}")
+            coef, icpt = (np.asarray(x, dtype=np.float64) for x in ro[0])
+            if coef.shape != (J, sum(ns)) or icpt.shape != (J,):
+                raise ValueError(f"the monolithic readout must be (({J}, {sum(ns)}), ({J},)), got ({coef.shape}, {icpt.shape})")
+            self.readouts = [(coef, icpt)]
+        else:
+            if len(ro) != L:
+                raise ValueError(f"mode={task.mode!r} needs one readout per liquid ({L}), got {len(ro)}")
+            self.readouts = []
+            for li, (coef, icpt) in enumerate(ro):
+                coef, icpt = np.asarray(coef, dtype=np.float64), np.asarray(icpt, dtype=np.float64)
+                if coef.shape != (J, ns[li]) or icpt.shape != (J,):
+                    raise ValueError(f"readouts[{li}] must be (({J}, {ns[li]}), ({J},)), got ({coef.shape}, {icpt.shape})")
+                self.readouts.append((coef, icpt))
+        self.n_out_rows = 1 if task.mode == "monolithic" else L
+        self.command = np.zeros((int(task.steps) + 1, J))
+        self.command[0] = start
+        self.feedback = np.tile(start, (L, 1))
+
+    def active(self) -> np.ndarray:
+        """(L, G) input indices encoding each liquid's feedback."""
+        return self.task.code.indices((self.feedback - self.bias) / self.rng_)
+
+    def step(self, k: int, states: list) -> np.ndarray:
+        """Outputs of tick k from the filtered states; sets command[k + 1] and the next feedback."""
+        mode = self.task.mode
+        if mode == "monolithic":
+            x = np.concatenate([s if a else np.zeros_like(s) for s, a in zip(states, self.alive)])
+            coef, icpt = self.readouts[0]
+            out = self.bias + (coef @ x + icpt) * self.rng_
+            outs = out[None, :]
+            cmd = out
+            self.feedback = np.tile(out, (self.L, 1))
+        else:
+            outs = np.stack([self.bias + (c @ s + b) * self.rng_ for (c, b), s in zip(self.readouts, states)])
+            cmd = outs[self.alive].mean(axis=0)
+            if mode in ("parallel", "modular"):
+                self.feedback = np.tile(cmd, (self.L, 1))
+            else:
+                self.feedback = outs.copy()
+        self.command[k + 1] = cmd
+        return outs
