@@ -1,0 +1,199 @@
+"""SpiNNaker emulator: hand-computed ticks, numpy reference vs C++ core bit for bit, the backend."""
+
+import numpy as np
+import pytest
+
+from lsmarm.backends import ClosedLoopTask, TrialSetup, get
+from lsmarm.encoding import baxter_code, normalisation, normalise
+from lsmarm.liquid import Damage, LiquidSpec, TrialConstants, bee_liquid
+from lsmarm.params import BEE_PARAMS
+from lsmarm.readout import RidgeAccumulator, baxter_training_rows
+from spinnaker import description as D
+from spinnaker.emulator import NativeCore, NumpyCore, SpinnakerBackend, noise_currents
+from spinnaker.export import describe
+
+SQUARE = [[8504, 6373, 6528, 9820, 4728], [6878, 1704, 9127, 4863, 8948]]
+
+
+def _tiny(weight=50.0, delay_ms=4.0, n=2, params=BEE_PARAMS):
+    """n neurons, one synapse 0 -> 1."""
+    return LiquidSpec(positions=np.zeros((n, 3)), inhibitory=np.zeros(n, bool), pre=[0], post=[1], weight=[weight],
+                      delay=[delay_ms], U=[0.0], D=[0.0], F=[0.0], params=params,
+                      i_offset=np.zeros(n), v_reset=np.full(n, 13.0))
+
+
+def _consts(v_init, i_off, v_res):
+    return TrialConstants(np.asarray(v_init, float), np.asarray(i_off, float), np.asarray(v_res, float))
+
+
+@pytest.mark.parametrize("core_cls", [NumpyCore, NativeCore])
+def test_hand_computed_ticks(core_cls):
+    """Neuron 0 starts above threshold and spikes in tick 0; its weight lands 2 ticks later (delay 4 ms)."""
+    spec = _tiny()
+    c = _consts([20.0, 5.0], [0.0, 1.5], [13.0, 13.0])
+    d = describe([spec], constants=[c])
+    core = core_cls(d, "liquid0")
+    net_exp = int(d.arrays["liquid0.exp_tc"][0])
+    R = int(d.arrays["liquid0.r_membrane"][0])
+    dec, ini = int(d.arrays["liquid0.decay_E"][0]), int(d.arrays["liquid0.init_E"][0])
+    shift = d.population("liquid0")["synapses"]["shifts"][0]
+    field = int(np.rint(50.0 * 2 ** (15 - shift)))
+    thr = int(D.to_s1615(15.0))
+    v = [int(D.to_s1615(20.0)), int(D.to_s1615(5.0))]
+    ioff = [0, int(D.to_s1615(1.5))]
+    isyn1 = 0
+    timer0 = 0
+    T_ref = int(d.arrays["liquid0.t_refract"][0])
+    assert T_ref == 2  # ceil(3 ms / 2 ms)
+    zero = np.zeros(2, np.int32)
+    for t in range(5):
+        if t == 2:  # ring buffer transfer at the start of tick 2
+            isyn1 += D.decay_s1615(field << shift, ini)
+        spk = core.tick(np.zeros(0, np.int64), zero)
+        # neuron 0
+        if timer0 <= 0:
+            alpha = D.mul_k(ioff[0], R) + 0
+            v[0] = alpha - D.mul_k(net_exp, alpha - v[0])
+        else:
+            timer0 -= 1
+        s0 = v[0] >= thr
+        if s0:
+            v[0], timer0 = int(D.to_s1615(13.0)), T_ref
+        # neuron 1
+        alpha = D.mul_k(isyn1 + ioff[1], R)
+        v[1] = alpha - D.mul_k(net_exp, alpha - v[1])
+        isyn1 = D.decay_s1615(isyn1, dec)
+        assert list(spk.astype(bool)) == [s0, v[1] >= thr]
+        st = core.state()
+        assert int(st["v"][0]) == v[0] and int(st["v"][1]) == v[1], t
+        assert int(st["isyn_exc"][1]) == isyn1, t
+    assert spk is not None and core.counters()["spikes"].sum() == 1
+
+
+def _readouts(specs, code, theta, bias, rng_):
+    out = []
+    for s in specs:
+        b = SpinnakerBackend(s, code)
+        acc = RidgeAccumulator(1.0)
+        for k in range(2):
+            b.reset(TrialSetup(seed=100 + k))
+            r = b.run(code.indices(normalise(theta, bias, rng_)))
+            acc.partial_fit(*baxter_training_rows(r.filtered, theta, bias, rng_))
+        ro, _ = acc.readout()
+        out.append((ro.coef_, ro.intercept_))
+    return out
+
+
+@pytest.fixture(scope="module")
+def square_pair():
+    specs = [bee_liquid(s) for s in SQUARE]
+    code = baxter_code()
+    t = np.arange(1000) * 0.002
+    theta = np.stack([0.3 * np.sin(2 * np.pi * t / 2 + p) for p in range(4)], 1)
+    bias, rng_ = normalisation(theta)
+    return specs, code, theta, bias, rng_, _readouts(specs, code, theta, bias, rng_)
+
+
+def test_numpy_and_native_agree_bit_for_bit_closed_loop(square_pair):
+    """A 2000-tick parallel closed-loop trial of two liquids: commands, spikes and counters identical."""
+    specs, code, theta, bias, rng_, ros = square_pair
+    task = ClosedLoopTask(code=code, readouts=ros, bias=bias, range_=rng_, start=theta[0], steps=2000, mode="parallel")
+    setups = [TrialSetup(seed=11), TrialSetup(seed=12)]
+    a = SpinnakerBackend.closed_loop(specs, task, setups, record_spikes=True, core="native")
+    b = SpinnakerBackend.closed_loop(specs, task, setups, record_spikes=True, core="numpy")
+    assert np.array_equal(a.command, b.command)
+    for sa, sb in zip(a.spikes, b.spikes):
+        assert np.array_equal(sa, sb)
+    for ca, cb in zip(a.counters, b.counters):
+        for k in ca:
+            assert np.array_equal(ca[k], cb[k])
+    rate = np.mean([s.mean() for s in a.spikes]) / 0.002
+    assert 20 < rate < 200  # Hz; the liquid is alive
+    assert np.abs(np.diff(a.command, axis=0)).max() > 0  # the arm moves
+    assert a.counters[0]["spikes"].sum() == a.spikes[0].sum()
+
+
+def test_saturation_and_wraps_agree(square_pair):
+    """A too-small expected summed weight saturates ring buffers, a tiny C_m wraps the membrane maths."""
+    specs, code = square_pair[0], square_pair[1]
+    spec = specs[0].replace(params=specs[0].params.replace(cm=0.05))
+    d = describe([spec], code, max_expected_summed_weight=(20.0, 10.0))
+    assert d.report["projections"]["liquid0_exc"]["n_masked"] > 0
+    rng = np.random.default_rng(0)
+    act = code.indices(np.clip(np.cumsum(rng.normal(0, 0.05, (300, 4)), 0), -1, 1))
+    cur = noise_currents(rng, 300, spec.n, 0, int(D.to_s1615(1.0)))
+    res = []
+    for cls in (NumpyCore, NativeCore):
+        core = cls(d, "liquid0")
+        spk, v = core.run(act, cur, record_v=True)
+        res.append((spk, v, core.counters(), core.state()))
+    assert np.array_equal(res[0][0], res[1][0]) and np.array_equal(res[0][1], res[1][1])
+    for k in res[0][2]:
+        assert np.array_equal(res[0][2][k], res[1][2][k])
+    assert res[0][2]["saturations"].sum() > 0 and res[0][2]["wraps"].sum() > 0
+    for k in ("v", "isyn_exc", "isyn_inh", "timer", "ring"):
+        assert np.array_equal(res[0][3][k], res[1][3][k]), k
+
+
+def test_ring_buffer_saturates_at_0xffff():
+    """Two spikes of weight field 40000 onto one target in one tick: 0xFFFF and one saturation."""
+    spec = LiquidSpec(positions=np.zeros((3, 3)), inhibitory=np.zeros(3, bool), pre=[0, 1], post=[2, 2],
+                      weight=[40000 / 2 ** 14, 40000 / 2 ** 14], delay=[2.0, 2.0], U=[0, 0], D=[0, 0], F=[0, 0],
+                      i_offset=np.zeros(3), v_reset=np.zeros(3))
+    d = describe([spec], constants=[_consts([20, 20, 0], [0, 0, 0], [0, 0, 0])], max_expected_summed_weight=(1.0, 1.0))
+    assert d.population("liquid0")["synapses"]["shifts"] == [1, 1]
+    for cls in (NumpyCore, NativeCore):
+        core = cls(d, "liquid0")
+        core.tick(np.zeros(0, np.int64), np.zeros(3, np.int32))
+        st = core.state()
+        assert int(st["ring"][0, 1 & (st["ring"].shape[1] - 1), 2]) == 0xFFFF
+        assert core.counters()["saturations"].sum() == 1
+
+
+def test_backend_step_equals_run_and_is_deterministic(square_pair):
+    specs, code = square_pair[0], square_pair[1]
+    act = code.indices(np.zeros((50, 4)))
+    b = get("spinnaker")(specs[0], code, threads=1)
+    b.reset(TrialSetup(seed=3))
+    r = b.run(act, record_v=True)
+    b.reset(TrialSetup(seed=3))
+    stepped = np.stack([b.step(a) for a in act])
+    assert np.array_equal(stepped, r.spikes)
+    assert r.v.shape == (50, 600) and r.v.max() < 15.0  # after a tick V is below threshold (or reset)
+    b.reset(TrialSetup(seed=4))
+    assert not np.array_equal(b.run(act).spikes, r.spikes)
+    # supplied zero noise equals sigma 0
+    b.reset(TrialSetup(seed=3, noise=np.zeros((1, 600))))
+    z1 = b.run(act).spikes
+    b.reset(TrialSetup(seed=3, noise_sigma=0.0))
+    assert np.array_equal(b.run(act).spikes, z1)
+
+
+def test_backend_damage(square_pair):
+    specs, code = square_pair[0], square_pair[1]
+    act = code.indices(np.zeros((40, 4)))
+    b = SpinnakerBackend(specs[0], code)
+    dead = np.zeros(600, bool)
+    dead[:300] = True
+    b.reset(TrialSetup(seed=1, damage=Damage(neuron_alive=~dead)))
+    r = b.run(act)
+    assert not r.spikes[:, :300].any() and r.spikes[:, 300:].any()
+    b.reset(TrialSetup(seed=1, damage=Damage(synapse_alive=np.zeros(specs[0].n_synapses, bool))))
+    r0 = b.run(act)
+    b.reset(TrialSetup(seed=1))
+    r1 = b.run(act)
+    assert not np.array_equal(r0.spikes, r1.spikes)
+
+
+def test_backend_refuses_bad_input(square_pair):
+    specs, code = square_pair[0], square_pair[1]
+    with pytest.raises(ValueError, match="unknown option"):
+        SpinnakerBackend(specs[0], code, colour=3)
+    b = SpinnakerBackend(specs[0], code)
+    with pytest.raises(ValueError, match="reset"):
+        b.step(np.zeros(4, np.int64))
+    b.reset(TrialSetup(seed=0))
+    with pytest.raises(ValueError, match="active"):
+        b.step(np.array([0, 1, 2, 600 * 2]))
+    with pytest.raises(ValueError, match="core"):
+        SpinnakerBackend(specs[0], code, core="gpu")
