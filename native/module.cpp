@@ -5,9 +5,11 @@ namespace py = pybind11;
 
 void register_dtw(py::module_ &m);
 void register_spinnaker(py::module_ &m);
+void register_lsm(py::module_ &m);
 
 PYBIND11_MODULE(_kernel, m) {
     m.doc() = "lsmarm native kernel: DTW, LSM simulators and the SpiNNaker integer core";
     register_dtw(m);
     register_spinnaker(m);
+    register_lsm(m);
 }

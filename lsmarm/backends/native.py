@@ -1,0 +1,553 @@
+"""Native backend: the C++ LSM simulator (``lsmarm._kernel``), the fast way to run every experiment.
+
+Implements :class:`~lsmarm.backends.protocol.Backend` for the three step semantics of
+:mod:`lsmarm.params` (``"bee"``, ``"exact"``, ``"spinnaker"``), with whole trials, closed loops and
+batches of trials run in C++ (the GIL released, a thread pool for batches). Units: ms, mV, nA, nF.
+
+Arithmetic. The semantics are those of :mod:`lsmarm.params`; the kernel evaluates them with the
+per-step constants of :func:`step_constants` (multiplications by precomputed ``dt/tau`` factors and
+exact propagators instead of divisions every step), in IEEE float64 without contraction. The
+readable numpy twins in ``tests/reference_steppers.py`` use the same constants and the same order of
+operations, so they agree bit for bit:
+
+- ``bee``: ``ie *= 1 - dt/tau_syn_E``; ``ii *= 1 - dt/tau_syn_I``; deliver the previous step's spikes
+  (ascending pre, synapses in spec order); ``ie += input``; per neuron: spike if ``v >= v_thresh``
+  (``v = v_reset_i``, ``timer = tau_refrac_i``); if ``timer > 0``: ``v = v_reset_i``, else
+  ``v = v + ((ie + ii + i_offset + noise) * (dt/cm) + (v_rest - v) * (dt/tau_m))``; clamp to
+  ``[-v_thresh, v_thresh]``; ``timer = max(timer, 0) - dt``. Transmission delays are ignored; STP is
+  refused.
+- ``exact``: ``v = v_rest + (v - v_rest) Pmm + ie Pme + ii Pmi + (i_offset + noise) Pmc`` (unless held),
+  ``ie *= Pee``, ``ii *= Pii``; spike if ``v > v_thresh``; then (Brian's synapse slot) the spikes of
+  step ``k - d`` are delivered for ``d = dmax .. 0`` (ascending pre, spec order, Tsodyks-Markram at
+  delivery time ``t = k dt`` when ``spec.stp``), then this step's input; spiking neurons reset (to a
+  value redrawn at every spike when ``spec.v_reset_per_spike``, else to ``v_reset_i``) and are held
+  one step. Delays: ``delay_steps(spec.delay, dt, delay_rule)``.
+- ``spinnaker``: float64 model of sPyNNaker's IF_curr_exp tick (FACTS section 7): ring-buffer input
+  ``isyn += rb * init``; if ``timer <= 0``: ``alpha = (ie + ii + i_offset + noise) R + v_rest``,
+  ``v = alpha - exp_TC (alpha - v)``, else ``timer -= 1``; spike if ``v >= v_thresh`` (``v = v_reset_i``,
+  ``timer = ceil(tau_refrac/dt)`` ticks); ``isyn *= decay``. Spikes of tick k land at ``k + max(1, d)``;
+  this step's input lands at ``k + 1``. No clamp, no STP (refused).
+
+Randomness: the per-trial constants come from :func:`lsmarm.liquid.trial_constants` with
+``numpy.random.default_rng(seed)`` (unless given). The noise (``sigma N(0, 1)`` nA per neuron per
+step) and the ``exact`` semantics' reset draws are counter-based: a pure function of (seed, step,
+neuron) (wyrand output function + ziggurat), so a trial is the same on any thread and in any batch;
+:func:`draw_noise` and :func:`draw_resets` return the very same numbers as arrays, e.g. to drive
+another backend identically. Supplied arrays (``TrialSetup.noise``, ``TrialSetup.reset_draws``,
+(steps, N); row k used in step k, the last row repeating) replace them.
+
+Membrane filter: the formula of :func:`lsmarm.readout.filter_states` with ``exp`` taken from a table
+``numpy.exp(-(n dt)/tau)``; for a ``dt`` with an exact binary expansion (2 ms) the states equal
+``filter_states`` bit for bit. The closed loop's readout dot product sums in 4 interleaved partial sums
+(lane ``i % 4``, combined ``(a0 + a1) + (a2 + a3)``), so it differs from ``numpy``'s ``@`` in the
+last bits only.
+
+Damage: ``Damage.synapse_alive`` zeroes weights, ``Damage.neuron_alive`` freezes neurons (never
+updated, never spike, filter 0; their recorded ``v`` stays the initial value),
+``ClosedLoopTask.column_alive`` drops liquids from the mean (their block of a monolithic state is 0);
+nothing is rebuilt.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import weakref
+from typing import Sequence
+
+import numpy as np
+
+from .. import _kernel
+from ..encoding import PopulationCode
+from ..liquid import Damage, LiquidSpec, TrialConstants, trial_constants
+from ..params import check_delay_rule, check_semantics, delay_steps
+from ..readout import FILTER_TAU_MS
+from .protocol import Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_mode
+
+SEMANTICS_CODE = {"bee": 0, "exact": 1, "spinnaker": 2}
+MODE_CODE = {"single": 0, "parallel": 1, "modular": 1, "serial": 2, "monolithic": 3}
+OPTIONS = ("semantics", "delay_rule", "filter_tau", "threads")
+_TABLE_MIN = 1 << 15
+_SEED_MAX = 2 ** 64 - 1
+
+
+# --------------------------------------------------------------------------------------------------
+# constants shared with the reference steppers
+
+
+def step_constants(spec: LiquidSpec, semantics: str | None = None) -> np.ndarray:
+    """(6,) float64 per-step constants of ``semantics`` (default ``spec.semantics``) at ``spec.params.dt``.
+
+    bee: [1 - dt/tau_syn_E, 1 - dt/tau_syn_I, dt/cm (mV/nA), dt/tau_m, 0, 0].
+    exact: [Pmm, Pme, Pmi, Pmc, Pee, Pii], the exact propagators over dt of the linear LIF with
+    exponential currents held piecewise constant: Pmm = exp(-dt/tau_m), Pee = exp(-dt/tau_syn_E),
+    Pii = exp(-dt/tau_syn_I), Pmc = (tau_m/cm)(1 - Pmm) (mV/nA), Pme = tau_m tau_syn_E (Pee - Pmm) /
+    (cm (tau_syn_E - tau_m)) (mV/nA; dt Pmm / cm when the time constants are equal), Pmi likewise.
+    spinnaker: [exp_TC = exp(-dt/tau_m), R = tau_m/cm (mV/nA), init_E, init_I, decay_E, decay_I] with
+    decay = exp(-dt/tau_syn) and init = (tau_syn/dt)(1 - decay)."""
+    sem = check_semantics(semantics or spec.semantics)
+    p = spec.params
+    dt, tm, cm, te, ti = float(p.dt), float(p.tau_m), float(p.cm), float(p.tau_syn_E), float(p.tau_syn_I)
+    if sem == "bee":
+        return np.array([1.0 - dt / te, 1.0 - dt / ti, dt / cm, dt / tm, 0.0, 0.0])
+    if sem == "exact":
+        pmm = math.exp(-dt / tm)
+
+        def cross(ts):
+            ps = math.exp(-dt / ts)
+            if ts == tm:
+                return dt * pmm / cm
+            return tm * ts * (ps - pmm) / (cm * (ts - tm))
+
+        return np.array([pmm, cross(te), cross(ti), tm / cm * (1.0 - pmm), math.exp(-dt / te), math.exp(-dt / ti)])
+    de, di = math.exp(-dt / te), math.exp(-dt / ti)
+    return np.array([math.exp(-dt / tm), tm / cm, te / dt * (1.0 - de), ti / dt * (1.0 - di), de, di])
+
+
+def refractory(spec: LiquidSpec, semantics: str | None = None) -> np.ndarray:
+    """(N,) refractory periods as the kernel uses them: ms (bee), ticks ceil(tau_refrac/dt) (spinnaker),
+    zeros (exact: a one-step hold after each spike, whatever tau_refrac)."""
+    sem = check_semantics(semantics or spec.semantics)
+    tr = np.asarray(spec.tau_refrac, dtype=np.float64)
+    if sem == "bee":
+        return tr.copy()
+    if sem == "spinnaker":
+        return np.ceil(tr / spec.params.dt)
+    return np.zeros(spec.n)
+
+
+def kernel_delay_steps(spec: LiquidSpec, semantics: str | None = None, delay_rule: str | None = None) -> np.ndarray:
+    """(S,) int64 transmission delays in steps as the kernel applies them: 0 (bee), ``delay_steps``
+    by ``delay_rule`` (exact), at least 1 tick (spinnaker)."""
+    sem = check_semantics(semantics or spec.semantics)
+    rule = check_delay_rule(delay_rule or spec.delay_rule)
+    if sem == "bee":
+        return np.zeros(spec.n_synapses, dtype=np.int64)
+    d = delay_steps(spec.delay, spec.params.dt, rule)
+    if sem == "spinnaker":
+        d = np.maximum(d, 1)
+    return d.astype(np.int64)
+
+
+def filter_table(length: int, dt: float, tau: float = FILTER_TAU_MS) -> np.ndarray:
+    """(length,) ``numpy.exp(-(n dt)/tau)``, the filter decay after n steps, computed exactly as
+    :func:`lsmarm.readout.filter_states` computes it."""
+    n = np.arange(int(length), dtype=np.float64)
+    return np.exp(-(n * float(dt)) / float(tau))
+
+
+def check_seed(seed) -> int:
+    """``seed`` as an int in [0, 2**64 - 1], else ``ValueError``."""
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"seed must be an integer, got {seed!r}")
+    s = int(seed)
+    if not 0 <= s <= _SEED_MAX:
+        raise ValueError(f"seed={s} is out of range; allowed [0, 2**64 - 1]")
+    return s
+
+
+def draw_noise(seed: int, steps: int, n: int, sigma: float = 1.0) -> np.ndarray:
+    """(steps, n) noise currents (nA) exactly as the kernel draws them for a trial of ``seed`` with
+    noise sigma ``sigma`` nA (``TrialSetup.noise`` with this array gives the same trial)."""
+    sigma = float(sigma)
+    if not (math.isfinite(sigma) and sigma >= 0):
+        raise ValueError(f"sigma={sigma} is out of range; allowed [0, inf) nA")
+    return _kernel.lsm_draw_noise(check_seed(seed), int(steps), int(n), sigma)
+
+
+def draw_resets(seed: int, steps: int, n: int, v_reset: tuple) -> np.ndarray:
+    """(steps, n) reset voltages (mV) the ``exact`` semantics draws at every spike from U[lo, hi)
+    for a trial of ``seed`` (row k for the spikes of step k); ``v_reset`` = (lo, hi) mV."""
+    lo, hi = (float(x) for x in v_reset)
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+        raise ValueError(f"v_reset={v_reset!r} must be a finite (low, high) pair with low <= high")
+    return _kernel.lsm_draw_resets(check_seed(seed), int(steps), int(n), lo, hi)
+
+
+def floor_ms(n: int = 600, steps: int = 1000, seed: int = 0, repeats: int = 1) -> float:
+    """Milliseconds of the benchmark floor: drawing a trial's noise plus one pass over (n,) per step."""
+    import time
+
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        _kernel.lsm_floor(int(n), int(steps), check_seed(seed), 1.0)
+    return (time.perf_counter() - t0) * 1e3 / repeats
+
+
+# --------------------------------------------------------------------------------------------------
+# models (cached per spec object and code)
+
+_MODELS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_PROJECTIONS: dict = {}
+
+
+def _fingerprint(spec: LiquidSpec) -> int:
+    parts = [getattr(spec, k).tobytes() for k in ("inhibitory", "pre", "post", "weight", "delay", "U", "D", "F")]
+    return hash((tuple(parts), spec.params, spec.semantics, spec.stp, spec.delay_rule, spec.v_reset_per_spike))
+
+
+def _projection(spec: LiquidSpec, code: PopulationCode | None):
+    if code is None:
+        return np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), 0
+    key = (id(code), spec.inhibitory.tobytes())
+    hit = _PROJECTIONS.get(key)
+    if hit is None or hit[0] is not code:
+        proj = code.projection(spec.inhibitory)
+        hit = (code, (np.ascontiguousarray(proj.start, dtype=np.int64), np.ascontiguousarray(proj.post, dtype=np.int64),
+                      np.ascontiguousarray(proj.weight, dtype=np.float64), code.n_groups))
+        if len(_PROJECTIONS) > 256:
+            _PROJECTIONS.clear()
+        _PROJECTIONS[key] = hit
+    return hit[1]
+
+
+def _parse_options(spec: LiquidSpec, options: dict) -> tuple:
+    unknown = set(options) - set(OPTIONS)
+    if unknown:
+        raise ValueError(f"unknown option(s) {sorted(unknown)}; allowed: {OPTIONS}")
+    sem = check_semantics(options.get("semantics") or spec.semantics)
+    rule = check_delay_rule(options.get("delay_rule") or spec.delay_rule)
+    tau = float(options.get("filter_tau", FILTER_TAU_MS))
+    if not (math.isfinite(tau) and tau > 0):
+        raise ValueError(f"filter_tau={tau} is out of range; allowed (0, inf) ms")
+    if spec.stp and sem != "exact":
+        raise ValueError(f"spec.stp=True is only simulated by the 'exact' semantics, not {sem!r}")
+    return sem, rule, tau
+
+
+def _model(spec: LiquidSpec, code: PopulationCode | None, sem: str, rule: str, tau: float):
+    if not isinstance(spec, LiquidSpec):
+        raise ValueError(f"spec must be a LiquidSpec, got {type(spec).__name__}")
+    if code is not None and not isinstance(code, PopulationCode):
+        raise ValueError(f"code must be a PopulationCode or None, got {type(code).__name__}")
+    fp = _fingerprint(spec)
+    per_spec = _MODELS.setdefault(spec, {})
+    key = (id(code), sem, rule, tau)
+    hit = per_spec.get(key)
+    if hit is not None and hit[0] == fp and hit[1] is code:
+        return hit[2]
+    p = spec.params
+    in_start, in_post, in_w, G = _projection(spec, code)
+    redraw = bool(spec.v_reset_per_spike) and sem == "exact"
+    m = _kernel.LsmModel(
+        semantics=SEMANTICS_CODE[sem], constants=step_constants(spec, sem), dt=float(p.dt), v_rest=float(p.v_rest),
+        v_thresh=float(p.v_thresh), tref=refractory(spec, sem), inhibitory=spec.inhibitory, pre=spec.pre, post=spec.post,
+        weight=spec.weight, delay_steps=kernel_delay_steps(spec, sem, rule), U=spec.U, D=spec.D, F=spec.F,
+        stp=bool(spec.stp), reset_redraw=redraw, vr_lo=float(p.v_reset[0]), vr_hi=float(p.v_reset[1]),
+        in_start=in_start, in_post=in_post, in_weight=in_w, G=int(G), filter_table=filter_table(_TABLE_MIN, p.dt, tau))
+    m._lsm_dt, m._lsm_tau = float(p.dt), tau  # noqa: SLF001 (python-side attributes)
+    per_spec[key] = (fp, code, m)
+    return m
+
+
+def _ensure_table(model, steps_needed: int) -> None:
+    size = model.filter_table_size
+    if steps_needed > size:
+        model.set_filter_table(filter_table(max(steps_needed, 2 * size), model._lsm_dt, model._lsm_tau))
+
+
+# --------------------------------------------------------------------------------------------------
+# argument checking
+
+
+def _float_rows(a, n: int, name: str) -> np.ndarray:
+    arr = np.asarray(a)
+    if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise ValueError(f"{name} must be a real float array, got dtype {arr.dtype}")
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != n or arr.shape[0] < 1:
+        raise ValueError(f"{name} must be shaped (steps >= 1, {n}), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or infinity")
+    return arr
+
+
+def _vector(a, n: int, name: str) -> np.ndarray:
+    arr = np.asarray(a)
+    if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise ValueError(f"{name} must be a real float array, got dtype {arr.dtype}")
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must be shaped ({n},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or infinity")
+    return arr
+
+
+def _mask(a, n: int, name: str) -> np.ndarray | None:
+    if a is None:
+        return None
+    arr = np.asarray(a)
+    if arr.dtype != bool:
+        raise ValueError(f"{name} must be a bool array, got dtype {arr.dtype}")
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must be shaped ({n},), got {arr.shape}")
+    return np.ascontiguousarray(arr)
+
+
+def _active(a, G: int, ndim: int, name: str = "active") -> np.ndarray:
+    arr = np.asarray(a)
+    if arr.dtype == bool or not np.issubdtype(arr.dtype, np.integer):
+        raise ValueError(f"{name} must be an integer array of input indices (-1 = silent), got dtype {arr.dtype}")
+    if ndim == 1 and arr.shape != (G,):
+        raise ValueError(f"{name} must be shaped ({G},), got {arr.shape}")
+    if ndim == 2 and (arr.ndim != 2 or arr.shape[1] != G):
+        raise ValueError(f"{name} must be shaped (steps, {G}), got {arr.shape}")
+    return np.ascontiguousarray(arr, dtype=np.int64)
+
+
+def _config(model, spec: LiquidSpec, setup: TrialSetup, sem: str, name: str = "setup"):
+    if not isinstance(setup, TrialSetup):
+        raise ValueError(f"{name} must be a TrialSetup, got {type(setup).__name__}")
+    seed = check_seed(setup.seed)
+    n = spec.n
+    c = setup.constants if setup.constants is not None else trial_constants(spec, np.random.default_rng(seed))
+    if not isinstance(c, TrialConstants):
+        raise ValueError(f"{name}.constants must be TrialConstants, got {type(c).__name__}")
+    v_init = _vector(c.v_init, n, f"{name}.constants.v_init")
+    i_off = _vector(c.i_offset, n, f"{name}.constants.i_offset")
+    v_res = _vector(c.v_reset, n, f"{name}.constants.v_reset")
+    sigma = spec.params.i_noise if setup.noise_sigma is None else setup.noise_sigma
+    try:
+        sigma = float(sigma)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}.noise_sigma must be a number, got {setup.noise_sigma!r}") from None
+    if not (math.isfinite(sigma) and sigma >= 0):
+        raise ValueError(f"{name}.noise_sigma={sigma} is out of range; allowed [0, inf) nA")
+    noise = None if setup.noise is None else _float_rows(setup.noise, n, f"{name}.noise")
+    rd = getattr(setup, "reset_draws", None)
+    resets = None if rd is None else _float_rows(rd, n, f"{name}.reset_draws")
+    syn_alive = neu_alive = None
+    if setup.damage is not None:
+        if not isinstance(setup.damage, Damage):
+            raise ValueError(f"{name}.damage must be a Damage, got {type(setup.damage).__name__}")
+        d = setup.damage.validate(spec)
+        syn_alive = _mask(d.synapse_alive, spec.n_synapses, f"{name}.damage.synapse_alive")
+        neu_alive = _mask(d.neuron_alive, n, f"{name}.damage.neuron_alive")
+    return _kernel.LsmTrialConfig(model, v_init, i_off, v_res, seed, sigma, noise, resets, syn_alive, neu_alive)
+
+
+def _threads(threads) -> int:
+    if threads is None:
+        try:
+            return max(1, len(os.sched_getaffinity(0)))
+        except AttributeError:  # pragma: no cover
+            return max(1, os.cpu_count() or 1)
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or int(threads) < 1:
+        raise ValueError(f"threads={threads!r} is out of range; allowed an integer >= 1 (None = all cores)")
+    return int(threads)
+
+
+# --------------------------------------------------------------------------------------------------
+# the backend
+
+
+class NativeBackend(Backend):
+    """The C++ simulator of one :class:`LiquidSpec` with an input code (see the module docstring).
+
+    options: ``semantics`` (override ``spec.semantics``), ``delay_rule`` (override
+    ``spec.delay_rule``: "truncate" | "round"), ``filter_tau`` (ms, default 30), ``threads`` (default
+    worker count of the batch class methods; None = all cores)."""
+
+    name = "native"
+
+    def __init__(self, spec: LiquidSpec, code: PopulationCode | None = None, **options):
+        super().__init__(spec, code, **options)
+        self.semantics, self.delay_rule, self.filter_tau = _parse_options(spec, options)
+        self.threads = _threads(options.get("threads"))
+        self._model = _model(spec, code, self.semantics, self.delay_rule, self.filter_tau)
+        self._trial = _kernel.LsmTrial(self._model)
+        self._ready = False
+
+    @property
+    def n_groups(self) -> int:
+        """Active input indices per step G (0 without a code)."""
+        return self._model.G
+
+    @property
+    def steps_done(self) -> int:
+        """Steps simulated since the last reset (the next step's index k; its time is k dt)."""
+        return self._trial.k
+
+    @property
+    def v(self) -> np.ndarray:
+        """(N,) membrane voltages (mV) now."""
+        return self._trial.v
+
+    def reset(self, setup: TrialSetup) -> None:
+        """Start a trial: constants, state, noise source and damage from ``setup``."""
+        self._trial.reset(_config(self._model, self.spec, setup, self.semantics))
+        self._ready = True
+
+    def _check_ready(self):
+        if not self._ready:
+            raise ValueError("call reset(setup) before step/run")
+
+    def step(self, active: np.ndarray) -> np.ndarray:
+        """Advance one step with the (G,) active input indices (-1 = silent); return (N,) bool spikes."""
+        self._check_ready()
+        a = _active(active, self._model.G, 1)
+        _ensure_table(self._model, self._trial.k + 1)
+        return self._trial.step(a)
+
+    def read_filter(self) -> np.ndarray:
+        """(N,) membrane-filter read at the time of the last step (zeros before the first step)."""
+        return self._trial.read_filter()
+
+    def run(self, active: np.ndarray, record_v: bool = False, filtered: bool = True,
+            record_spikes: bool = True) -> TrialResult:
+        """A whole open-loop trial of (T, G) active inputs from the current state, in one native call.
+
+        Returns spikes (T, N) bool (None when ``record_spikes`` is False), filtered (T, N) read after
+        each step at t = k dt (None unless ``filtered``), v (T, N) mV after each step (if ``record_v``)."""
+        self._check_ready()
+        a = _active(active, self._model.G, 2)
+        _ensure_table(self._model, self._trial.k + a.shape[0])
+        spk, v, f = self._trial.run(a, bool(record_spikes), bool(record_v), bool(filtered))
+        return TrialResult(spikes=spk, filtered=f, v=v)
+
+    # ----- ensembles and batches
+    @classmethod
+    def closed_loop(cls, specs: Sequence[LiquidSpec], task: ClosedLoopTask, setups: Sequence[TrialSetup],
+                    record_outputs: bool = False, record_spikes: bool = False, **options) -> ClosedLoopResult:
+        """One closed-loop trial of an ensemble in one native call (see :mod:`lsmarm.backends.protocol`).
+
+        outputs (steps, L, J) per-liquid outputs (rad; (steps, 1, J) for monolithic) when
+        ``record_outputs``; spikes: per liquid (steps, N) rasters when ``record_spikes``."""
+        options = dict(options)
+        options["threads"] = 1
+        return cls.batch_closed_loop(specs, task, [list(setups)], record_outputs=record_outputs,
+                                     record_spikes=record_spikes, **options)[0]
+
+    @classmethod
+    def batch_closed_loop(cls, specs: Sequence[LiquidSpec], task: ClosedLoopTask,
+                          setups: Sequence[Sequence[TrialSetup]], threads: int | None = None,
+                          record_outputs: bool = False, record_spikes: bool = False,
+                          **options) -> list[ClosedLoopResult]:
+        """Many closed-loop trials of one ensemble and task: ``setups[b]`` holds trial b's TrialSetup
+        per liquid. Runs on ``threads`` C++ workers (None = all cores) with the GIL released; every
+        trial is independent, so the results do not depend on ``threads``."""
+        if not isinstance(task, ClosedLoopTask):
+            raise ValueError(f"task must be a ClosedLoopTask, got {type(task).__name__}")
+        mode = check_mode(task.mode)
+        specs = list(specs)
+        L = len(specs)
+        if L < 1:
+            raise ValueError("specs must hold at least one LiquidSpec")
+        if mode == "single" and L != 1:
+            raise ValueError(f"mode='single' needs exactly one liquid, got {L}")
+        opts = dict(options)
+        th = _threads(threads if threads is not None else opts.pop("threads", None))
+        opts.pop("threads", None)
+        code = task.code
+        if not isinstance(code, PopulationCode):
+            raise ValueError(f"task.code must be a PopulationCode, got {type(code).__name__}")
+        models = []
+        for s in specs:
+            sem, rule, tau = _parse_options(s, opts)
+            models.append((_model(s, code, sem, rule, tau), sem))
+        J = code.n_groups
+        M = code.group_size
+        grid = np.array([np.asarray(g, dtype=np.float64) for g in code.grids])
+        if grid.shape != (J, M):
+            raise ValueError(f"every group of the code must have {M} grid points")
+        bias = _vector(task.bias, J, "task.bias")
+        rng_ = _vector(task.range_, J, "task.range_")
+        if np.any(rng_ == 0):
+            raise ValueError(f"task.range_ must be non-zero for every joint, got {rng_}")
+        start = _vector(task.start, J, "task.start")
+        steps = int(task.steps)
+        alive = np.ones(L, dtype=bool) if task.column_alive is None else _mask(task.column_alive, L, "task.column_alive")
+        if not alive.any():
+            raise ValueError("task.column_alive must keep at least one liquid")
+        ro = list(task.readouts)
+        ns = [s.n for s in specs]
+        if mode == "monolithic":
+            if len(ro) != 1:
+                raise ValueError(f"mode='monolithic' needs one readout over the concatenated states, got {len(ro)}")
+            shapes = [(J, sum(ns))]
+        else:
+            if len(ro) != L:
+                raise ValueError(f"mode={mode!r} needs one readout per liquid ({L}), got {len(ro)}")
+            shapes = [(J, n) for n in ns]
+        coefs, icpts = [], []
+        for r, ((coef, icpt), shp) in enumerate(zip(ro, shapes)):
+            coef = np.ascontiguousarray(coef, dtype=np.float64)
+            icpt = np.asarray(icpt, dtype=np.float64)
+            if coef.shape != shp or icpt.shape != (J,):
+                raise ValueError(f"task.readouts[{r}] must be (coef {shp}, intercept ({J},)), "
+                                 f"got ({coef.shape}, {icpt.shape})")
+            if not (np.all(np.isfinite(coef)) and np.all(np.isfinite(icpt))):
+                raise ValueError(f"task.readouts[{r}] contains NaN or infinity")
+            coefs.append(coef)
+            icpts.append(icpt)
+        setups = [list(t) for t in setups]
+        cfgs = []
+        for b, trial in enumerate(setups):
+            if len(trial) != L:
+                raise ValueError(f"setups[{b}] must hold one TrialSetup per liquid ({L}), got {len(trial)}")
+            cfgs.append([_config(m, s, st, sem, f"setups[{b}][{li}]")
+                         for li, ((m, sem), s, st) in enumerate(zip(models, specs, trial))])
+        for m, _ in models:
+            _ensure_table(m, steps)
+        command, outputs, spikes = _kernel.lsm_closed_loop(
+            [m for m, _ in models], MODE_CODE[mode], grid, coefs, np.array(icpts), bias, rng_, start, steps, alive,
+            cfgs, th, bool(record_outputs), bool(record_spikes))
+        return [ClosedLoopResult(command=command[b], outputs=None if outputs is None else outputs[b],
+                                 spikes=None if spikes[b] is None else list(spikes[b]))
+                for b in range(len(cfgs))]
+
+    @classmethod
+    def batch_open_loop(cls, specs: LiquidSpec | Sequence[LiquidSpec], code: PopulationCode | None,
+                        setups: Sequence[TrialSetup], actives, threads: int | None = None,
+                        record_spikes: bool = False, filtered: bool = True, record_v: bool = False,
+                        out: np.ndarray | None = None, **options) -> list[TrialResult]:
+        """Many open-loop (teacher-forced) trials in one native call, e.g. a readout's training data.
+
+        specs: one LiquidSpec for every trial or one per trial. setups: one TrialSetup per trial.
+        actives: (B, T, G) or a list of (T_b, G) input indices. out: optional C-contiguous float64
+        (B, T, N) array the filtered states are written into (then ``TrialResult.filtered`` are its
+        rows). Runs on ``threads`` C++ workers (None = all cores); results do not depend on it."""
+        setups = list(setups)
+        B = len(setups)
+        spec_list = [specs] * B if isinstance(specs, LiquidSpec) else list(specs)
+        if len(spec_list) != B:
+            raise ValueError(f"specs must be one LiquidSpec or one per setup ({B}), got {len(spec_list)}")
+        opts = dict(options)
+        th = _threads(threads if threads is not None else opts.pop("threads", None))
+        opts.pop("threads", None)
+        if isinstance(actives, np.ndarray) and actives.ndim == 3:
+            act_list = list(actives)
+        else:
+            act_list = list(actives)
+        if len(act_list) != B:
+            raise ValueError(f"actives must hold one (T, G) array per setup ({B}), got {len(act_list)}")
+        models, cfgs, acts = [], [], []
+        for b, (s, st, a) in enumerate(zip(spec_list, setups, act_list)):
+            sem, rule, tau = _parse_options(s, opts)
+            m = _model(s, code, sem, rule, tau)
+            a = _active(a, m.G, 2, f"actives[{b}]")
+            _ensure_table(m, a.shape[0])
+            models.append(m)
+            cfgs.append(_config(m, s, st, sem, f"setups[{b}]"))
+            acts.append(a)
+        if out is not None:
+            if (not isinstance(out, np.ndarray) or out.dtype != np.float64 or not out.flags.c_contiguous
+                    or not out.flags.writeable):
+                raise ValueError("out must be a writeable C-contiguous float64 array")
+            if out.ndim != 3 or out.shape[0] != B:
+                raise ValueError(f"out must be shaped ({B}, T, N), got {out.shape}")
+            for b, (s, a) in enumerate(zip(spec_list, acts)):
+                if out.shape[1:] != (a.shape[0], s.n):
+                    raise ValueError(f"out[{b}] must be shaped {(a.shape[0], s.n)}, got {out.shape[1:]}")
+        spk, vv, ff = _kernel.lsm_batch_open_loop(models, cfgs, acts, th, bool(record_spikes), bool(record_v),
+                                                  bool(filtered) and out is None, out)
+        res = []
+        for b in range(B):
+            f = out[b] if out is not None else ff[b]
+            res.append(TrialResult(spikes=spk[b], filtered=f, v=vv[b]))
+        return res
+
+
+__all__ = ["NativeBackend", "draw_noise", "draw_resets", "filter_table", "floor_ms", "kernel_delay_steps",
+           "refractory", "step_constants", "check_seed", "OPTIONS"]

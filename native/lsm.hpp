@@ -1,0 +1,220 @@
+// The LSM simulator core (no Python here): models, trials, the three step semantics, the membrane
+// filter, closed loop and a small thread pool. Bindings live in lsm_py.cpp.
+//
+// Units: ms, mV, nA, nF. Every per-semantics constant (decay factors, propagators) is computed in
+// Python (lsmarm.backends.native.step_constants) and passed in, so the numpy reference steppers use
+// the very same doubles.
+#pragma once
+
+#include <atomic>
+#include <cmath>
+#include <cstdint>
+#include <exception>
+#include <functional>
+#include <mutex>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace lsm {
+
+enum Semantics : int { BEE = 0, EXACT = 1, SPINNAKER = 2 };
+enum Mode : int { SINGLE = 0, PARALLEL = 1, SERIAL = 2, MONOLITHIC = 3 };
+
+constexpr int VW = 4;  // lanes of the per-neuron loops; per-neuron arrays are padded to a multiple
+inline int64_t padded(int64_t n) { return (n + VW - 1) / VW * VW; }
+
+// ------------------------------------------------------------------------------------------------
+// Counter-based random numbers. A draw is a pure function of (stream key, counter): wyrand's output
+// function applied to key + (counter + 1) * P0 (the wyrand stream started at key). Gaussians use a
+// 256-layer ziggurat (Marsaglia & Tsang); the rare slow path takes extra draws from a second stream
+// at counters counter * 64 + j. Results therefore do not depend on threads or call order.
+
+constexpr uint64_t WY_P0 = 0xa0761d6478bd642fULL;
+constexpr uint64_t WY_P1 = 0xe7037ed1a0b428dbULL;
+
+inline uint64_t splitmix(uint64_t z) {
+    z += 0x9e3779b97f4a7c15ULL;
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+}
+
+inline uint64_t wy_at(uint64_t key, uint64_t n) {
+    const uint64_t s = key + (n + 1) * WY_P0;
+    const __uint128_t m = (__uint128_t)s * (s ^ WY_P1);
+    return (uint64_t)(m >> 64) ^ (uint64_t)m;
+}
+
+// uniform in [0, 1) with 53 random bits
+inline double u53(uint64_t r) { return (double)(r >> 11) * 0x1.0p-53; }
+
+constexpr uint64_t DOMAIN_NOISE = 0x4e4f495345000001ULL;
+constexpr uint64_t DOMAIN_EXTRA = 0x4e4f495345000002ULL;
+constexpr uint64_t DOMAIN_RESET = 0x5245534554000003ULL;
+
+inline uint64_t stream_key(uint64_t seed, uint64_t domain) { return splitmix(splitmix(seed) ^ domain); }
+
+struct Ziggurat {
+    double x[257];
+    double f[257];
+    double w[256];
+    uint64_t k[256];
+    double r;
+    Ziggurat();
+};
+extern const Ziggurat ZIG;
+
+double gauss_slow(uint64_t key_extra, uint64_t n, uint64_t r);
+
+// standard normal for counter n
+inline double gauss_at(uint64_t key, uint64_t key_extra, uint64_t n) {
+    const uint64_t r = wy_at(key, n);
+    const unsigned idx = (unsigned)(r & 0xff);
+    const uint64_t rabs = r >> 12;
+    // signed conversion (rabs < 2^52) and a branch-free sign: the sign bit is random, a branch on it
+    // would be mispredicted half the time
+    const double x = (double)(int64_t)rabs * ZIG.w[idx];
+    if (__builtin_expect(rabs < ZIG.k[idx], 1)) {
+        uint64_t b;
+        __builtin_memcpy(&b, &x, 8);
+        b ^= (r & 0x100) << 55;
+        double y;
+        __builtin_memcpy(&y, &b, 8);
+        return y;
+    }
+    return gauss_slow(key_extra, n, r);
+}
+
+// ------------------------------------------------------------------------------------------------
+// A liquid with its input projection, ready to simulate (read-only while trials run).
+
+struct Model {
+    int sem = BEE;
+    int64_t n = 0;            // neurons
+    int64_t n_syn = 0;        // synapses
+    int dmax = 0;             // largest delay in steps (bee: 0)
+    int d1 = 1;               // dmax + 1
+    std::vector<double> c;    // semantics constants (see step_constants in native.py)
+    double dt = 2.0, v_rest = 0.0, v_thresh = 15.0;
+    std::vector<double> tref; // per neuron, padded: ms (bee) or ticks (spinnaker); unused by exact
+    std::vector<uint8_t> inh; // per neuron
+    // recurrent synapses, CSR by (pre, delay): synapses of pre p with delay d are
+    // [start[p*d1 + d], start[p*d1 + d + 1]), in their original order
+    std::vector<int64_t> start;
+    std::vector<int32_t> post;
+    std::vector<double> w, U, D, F;
+    std::vector<int64_t> orig;  // original synapse index of each CSR slot
+    bool stp = false;
+    bool reset_redraw = false;  // exact: reset voltage redrawn from U[vr_lo, vr_hi) at every spike
+    double vr_lo = 0.0, vr_hi = 0.0;
+    // input projection (CSR by input neuron)
+    int64_t n_inputs = 0;
+    int G = 0;  // groups (active indices per step)
+    std::vector<int64_t> in_start;
+    std::vector<int32_t> in_post;
+    std::vector<double> in_w;
+    std::vector<int64_t> in_base;  // first target of input u when its targets are contiguous, else -1
+    void index_inputs();
+    // filter table: ftab[n] = exp(-(n dt)/tau) as numpy computes it
+    std::vector<double> ftab;
+
+    void build(const int64_t *pre, const int64_t *post_, const double *w_, const int64_t *dsteps, const double *U_,
+               const double *D_, const double *F_, int64_t S);
+};
+
+// Everything one trial starts from (pointers stay owned by the caller for the trial's life).
+struct TrialConfig {
+    std::vector<double> v_init, i_offset, v_reset;
+    uint64_t seed = 0;
+    double sigma = 0.0;
+    const double *noise = nullptr;  // (noise_rows, n) nA, row k used in step k, last row repeats
+    int64_t noise_rows = 0;
+    const double *resets = nullptr;  // (reset_rows, n) mV reset values of spikes in step k
+    int64_t reset_rows = 0;
+    std::vector<uint8_t> synapse_alive;  // (S,) in original order, empty = intact
+    std::vector<uint8_t> neuron_alive;   // (n,), empty = intact
+};
+
+struct LoopArgs;
+
+struct Trial {
+    const Model *M = nullptr;
+    int64_t k = 0;  // index of the next step
+    std::vector<double> v, ie, ii, timer, ioff, vr;
+    std::vector<int64_t> amask;  // -1 alive, 0 dead (and the padding lanes)
+    std::vector<int64_t> sflag;  // spike mask of this step
+    std::vector<double> w_eff;  // damaged weights (CSR order) or empty
+    const double *w = nullptr;
+    std::vector<double> su, sx, slast;  // STP state per CSR synapse
+    std::vector<std::vector<int32_t>> hist;  // exact: spike lists of the last d1 steps
+    std::vector<int32_t> spikes;             // this step's spikes (ascending); the previous step's for bee
+    std::vector<double> rbe, rbi;            // spinnaker ring buffers (R x n)
+    int R = 1;
+    const double *noise = nullptr;
+    int64_t noise_rows = 0;
+    double sigma = 0.0;
+    uint64_t kn = 0, kx = 0, kr = 0;
+    std::vector<double> nbuf;
+    const double *resets = nullptr;
+    int64_t reset_rows = 0;
+    std::vector<double> fm;
+    std::vector<int64_t> fl;
+
+    void reset(const Model &model, const TrialConfig &cfg);
+    // one step with G active input indices (validated by the caller); fills `spikes`, feeds the filter
+    void step(const int64_t *active);
+    // filter read at step s (the step whose spikes were fed last: s = k - 1)
+    inline double read(int64_t i, int64_t s) const { return fl[i] >= 0 ? fm[i] * M->ftab[s - fl[i]] : 0.0; }
+    void read_all(double *out) const;
+
+   private:
+    void noise_row(const double *&nz);
+    void step_bee(const int64_t *active, const double *nz);
+    void step_exact(const int64_t *active, const double *nz);
+    void step_spinnaker(const int64_t *active, const double *nz);
+    void deliver(int32_t pre, int d, double tnow);
+    void add_input(const int64_t *active, double *target);
+    void feed_filter();
+    void collect_spikes();
+    struct LoopArgs loop_args(const double *nz);
+};
+
+// ISA of the per-neuron loops: 1 = AVX2, 0 = SSE2 (same results); set_isa(-1) = auto
+int isa_level();
+bool set_isa(int level);
+
+// fill out[i] = sigma * N(0,1) for counters step*n + i
+void fill_noise(uint64_t seed, int64_t step, int64_t n, double sigma, double *out);
+// reset draws lo + (hi - lo) * U[0,1) for counters step*n + i
+void fill_resets(uint64_t seed, int64_t step, int64_t n, double lo, double hi, double *out);
+
+// ------------------------------------------------------------------------------------------------
+// closed loop
+
+struct ClosedLoop {
+    int mode = PARALLEL;
+    int L = 1;        // liquids
+    int J = 1;        // joints = code groups
+    int64_t steps = 1;
+    int64_t M = 1;    // input neurons per group
+    std::vector<double> grid;  // J x M
+    bool grid_sorted = true;
+    std::vector<std::vector<double>> coefT;  // per readout (N_r x J), monolithic: one over sum N
+    std::vector<double> intercept;           // readouts x J
+    std::vector<double> bias, range, start;  // J
+    std::vector<uint8_t> alive;              // L
+};
+
+// trials must be reset already; command (steps+1, J); outputs (steps, R, J) or null where R = L or 1
+// (monolithic); spikes[l] (steps, n_l) bool or null
+void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *command, double *outputs,
+                     const std::vector<uint8_t *> &spikes);
+
+int64_t encode_index(const double *grid, int64_t M, bool sorted, double value);
+
+// run fn(i) for i in [0, n) on `threads` workers; rethrows the first exception
+void parallel_for(int64_t n, int threads, const std::function<void(int64_t)> &fn);
+
+}  // namespace lsm
