@@ -1,0 +1,285 @@
+"""Slow, readable numpy steppers of the step semantics of :mod:`lsmarm.params`: the references the
+native kernel (and other backends) are checked against, spike for spike and bit for bit.
+
+They use the per-step constants of :func:`lsmarm.backends.native.step_constants` and the order of
+operations written in :mod:`lsmarm.backends.native`'s docstring; nothing here calls the kernel.
+Randomness is always supplied: ``noise`` (steps, N) nA and, for the ``exact`` semantics with a reset
+redrawn at every spike, ``reset_draws`` (steps, N) mV (row k is used in step k; past the end the last
+row repeats). :func:`lsmarm.backends.native.draw_noise` / ``draw_resets`` give the kernel's own draws.
+
+API:
+- ``ReferenceStepper(spec, code, constants, noise, semantics=None, damage=None, reset_draws=None,
+  delay_rule=None)`` with ``.step(active) -> (N,) bool spikes`` and the state ``.v``, ``.ie``, ``.ii``.
+- ``step_trial(spec, code, active, constants, noise, ...) -> (spikes (T, N) bool, v (T, N) mV)``.
+- ``closed_loop_reference(specs, task, constants, noises, ...) -> (command, outputs, spikes)``: the
+  protocol's closed loop with :class:`lsmarm.encoding.PopulationCode` encoding,
+  :class:`lsmarm.readout.MembraneFilter` and numpy readouts.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from lsmarm.backends.native import kernel_delay_steps, refractory, step_constants
+from lsmarm.backends.protocol import ClosedLoopTask
+from lsmarm.encoding import PopulationCode
+from lsmarm.liquid import Damage, LiquidSpec, TrialConstants
+from lsmarm.readout import FILTER_TAU_MS, MembraneFilter
+
+
+class ReferenceStepper:
+    """One trial of ``spec`` stepped in numpy (see the module docstring)."""
+
+    def __init__(self, spec: LiquidSpec, code: PopulationCode | None, constants: TrialConstants,
+                 noise: np.ndarray, semantics: str | None = None, damage: Damage | None = None,
+                 reset_draws: np.ndarray | None = None, delay_rule: str | None = None):
+        self.spec = spec
+        self.sem = semantics or spec.semantics
+        p = spec.params
+        n = spec.n
+        self.n = n
+        self.c = step_constants(spec, self.sem)
+        self.tref = refractory(spec, self.sem)
+        self.dt, self.v_rest, self.v_thresh = float(p.dt), float(p.v_rest), float(p.v_thresh)
+        self.v = np.array(constants.v_init, dtype=np.float64)
+        self.i_offset = np.array(constants.i_offset, dtype=np.float64)
+        self.v_reset = np.array(constants.v_reset, dtype=np.float64)
+        self.ie = np.zeros(n)
+        self.ii = np.zeros(n)
+        self.timer = np.zeros(n)
+        self.noise = np.asarray(noise, dtype=np.float64)
+        if self.noise.ndim != 2 or self.noise.shape[1] != n:
+            raise ValueError(f"noise must be shaped (steps, {n})")
+        self.redraw = bool(spec.v_reset_per_spike) and self.sem == "exact"
+        self.reset_draws = None if reset_draws is None else np.asarray(reset_draws, dtype=np.float64)
+        if self.redraw and self.reset_draws is None:
+            raise ValueError("this spec redraws v_reset at every spike: supply reset_draws (steps, N) mV")
+        self.alive = np.ones(n, dtype=bool)
+        w = spec.weight.copy()
+        if damage is not None:
+            if damage.neuron_alive is not None:
+                self.alive = np.asarray(damage.neuron_alive, dtype=bool).copy()
+            if damage.synapse_alive is not None:
+                w = np.where(np.asarray(damage.synapse_alive, dtype=bool), w, 0.0)
+        # synapses in delivery order: ascending pre, then spec order
+        self.order = np.argsort(spec.pre, kind="stable")
+        self.pre = spec.pre[self.order]
+        self.post = spec.post[self.order]
+        self.w = w[self.order]
+        self.delay = kernel_delay_steps(spec, self.sem, delay_rule)[self.order]
+        self.from_inh = spec.inhibitory[self.pre]
+        self.stp = bool(spec.stp) and self.sem == "exact"
+        if self.stp:
+            self.U = spec.U[self.order]
+            self.D = spec.D[self.order]
+            self.F = spec.F[self.order]
+            self.u = self.U.copy()
+            self.x = np.ones(self.n_syn)
+            self.t_last = np.full(self.n_syn, -np.inf)
+        self.dmax = int(self.delay.max()) if self.n_syn else 0
+        self.history: list[np.ndarray] = []  # spike masks of past steps (exact, spinnaker)
+        self.prev = np.zeros(n, dtype=bool)  # bee: the previous step's spikes
+        if self.sem == "spinnaker":
+            self.ring_e = np.zeros((self.dmax + 2, n))
+            self.ring_i = np.zeros((self.dmax + 2, n))
+        self.proj = code.projection(spec.inhibitory) if code is not None else None
+        self.G = code.n_groups if code is not None else 0
+        self.k = 0
+
+    @property
+    def n_syn(self) -> int:
+        return int(self.pre.shape[0])
+
+    def _row(self, arr: np.ndarray) -> np.ndarray:
+        return arr[min(self.k, arr.shape[0] - 1)]
+
+    def _input(self, active: np.ndarray, target: np.ndarray) -> None:
+        """Add the projection weights of this step's active inputs (group order) to ``target``."""
+        if self.proj is None:
+            return
+        for a in np.asarray(active, dtype=np.int64).reshape(-1):
+            if a >= 0:
+                s = slice(self.proj.start[a], self.proj.start[a + 1])
+                np.add.at(target, self.proj.post[s], self.proj.weight[s])
+
+    def _deliver_static(self, sel: np.ndarray, ie: np.ndarray, ii: np.ndarray) -> None:
+        """Add w for the selected synapses (in delivery order) to ie (E pre) or ii (I pre)."""
+        e = sel & ~self.from_inh
+        i = sel & self.from_inh
+        np.add.at(ie, self.post[e], self.w[e])
+        np.add.at(ii, self.post[i], self.w[i])
+
+    def _deliver_stp(self, sel: np.ndarray, tnow: float) -> None:
+        """Tsodyks-Markram at delivery, one synapse after the other (Python floats = IEEE doubles)."""
+        for s in np.nonzero(sel)[0]:
+            dtl = tnow - self.t_last[s]
+            U = float(self.U[s])
+            ef = math.exp(-dtl / self.F[s]) if self.F[s] > 0 else 0.0
+            ed = math.exp(-dtl / self.D[s]) if self.D[s] > 0 else 0.0
+            u = U + (float(self.u[s]) - U) * ef
+            x = 1.0 + (float(self.x[s]) - 1.0) * ed
+            tgt = self.ii if self.from_inh[s] else self.ie
+            tgt[self.post[s]] = tgt[self.post[s]] + float(self.w[s]) * u * x
+            x = x * (1.0 - u)
+            u = u + U * (1.0 - u)
+            self.u[s], self.x[s], self.t_last[s] = u, x, tnow
+
+    def step(self, active) -> np.ndarray:
+        """One step with the (G,) active input indices (-1 = silent); returns (N,) bool spikes."""
+        nz = self._row(self.noise)
+        if self.sem == "bee":
+            spk = self._step_bee(active, nz)
+        elif self.sem == "exact":
+            spk = self._step_exact(active, nz)
+        else:
+            spk = self._step_spinnaker(active, nz)
+        self.k += 1
+        return spk
+
+    def _step_bee(self, active, nz):
+        c = self.c
+        self.ie = self.ie * c[0]
+        self.ii = self.ii * c[1]
+        self._deliver_static(self.prev[self.pre], self.ie, self.ii)
+        self._input(active, self.ie)
+        al = self.alive
+        v0, t0 = self.v, self.timer
+        spk = al & (v0 >= self.v_thresh)
+        v = np.where(spk, self.v_reset, v0)
+        t = np.where(spk, self.tref, t0)
+        vn = v + ((self.ie + self.ii + self.i_offset + nz) * c[2] + (self.v_rest - v) * c[3])
+        vv = np.where(t > 0.0, self.v_reset, vn)
+        vv = np.where(vv < -self.v_thresh, -self.v_thresh, vv)
+        vv = np.where(vv > self.v_thresh, self.v_thresh, vv)
+        self.v = np.where(al, vv, v0)
+        self.timer = np.where(al, np.where(t > 0.0, t, 0.0) - self.dt, t0)
+        self.prev = spk
+        return spk
+
+    def _step_exact(self, active, nz):
+        c = self.c
+        al = self.alive
+        held = self.timer > 0.0
+        vn = (self.v_rest + (self.v - self.v_rest) * c[0] + self.ie * c[1] + self.ii * c[2]
+              + (self.i_offset + nz) * c[3])
+        v = np.where(held | ~al, self.v, vn)
+        spk = ~held & al & (v > self.v_thresh)
+        self.v = v
+        self.timer = np.where(al, 0.0, self.timer)
+        self.ie = np.where(al, self.ie * c[4], self.ie)
+        self.ii = np.where(al, self.ii * c[5], self.ii)
+        self.history.append(spk)
+        tnow = self.k * self.dt
+        for d in range(self.dmax, -1, -1):
+            src = self.k - d
+            if src < 0:
+                continue
+            sel = self.history[src][self.pre] & (self.delay == d)
+            if self.stp:
+                self._deliver_stp(sel, tnow)
+            else:
+                self._deliver_static(sel, self.ie, self.ii)
+        self._input(active, self.ie)
+        if self.redraw:
+            self.v = np.where(spk, self._row(self.reset_draws), self.v)
+        else:
+            self.v = np.where(spk, self.v_reset, self.v)
+        self.timer = np.where(spk, 1.0, self.timer)
+        return spk
+
+    def _step_spinnaker(self, active, nz):
+        c = self.c
+        R = self.ring_e.shape[0]
+        slot = self.k % R
+        al = self.alive
+        e0, h0 = self.ie, self.ii
+        e = e0 + self.ring_e[slot] * c[2]
+        h = h0 + self.ring_i[slot] * c[3]
+        self.ring_e[slot] = 0.0
+        self.ring_i[slot] = 0.0
+        I = e + h + self.i_offset + nz
+        alpha = I * c[1] + self.v_rest
+        vn = alpha - c[0] * (alpha - self.v)
+        held = self.timer > 0.0
+        v = np.where(held, self.v, vn)
+        t = np.where(held, self.timer - 1.0, self.timer)
+        spk = al & (v >= self.v_thresh)
+        v = np.where(spk, self.v_reset, v)
+        t = np.where(spk, self.tref, t)
+        self.v = np.where(al, v, self.v)
+        self.timer = np.where(al, t, self.timer)
+        self.ie = np.where(al, e * c[4], e0)
+        self.ii = np.where(al, h * c[5], h0)
+        sel = spk[self.pre]
+        for d in range(1, self.dmax + 1):
+            sd = sel & (self.delay == d)
+            tgt = (self.k + d) % R
+            self._deliver_static(sd, self.ring_e[tgt], self.ring_i[tgt])
+        self._input(active, self.ring_e[(self.k + 1) % R])
+        return spk
+
+
+def step_trial(spec: LiquidSpec, code: PopulationCode | None, active: np.ndarray, constants: TrialConstants,
+               noise: np.ndarray, semantics: str | None = None, damage: Damage | None = None,
+               reset_draws: np.ndarray | None = None, delay_rule: str | None = None):
+    """A whole open-loop trial: (T, G) active inputs -> (spikes (T, N) bool, v (T, N) mV after each step)."""
+    st = ReferenceStepper(spec, code, constants, noise, semantics, damage, reset_draws, delay_rule)
+    active = np.atleast_2d(np.asarray(active, dtype=np.int64))
+    T = active.shape[0]
+    spikes = np.zeros((T, spec.n), dtype=bool)
+    v = np.zeros((T, spec.n))
+    for k in range(T):
+        spikes[k] = st.step(active[k])
+        v[k] = st.v
+    return spikes, v
+
+
+def closed_loop_reference(specs: Sequence[LiquidSpec], task: ClosedLoopTask, constants: Sequence[TrialConstants],
+                          noises: Sequence[np.ndarray], reset_draws: Sequence[np.ndarray] | None = None,
+                          damages: Sequence[Damage | None] | None = None, semantics: str | None = None):
+    """The protocol's closed loop in numpy. Returns (command (steps+1, J), outputs (steps, L or 1, J),
+    spikes: per liquid (steps, N))."""
+    L = len(specs)
+    mode = task.mode
+    code = task.code
+    steppers = [ReferenceStepper(s, code, c, nz, semantics, None if damages is None else damages[i],
+                                 None if reset_draws is None else reset_draws[i])
+                for i, (s, c, nz) in enumerate(zip(specs, constants, noises))]
+    filters = [MembraneFilter(s.n, FILTER_TAU_MS) for s in specs]
+    bias = np.asarray(task.bias, dtype=np.float64)
+    rng_ = np.asarray(task.range_, dtype=np.float64)
+    alive = np.ones(L, dtype=bool) if task.column_alive is None else np.asarray(task.column_alive, dtype=bool)
+    steps = int(task.steps)
+    J = bias.shape[0]
+    command = np.zeros((steps + 1, J))
+    command[0] = task.start
+    n_out = 1 if mode == "monolithic" else L
+    outputs = np.zeros((steps, n_out, J))
+    rasters = [np.zeros((steps, s.n), dtype=bool) for s in specs]
+    feedback = np.tile(np.asarray(task.start, dtype=np.float64), (L, 1))
+    dt = specs[0].params.dt
+    for k in range(steps):
+        states = []
+        for li in range(L):
+            active = code.indices(((feedback[li] - bias) / rng_)[None, :])[0]
+            spk = steppers[li].step(active)
+            rasters[li][k] = spk
+            states.append(filters[li].update(spk, k * dt))
+        if mode == "monolithic":
+            x = np.concatenate([s if a else np.zeros_like(s) for s, a in zip(states, alive)])
+            coef, icpt = task.readouts[0]
+            out = bias + (np.asarray(coef) @ x + np.asarray(icpt)) * rng_
+            outputs[k, 0] = out
+            cmd = out
+            feedback = np.tile(out, (L, 1))
+        else:
+            outs = np.stack([bias + (np.asarray(c) @ s + np.asarray(b)) * rng_
+                             for (c, b), s in zip(task.readouts, states)])
+            outputs[k] = outs
+            cmd = outs[alive].mean(axis=0)
+            feedback = np.tile(cmd, (L, 1)) if mode in ("parallel", "modular") else outs.copy()
+        command[k + 1] = cmd
+    return command, outputs, rasters

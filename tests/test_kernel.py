@@ -1,0 +1,364 @@
+"""The native kernel against the numpy reference steppers (tests/reference_steppers.py): spike for
+spike and bit for bit, per-step vs whole-trial, thread counts, instruction sets, damage, closed-loop
+modes and error messages."""
+
+import numpy as np
+import pytest
+
+from lsmarm import _kernel
+from lsmarm.backends import get
+from lsmarm.backends.native import NativeBackend, draw_noise, draw_resets
+from lsmarm.backends.protocol import ClosedLoopTask, TrialSetup
+from lsmarm.encoding import arm2dof_code, baxter_code, baxter_index_noise
+from lsmarm.liquid import Damage, kill_neurons, drop_synapses, trial_constants
+from lsmarm.readout import filter_states
+
+from .reference_steppers import ReferenceStepper, closed_loop_reference, step_trial
+
+
+@pytest.fixture(scope="module")
+def code():
+    return baxter_code()
+
+
+@pytest.fixture(scope="module")
+def code3():
+    return arm2dof_code((-11.93, -2.30), (9.93, 3.35))
+
+
+def teacher_inputs(code, T, seed=0):
+    """(T, 4) indices of a smooth joint trajectory on the Baxter code, with the training index noise."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 2 * np.pi, T)[:, None]
+    ph = rng.uniform(0, 2 * np.pi, 4)
+    values = 0.9 * np.sin(t * np.array([1.0, 2.0, 1.5, 0.5]) + ph)
+    return baxter_index_noise(code.indices(values), code, rng)
+
+
+def arm_inputs(code, T, seed=0):
+    """(T, 6) random-walk indices on the chapter-3 code (every group active)."""
+    rng = np.random.default_rng(seed)
+    local = np.clip(np.cumsum(rng.integers(-2, 3, (T, 6)), axis=0) + 25, 0, 49)
+    return local + np.arange(6) * 50
+
+
+def constants_and_noise(spec, seed, T, sigma=None):
+    c = trial_constants(spec, np.random.default_rng(seed))
+    s = spec.params.i_noise if sigma is None else sigma
+    return c, draw_noise(seed, T, spec.n, s)
+
+
+# --------------------------------------------------------------------------------------------------
+# semantics vs the reference steppers
+
+
+def test_bee_matches_reference_1000_steps(bee_spec, code):
+    T = 1000
+    act = teacher_inputs(code, T)
+    c, noise = constants_and_noise(bee_spec, 11, T)
+    ref_spk, ref_v = step_trial(bee_spec, code, act, c, noise)
+    b = NativeBackend(bee_spec, code)
+    b.reset(TrialSetup(seed=11, constants=c, noise=noise))
+    r = b.run(act, record_v=True)
+    assert ref_spk.mean() > 0.05  # a live liquid (~100 Hz at dt = 2 ms)
+    np.testing.assert_array_equal(r.spikes, ref_spk)
+    np.testing.assert_array_equal(r.v, ref_v)
+    np.testing.assert_array_equal(r.filtered, filter_states(ref_spk, bee_spec.params.dt))
+    # the internal generator is the same noise as the drawn array
+    b.reset(TrialSetup(seed=11))
+    np.testing.assert_array_equal(b.run(act).spikes, ref_spk)
+
+
+@pytest.mark.parametrize("rule", ["truncate", "round"])
+def test_exact_stp_matches_reference_1000_steps(brian_era_spec, code3, rule):
+    spec = brian_era_spec.replace(delay_rule=rule)
+    assert spec.stp and spec.v_reset_per_spike
+    if rule == "round":
+        assert spec.delay_steps().max() == 1  # EE 1.5 ms -> one step
+    T = 1000
+    act = arm_inputs(code3, T)
+    c, noise = constants_and_noise(spec, 5, T)
+    resets = draw_resets(5, T, spec.n, spec.params.v_reset)
+    ref_spk, ref_v = step_trial(spec, code3, act, c, noise, reset_draws=resets)
+    b = NativeBackend(spec, code3)
+    b.reset(TrialSetup(seed=5, constants=c, noise=noise, reset_draws=resets))
+    r = b.run(act, record_v=True)
+    assert ref_spk.mean() > 0.01
+    np.testing.assert_array_equal(r.spikes, ref_spk)
+    np.testing.assert_array_equal(r.v, ref_v)
+    # internal noise and reset draws = the drawn arrays
+    b.reset(TrialSetup(seed=5, constants=c))
+    r2 = b.run(act, record_v=True)
+    np.testing.assert_array_equal(r2.spikes, ref_spk)
+    np.testing.assert_array_equal(r2.v, ref_v)
+
+
+def test_exact_without_stp_and_fixed_reset(bee_spec, code):
+    spec = bee_spec.replace(semantics="exact", delay=np.full(bee_spec.n_synapses, 2.0))  # 1 step delays
+    T = 300
+    act = teacher_inputs(code, T, 3)
+    c, noise = constants_and_noise(spec, 2, T)
+    ref_spk, ref_v = step_trial(spec, code, act, c, noise)
+    b = NativeBackend(spec, code)
+    b.reset(TrialSetup(seed=2, constants=c, noise=noise))
+    r = b.run(act, record_v=True)
+    assert ref_spk.any()
+    np.testing.assert_array_equal(r.spikes, ref_spk)
+    np.testing.assert_array_equal(r.v, ref_v)
+
+
+def test_spinnaker_matches_reference(bee_spec, code):
+    spec = bee_spec.replace(delay=np.where(bee_spec.inhibitory[bee_spec.pre], 2.0, 4.0))  # 1 and 2 ticks
+    T = 400
+    act = teacher_inputs(code, T, 4)
+    c, noise = constants_and_noise(spec, 8, T)
+    ref_spk, ref_v = step_trial(spec, code, act, c, noise, semantics="spinnaker")
+    b = NativeBackend(spec, code, semantics="spinnaker")
+    b.reset(TrialSetup(seed=8, constants=c, noise=noise))
+    r = b.run(act, record_v=True)
+    assert ref_spk.mean() > 0.01
+    np.testing.assert_array_equal(r.spikes, ref_spk)
+    np.testing.assert_array_equal(r.v, ref_v)
+
+
+def test_bee_liquid_without_code_and_zero_noise(bee_spec):
+    b = NativeBackend(bee_spec)
+    c = trial_constants(bee_spec, np.random.default_rng(0))
+    b.reset(TrialSetup(seed=0, noise_sigma=0.0, constants=c))
+    r = b.run(np.zeros((50, 0), dtype=np.int64), record_v=True)
+    ref_spk, ref_v = step_trial(bee_spec, None, np.zeros((50, 0), dtype=np.int64), c, np.zeros((1, bee_spec.n)))
+    np.testing.assert_array_equal(r.spikes, ref_spk)
+    np.testing.assert_array_equal(r.v, ref_v)
+
+
+# --------------------------------------------------------------------------------------------------
+# APIs agree with each other
+
+
+@pytest.mark.parametrize("which", ["bee", "exact"])
+def test_per_step_equals_whole_trial(which, bee_spec, brian_era_spec, code, code3):
+    spec, cd = (bee_spec, code) if which == "bee" else (brian_era_spec, code3)
+    T = 200
+    act = teacher_inputs(cd, T) if which == "bee" else arm_inputs(cd, T)
+    b = NativeBackend(spec, cd)
+    b.reset(TrialSetup(seed=3))
+    whole = b.run(act)
+    b.reset(TrialSetup(seed=3))
+    steps = np.array([b.step(a) for a in act])
+    np.testing.assert_array_equal(steps, whole.spikes)
+    np.testing.assert_array_equal(b.read_filter(), whole.filtered[-1])
+    # a trial split in two runs continues where it stopped
+    b.reset(TrialSetup(seed=3))
+    first, second = b.run(act[:77]), b.run(act[77:])
+    np.testing.assert_array_equal(np.vstack([first.spikes, second.spikes]), whole.spikes)
+    np.testing.assert_array_equal(np.vstack([first.filtered, second.filtered]), whole.filtered)
+
+
+def test_protocol_lookup():
+    assert get("native") is NativeBackend
+
+
+def test_batch_open_loop_threads_identical(bee_spec, code):
+    T, B = 300, 6
+    acts = np.stack([teacher_inputs(code, T, s) for s in range(B)])
+    setups = [TrialSetup(seed=100 + s) for s in range(B)]
+    res = {th: NativeBackend.batch_open_loop(bee_spec, code, setups, acts, threads=th, record_spikes=True)
+           for th in (1, 2, 4)}
+    for th in (2, 4):
+        for a, b in zip(res[1], res[th]):
+            np.testing.assert_array_equal(a.spikes, b.spikes)
+            np.testing.assert_array_equal(a.filtered, b.filtered)
+    # equal to single trials, and the out= buffer path
+    single = NativeBackend(bee_spec, code)
+    single.reset(setups[2])
+    np.testing.assert_array_equal(single.run(acts[2]).filtered, res[1][2].filtered)
+    out = np.empty((B, T, bee_spec.n))
+    r = NativeBackend.batch_open_loop(bee_spec, code, setups, acts, threads=2, out=out)
+    np.testing.assert_array_equal(out[4], res[1][4].filtered)
+    assert r[4].filtered is not None
+    assert not np.array_equal(res[1][0].spikes, res[1][1].spikes)  # different seeds, different trials
+
+
+def test_instruction_sets_identical(bee_spec, brian_era_spec, code, code3):
+    if _kernel.lsm_set_isa("auto") != "avx2":
+        pytest.skip("no AVX2 on this CPU")
+    out = {}
+    try:
+        for isa in ("sse2", "avx2"):
+            _kernel.lsm_set_isa(isa)
+            for name, spec, cd, act in (("bee", bee_spec, code, teacher_inputs(code, 200)),
+                                        ("exact", brian_era_spec, code3, arm_inputs(code3, 200)),
+                                        ("spinnaker", bee_spec, code, teacher_inputs(code, 200))):
+                b = NativeBackend(spec, cd, semantics=name if name == "spinnaker" else None)
+                b.reset(TrialSetup(seed=1))
+                out[isa, name] = b.run(act, record_v=True)
+    finally:
+        _kernel.lsm_set_isa("auto")
+    for name in ("bee", "exact", "spinnaker"):
+        np.testing.assert_array_equal(out["sse2", name].spikes, out["avx2", name].spikes)
+        np.testing.assert_array_equal(out["sse2", name].v, out["avx2", name].v)
+
+
+def test_noise_draws_are_gaussian_and_seeded():
+    z = draw_noise(7, 400, 500, 2.0)
+    assert z.shape == (400, 500)
+    assert abs(z.mean()) < 0.02 and abs(z.std() - 2.0) < 0.02
+    np.testing.assert_array_equal(z, draw_noise(7, 400, 500, 2.0))
+    assert not np.array_equal(z, draw_noise(8, 400, 500, 2.0))
+    u = draw_resets(7, 100, 500, (13.8, 14.5))
+    assert u.min() >= 13.8 and u.max() < 14.5 and abs(u.mean() - 14.15) < 0.01
+
+
+# --------------------------------------------------------------------------------------------------
+# damage (FACTS section 3)
+
+
+def test_damage_neurons_and_synapses(bee_spec, code):
+    T = 300
+    act = teacher_inputs(code, T, 9)
+    rng = np.random.default_rng(4)
+    alive = kill_neurons(bee_spec, 60, rng)
+    syn = drop_synapses(bee_spec, 0.25, rng)
+    dmg = Damage(synapse_alive=syn, neuron_alive=alive)
+    c, noise = constants_and_noise(bee_spec, 21, T)
+    b = NativeBackend(bee_spec, code)
+    b.reset(TrialSetup(seed=21, constants=c, noise=noise, damage=dmg))
+    r = b.run(act, record_v=True)
+    dead = ~alive
+    assert not r.spikes[:, dead].any()
+    assert np.all(r.filtered[:, dead] == 0.0)
+    np.testing.assert_array_equal(r.v[:, dead], np.broadcast_to(c.v_init[dead], (T, dead.sum())))
+    ref_spk, ref_v = step_trial(bee_spec, code, act, c, noise, damage=dmg)
+    np.testing.assert_array_equal(r.spikes, ref_spk)
+    np.testing.assert_array_equal(r.v, ref_v)
+    # synapse damage = the same liquid with those weights set to 0
+    b0 = NativeBackend(bee_spec.replace(weight=np.where(syn, bee_spec.weight, 0.0)), code)
+    b0.reset(TrialSetup(seed=21, constants=c, noise=noise, damage=Damage(neuron_alive=alive)))
+    np.testing.assert_array_equal(b0.run(act).spikes, r.spikes)
+    # and the damage goes away with the next reset
+    b.reset(TrialSetup(seed=21, constants=c, noise=noise))
+    assert b.run(act).spikes[:, dead].any()
+
+
+def test_damage_exact(brian_era_spec, code3):
+    T = 200
+    act = arm_inputs(code3, T, 2)
+    alive = kill_neurons(brian_era_spec, 60, np.random.default_rng(1))
+    c, noise = constants_and_noise(brian_era_spec, 3, T)
+    resets = draw_resets(3, T, brian_era_spec.n, brian_era_spec.params.v_reset)
+    dmg = Damage(neuron_alive=alive)
+    b = NativeBackend(brian_era_spec, code3)
+    b.reset(TrialSetup(seed=3, constants=c, noise=noise, damage=dmg, reset_draws=resets))
+    r = b.run(act, record_v=True)
+    assert not r.spikes[:, ~alive].any() and np.all(r.filtered[:, ~alive] == 0)
+    ref_spk, ref_v = step_trial(brian_era_spec, code3, act, c, noise, damage=dmg, reset_draws=resets)
+    np.testing.assert_array_equal(r.spikes, ref_spk)
+    np.testing.assert_array_equal(r.v, ref_v)
+
+
+# --------------------------------------------------------------------------------------------------
+# closed loop
+
+
+def closed_task(specs, code, mode, steps, seed=0, column_alive=None):
+    rng = np.random.default_rng(seed)
+    J = code.n_groups
+    n = [s.n for s in specs]
+    if mode == "monolithic":
+        readouts = [(rng.normal(0, 0.02, (J, sum(n))), rng.normal(0, 0.1, J))]
+    else:
+        readouts = [(rng.normal(0, 0.02, (J, k)), rng.normal(0, 0.1, J)) for k in n]
+    return ClosedLoopTask(code=code, readouts=readouts, bias=np.array([0.1, -0.2, 0.3, 0.0]),
+                          range_=np.array([0.8, 1.1, 0.9, 1.2]), start=np.array([0.05, -0.1, 0.2, 0.3]),
+                          steps=steps, mode=mode, column_alive=column_alive)
+
+
+@pytest.mark.parametrize("mode,L,alive", [("single", 1, None), ("parallel", 3, None), ("serial", 3, None),
+                                          ("modular", 3, [True, False, True]),
+                                          ("monolithic", 3, [True, True, False])])
+def test_closed_loop_modes_match_reference(bee_spec, code, mode, L, alive):
+    specs = [bee_spec] * L
+    steps = 150
+    task = closed_task(specs, code, mode, steps, column_alive=None if alive is None else np.array(alive))
+    setups = [TrialSetup(seed=40 + i) for i in range(L)]
+    res = NativeBackend.closed_loop(specs, task, setups, record_outputs=True, record_spikes=True)
+    consts = [trial_constants(s, np.random.default_rng(st.seed)) for s, st in zip(specs, setups)]
+    noises = [draw_noise(st.seed, steps, s.n, s.params.i_noise) for s, st in zip(specs, setups)]
+    cmd, outs, rasters = closed_loop_reference(specs, task, consts, noises)
+    for a, b in zip(res.spikes, rasters):
+        np.testing.assert_array_equal(a, b)
+    # the readout dot product sums in another order than numpy's: equal to rounding
+    np.testing.assert_allclose(res.command, cmd, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(res.outputs, outs, rtol=0, atol=1e-12)
+    assert res.command.shape == (steps + 1, 4) and np.all(res.command[0] == task.start)
+    assert np.ptp(res.command[1:], axis=0).max() > 1e-3  # the loop moves
+
+
+def test_batch_closed_loop_threads_identical(bee_spec, code):
+    specs = [bee_spec] * 2
+    task = closed_task(specs, code, "parallel", 120)
+    trials = [[TrialSetup(seed=10 * b + i) for i in range(2)] for b in range(5)]
+    r1 = NativeBackend.batch_closed_loop(specs, task, trials, threads=1, record_spikes=True)
+    for th in (2, 4):
+        rt = NativeBackend.batch_closed_loop(specs, task, trials, threads=th, record_spikes=True)
+        for a, b in zip(r1, rt):
+            np.testing.assert_array_equal(a.command, b.command)
+            for x, y in zip(a.spikes, b.spikes):
+                np.testing.assert_array_equal(x, y)
+    one = NativeBackend.closed_loop(specs, task, trials[3])
+    np.testing.assert_array_equal(one.command, r1[3].command)
+
+
+# --------------------------------------------------------------------------------------------------
+# errors
+
+
+def test_errors(bee_spec, code):
+    b = NativeBackend(bee_spec, code)
+    with pytest.raises(ValueError, match="reset"):
+        b.step(np.zeros(4, dtype=np.int64))
+    b.reset(TrialSetup(seed=1))
+    with pytest.raises(ValueError, match="integer"):
+        b.step(np.zeros(4))
+    with pytest.raises(ValueError, match=r"shaped \(4,\)"):
+        b.step(np.zeros(3, dtype=np.int64))
+    with pytest.raises(ValueError, match="out of range"):
+        b.step(np.array([0, 1, 2, 600]))
+    with pytest.raises(ValueError, match="out of range"):
+        b.run(np.full((5, 4), -2))
+    with pytest.raises(ValueError, match=r"shaped \(steps, 4\)"):
+        b.run(np.zeros((5, 3), dtype=np.int64))
+    bad = np.zeros((10, bee_spec.n))
+    bad[3, 7] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        b.reset(TrialSetup(seed=1, noise=bad))
+    with pytest.raises(ValueError, match="noise must be shaped"):
+        b.reset(TrialSetup(seed=1, noise=np.zeros((10, 5))))
+    with pytest.raises(ValueError, match="seed"):
+        b.reset(TrialSetup(seed=-1))
+    with pytest.raises(ValueError, match="noise_sigma"):
+        b.reset(TrialSetup(seed=1, noise_sigma=float("nan")))
+    with pytest.raises(ValueError, match="neuron_alive"):
+        b.reset(TrialSetup(seed=1, damage=Damage(neuron_alive=np.ones(5, dtype=bool))))
+    with pytest.raises(ValueError, match="bool"):
+        b.reset(TrialSetup(seed=1, damage=Damage(neuron_alive=np.ones(bee_spec.n))))
+    with pytest.raises(ValueError, match="unknown option"):
+        NativeBackend(bee_spec, code, colour="red")
+    with pytest.raises(ValueError, match="stp"):
+        NativeBackend(bee_spec.replace(stp=True), code)
+    with pytest.raises(ValueError, match="semantics"):
+        NativeBackend(bee_spec, code, semantics="nest")
+    task = closed_task([bee_spec], code, "single", 10)
+    with pytest.raises(ValueError, match="exactly one liquid"):
+        NativeBackend.closed_loop([bee_spec] * 2, closed_task([bee_spec] * 2, code, "single", 10),
+                                  [TrialSetup(seed=0)] * 2)
+    wrong = ClosedLoopTask(code=code, readouts=[(np.zeros((4, 599)), np.zeros(4))], bias=task.bias,
+                           range_=task.range_, start=task.start, steps=10, mode="single")
+    with pytest.raises(ValueError, match="readouts"):
+        NativeBackend.closed_loop([bee_spec], wrong, [TrialSetup(seed=0)])
+    nan_start = ClosedLoopTask(code=code, readouts=task.readouts, bias=task.bias, range_=task.range_,
+                               start=np.array([0.0, np.nan, 0.0, 0.0]), steps=10, mode="single")
+    with pytest.raises(ValueError, match="NaN"):
+        NativeBackend.closed_loop([bee_spec], nan_start, [TrialSetup(seed=0)])
+    with pytest.raises(ValueError, match="threads"):
+        NativeBackend.batch_closed_loop([bee_spec], task, [[TrialSetup(seed=0)]], threads=0)
