@@ -483,7 +483,9 @@ class SpinnakerBackend(Backend):
     def closed_loop(cls, specs: Sequence[LiquidSpec], task: ClosedLoopTask, setups: Sequence[TrialSetup],
                     record_outputs: bool = False, record_spikes: bool = False, **options) -> ClosedLoopResult:
         """One closed-loop trial (protocol semantics) with every liquid on the emulator and the host loop
-        in float64. The result has an extra attribute ``counters``: per liquid the per-core counters."""
+        in float64. The result has extra attributes ``counters`` (per liquid the per-core counters) and,
+        with the option ``record_inputs=True``, ``inputs`` ((steps, L, G) input indices sent per tick)."""
+        record_inputs = bool(options.pop("record_inputs", False))
         _check_options(options)
         check_mode(task.mode)
         specs = list(specs)
@@ -501,8 +503,11 @@ class SpinnakerBackend(Backend):
         outputs = np.zeros((steps, loop.n_out_rows, loop.J)) if record_outputs else None
         rasters = [np.zeros((steps, s.n), dtype=bool) for s in specs] if record_spikes else None
         dt = liqs[0].dt
+        inputs = np.zeros((steps, L, task.code.n_groups), dtype=np.int64) if record_inputs else None
         for k in range(steps):
             act = loop.active()
+            if inputs is not None:
+                inputs[k] = act
             states = []
             for li, lq in enumerate(liqs):
                 s = lq.core.tick(act[li], cur[li][k])
@@ -514,6 +519,7 @@ class SpinnakerBackend(Backend):
                 outputs[k] = outs
         res = ClosedLoopResult(command=loop.command, outputs=outputs, spikes=rasters)
         res.counters = [lq.core.counters() for lq in liqs]
+        res.inputs = inputs
         return res
 
 
