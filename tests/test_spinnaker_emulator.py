@@ -197,3 +197,18 @@ def test_backend_refuses_bad_input(square_pair):
         b.step(np.array([0, 1, 2, 600 * 2]))
     with pytest.raises(ValueError, match="core"):
         SpinnakerBackend(specs[0], code, core="gpu")
+
+
+def test_emulator_tracks_float_spinnaker_semantics(square_pair):
+    """Same inputs, noise and constants: the emulator (c) follows the native float 'spinnaker' semantics
+    (b) to quantisation error until the first spike difference, and their rates agree."""
+    from types import SimpleNamespace
+
+    from spinnaker.study import membrane_error
+
+    specs, code, theta, bias, rng_, _ = square_pair
+    m = membrane_error(SimpleNamespace(specs=specs, teacher=theta, bias=bias, range_=rng_), None, seed=2, steps=300)
+    assert m["first_spike_difference_tick"] is None or m["first_spike_difference_tick"] >= 3
+    assert m["max_abs_mV_before_first_difference"] < 0.05
+    assert abs(m["rate_b_Hz"] - m["rate_c_Hz"]) < 0.05 * m["rate_b_Hz"]
+    assert m["spike_agreement"] > 0.95
