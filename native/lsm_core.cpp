@@ -596,6 +596,26 @@ int64_t encode_index(const double *grid, int64_t M, bool sorted, double value) {
     return best;
 }
 
+// the J = 4 readout over AVX2 registers holding the 4 outputs of one lane: the same products and
+// sums per (output, lane) as the scalar loop, hence the same bits
+__attribute__((target("avx2"))) static void dot4_avx2(const double *fm, const int64_t *fl, const double *E, int64_t k,
+                                                      const double *C, int64_t n, int64_t off, double *acc) {
+    vd4 A[4];
+    for (int lane = 0; lane < 4; ++lane)
+        for (int j = 0; j < 4; ++j) A[lane][j] = acc[4 * j + lane];
+    for (int64_t i = 0; i < n; ++i) {
+        const int64_t last = fl[i];
+        if (last < 0) continue;
+        const double r = fm[i] * E[k - last];
+        const int64_t gi = off + i;
+        vd4 c;
+        __builtin_memcpy(&c, C + (size_t)gi * 4, sizeof c);
+        A[gi & 3] += r * c;
+    }
+    for (int lane = 0; lane < 4; ++lane)
+        for (int j = 0; j < 4; ++j) acc[4 * j + lane] = A[lane][j];
+}
+
 void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *command, double *outputs,
                      const std::vector<uint8_t *> &spikes) {
     const int L = cl.L, J = cl.J;
@@ -637,14 +657,18 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
             const double *C = cl.coefT[mono ? 0 : l].data();
             const int64_t off = mono ? gbase : 0;
             const double *E = T.M->ftab.data();
-            for (int64_t i = 0; i < n; ++i) {
-                const int64_t last = T.fl[i];
-                if (last < 0) continue;  // reads 0: adds exact zeros
-                const double r = T.fm[i] * E[k - last];
-                const int64_t gi = off + i;
-                const double *ci = C + (size_t)gi * J;
-                double *a = acc.data() + (gi & 3);
-                for (int j = 0; j < J; ++j) a[4 * j] += r * ci[j];
+            if (J == 4 && isa_level() == 1) {
+                dot4_avx2(T.fm.data(), T.fl.data(), E, k, C, n, off, acc.data());
+            } else {
+                for (int64_t i = 0; i < n; ++i) {
+                    const int64_t last = T.fl[i];
+                    if (last < 0) continue;  // reads 0: adds exact zeros
+                    const double r = T.fm[i] * E[k - last];
+                    const int64_t gi = off + i;
+                    const double *ci = C + (size_t)gi * J;
+                    double *a = acc.data() + (gi & 3);
+                    for (int j = 0; j < J; ++j) a[4 * j] += r * ci[j];
+                }
             }
             if (!mono) {
                 double *o = out.data() + (size_t)l * J;

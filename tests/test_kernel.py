@@ -192,11 +192,16 @@ def test_instruction_sets_identical(bee_spec, brian_era_spec, code, code3):
                 b = NativeBackend(spec, cd, semantics=name if name == "spinnaker" else None)
                 b.reset(TrialSetup(seed=1))
                 out[isa, name] = b.run(act, record_v=True)
+            task = closed_task([bee_spec] * 2, code, "monolithic", 100)
+            out[isa, "closed"] = NativeBackend.closed_loop([bee_spec] * 2, task, [TrialSetup(seed=s) for s in (1, 2)],
+                                                           record_outputs=True)
     finally:
         _kernel.lsm_set_isa("auto")
     for name in ("bee", "exact", "spinnaker"):
         np.testing.assert_array_equal(out["sse2", name].spikes, out["avx2", name].spikes)
         np.testing.assert_array_equal(out["sse2", name].v, out["avx2", name].v)
+    np.testing.assert_array_equal(out["sse2", "closed"].command, out["avx2", "closed"].command)
+    np.testing.assert_array_equal(out["sse2", "closed"].outputs, out["avx2", "closed"].outputs)
 
 
 def test_noise_draws_are_gaussian_and_seeded():

@@ -1,0 +1,305 @@
+"""Benchmarks (``make bench``): milliseconds per trial of the thesis's trial shapes on each backend.
+
+Every row times the public backend call a chapter makes (reset + whole trial, or one closed-loop
+call), one core unless the case says otherwise, ``runs`` repetitions after one warm-up (so Brian2's
+code generation and compilation are not counted; :func:`lsmarm.backends.brian2.compile_report` has
+them). ``floor_ratio`` compares a native row with the measured floor of the same trial: drawing its
+Gaussian noise plus one pass over the neuron arrays per step, in the same binary
+(:func:`lsmarm.backends.native.floor_ms`).
+
+Cases (see :data:`CASES`); backends register a runner per case with :func:`register`, so another
+backend adds rows by registering functions. Output: a table on stdout and ``<out>/bench.json``, a
+list of records ``{case, backend, ms_per_trial (median), min, max, runs, floor_ratio}`` plus
+``threads``, ``speedup`` (batch case) and ``note`` where they apply.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+CASES = {
+    "open_loop_1000": "1000-step open-loop trial of one 600-neuron bee liquid (spikes + filtered states)",
+    "closed_single_1000": "1000-step closed-loop 'single' trial with readout",
+    "closed_parallel5_2000": "2000-step closed-loop 'parallel' trial of five liquids",
+    "batch_single_1000": "batch of 8 closed-loop 'single' 1000-step trials: ms per trial on 1 and 2 threads",
+}
+TARGETS_MS = {"open_loop_1000": 1.5, "closed_single_1000": 2.0, "closed_parallel5_2000": 25.0}
+
+TRIANGLE_SEEDS = ([1604, 4865, 5606, 394, 3298], [7526, 7407, 4280, 6879, 2611], [1279, 9653, 5715, 3570, 4335],
+                  [6101, 8256, 9372, 2739, 1444], [3496, 5715, 5436, 4689, 7052])
+
+RUNNERS: dict = {}
+"""(case, backend) -> prepare(ctx) returning a zero-argument callable that runs one trial, or a dict of
+several such callables keyed by a label (batch case)."""
+
+
+def register(case: str, backend: str) -> Callable:
+    """Decorator: register ``prepare(ctx)`` for ``case`` on ``backend``."""
+    if case not in CASES:
+        raise ValueError(f"case={case!r} is not allowed; choose one of {tuple(CASES)}")
+
+    def deco(fn):
+        RUNNERS[(case, backend)] = fn
+        return fn
+
+    return deco
+
+
+class Context:
+    """Liquids, code, inputs and tasks shared by the cases (built lazily, once)."""
+
+    def __init__(self):
+        self._specs = None
+        self._code = None
+
+    @property
+    def code(self):
+        if self._code is None:
+            from .encoding import baxter_code
+
+            self._code = baxter_code()
+        return self._code
+
+    def specs(self, k: int = 5):
+        if self._specs is None:
+            from .liquid import bee_liquid
+
+            self._specs = [bee_liquid(s) for s in TRIANGLE_SEEDS]
+        return self._specs[:k]
+
+    def inputs(self, T: int = 1000) -> np.ndarray:
+        t = np.linspace(0, 2 * np.pi, T)[:, None]
+        return self.code.indices(0.9 * np.sin(t * np.array([1.0, 2.0, 1.5, 0.5])))
+
+    def task(self, L: int, mode: str, steps: int):
+        from .backends.protocol import ClosedLoopTask
+
+        rng = np.random.default_rng(0)
+        readouts = [(rng.normal(0, 0.02, (4, 600)), rng.normal(0, 0.1, 4)) for _ in range(L)]
+        return ClosedLoopTask(code=self.code, readouts=readouts, bias=np.zeros(4), range_=np.ones(4),
+                              start=np.array([0.1, -0.2, 0.3, 0.0]), steps=steps, mode=mode)
+
+
+# --------------------------------------------------------------------------------------------------
+# native
+
+
+def _native():
+    from .backends.native import NativeBackend
+
+    return NativeBackend
+
+
+@register("open_loop_1000", "native")
+def _native_open(ctx):
+    from .backends.protocol import TrialSetup
+
+    b = _native()(ctx.specs(1)[0], ctx.code)
+    act = ctx.inputs(1000)
+    seeds = iter(range(10 ** 9))
+
+    def run():
+        b.reset(TrialSetup(seed=next(seeds)))
+        b.run(act, filtered=True)
+
+    return run
+
+
+def _closed(ctx, L, mode, steps, backend_cls, **options):
+    from .backends.protocol import TrialSetup
+
+    specs = ctx.specs(5)[:L]
+    task = ctx.task(L, mode, steps)
+    seeds = iter(range(10 ** 9))
+
+    def run():
+        backend_cls.closed_loop(specs, task, [TrialSetup(seed=next(seeds)) for _ in specs], **options)
+
+    return run
+
+
+@register("closed_single_1000", "native")
+def _native_single(ctx):
+    return _closed(ctx, 1, "single", 1000, _native())
+
+
+@register("closed_parallel5_2000", "native")
+def _native_parallel(ctx):
+    return _closed(ctx, 5, "parallel", 2000, _native())
+
+
+@register("batch_single_1000", "native")
+def _native_batch(ctx):
+    from .backends.protocol import TrialSetup
+
+    NB = _native()
+    specs = ctx.specs(1)
+    task = ctx.task(1, "single", 1000)
+    B = 8
+    seeds = iter(range(10 ** 9))
+
+    def make(th):
+        def run():
+            NB.batch_closed_loop(specs, task, [[TrialSetup(seed=next(seeds))] for _ in range(B)], threads=th)
+
+        return run
+
+    return {"threads": {1: make(1), 2: make(2)}, "per_call_trials": B}
+
+
+def _floor(case: str) -> float | None:
+    from .backends.native import floor_ms
+
+    n, steps = {"open_loop_1000": (600, 1000), "closed_single_1000": (600, 1000),
+                "closed_parallel5_2000": (3000, 2000), "batch_single_1000": (600, 1000)}[case]
+    return min(floor_ms(n, steps, seed=r) for r in range(7))
+
+
+# --------------------------------------------------------------------------------------------------
+# brian2 (the same trials; runtime mode)
+
+
+def _brian2():
+    from .backends.brian2 import Brian2Backend
+
+    return Brian2Backend
+
+
+@register("open_loop_1000", "brian2")
+def _brian_open(ctx):
+    from .backends.protocol import TrialSetup
+
+    b = _brian2()(ctx.specs(1)[0], ctx.code)
+    act = ctx.inputs(1000)
+    seeds = iter(range(10 ** 9))
+
+    def run():
+        b.reset(TrialSetup(seed=next(seeds)))
+        b.run(act, filtered=True)
+
+    return run
+
+
+@register("closed_single_1000", "brian2")
+def _brian_single(ctx):
+    return _closed(ctx, 1, "single", 1000, _brian2())
+
+
+@register("closed_parallel5_2000", "brian2")
+def _brian_parallel(ctx):
+    return _closed(ctx, 5, "parallel", 2000, _brian2())
+
+
+# --------------------------------------------------------------------------------------------------
+
+
+def _time(fn: Callable, runs: int) -> list[float]:
+    fn()  # warm-up (compilation, caches)
+    out = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        fn()
+        out.append((time.perf_counter() - t0) * 1e3)
+    return out
+
+
+def _record(case, backend, ms, floor=None, **extra) -> dict:
+    med = statistics.median(ms)
+    rec = {"case": case, "backend": backend, "ms_per_trial": med, "min": min(ms), "max": max(ms), "runs": len(ms),
+           "floor_ratio": None if floor is None else med / floor}
+    rec.update(extra)
+    return rec
+
+
+def run_benchmarks(backends=("native", "brian2"), cases=tuple(CASES), runs: int = 21, slow_runs: int = 3) -> list:
+    """Run the registered (case, backend) pairs; returns the records. Backends that cannot be
+    imported are reported as a record with ``note`` and no times."""
+    ctx = Context()
+    records = []
+    for case in cases:
+        floor = _floor(case)
+        records.append(_record(case, "floor", [floor], note="noise draw + one pass per step (same binary)"))
+        for be in backends:
+            prep = RUNNERS.get((case, be))
+            if prep is None:
+                continue
+            try:
+                fn = prep(ctx)
+            except (ImportError, ValueError) as e:
+                records.append({"case": case, "backend": be, "ms_per_trial": None, "min": None, "max": None,
+                                "runs": 0, "floor_ratio": None, "note": f"unavailable: {e}"})
+                continue
+            n_runs = runs if be == "native" else slow_runs
+            if isinstance(fn, dict):
+                B = fn["per_call_trials"]
+                per = {}
+                for th, f in fn["threads"].items():
+                    ms = [m / B for m in _time(f, max(3, n_runs // 3))]
+                    per[th] = statistics.median(ms)
+                    records.append(_record(case, f"{be}-{th}thread", ms, floor, threads=th))
+                records[-1]["speedup"] = per[1] / per[max(per)]
+                continue
+            ms = _time(fn, n_runs)
+            rec = _record(case, be, ms, floor if be == "native" else None)
+            if case in TARGETS_MS:
+                rec["target_ms"] = TARGETS_MS[case]
+            records.append(rec)
+            print(f"  {case:24s} {be:16s} {rec['ms_per_trial']:10.3f} ms", file=sys.stderr, flush=True)
+    return records
+
+
+def format_table(records: list) -> str:
+    """A plain-text table of the records."""
+    head = f"{'case':24s} {'backend':16s} {'ms/trial':>10s} {'min':>9s} {'max':>9s} {'runs':>5s} {'floor x':>8s} {'target':>7s} {'extra'}"
+    lines = [head, "-" * len(head)]
+    for r in records:
+        def f(x, w, p=3):
+            return f"{x:{w}.{p}f}" if isinstance(x, (int, float)) and x is not None else f"{'-':>{w}s}"
+        extra = []
+        if r.get("speedup") is not None:
+            extra.append(f"speedup {r['speedup']:.2f}x")
+        if r.get("note"):
+            extra.append(r["note"])
+        lines.append(f"{r['case']:24s} {r['backend']:16s} {f(r['ms_per_trial'], 10)} {f(r['min'], 9)} {f(r['max'], 9)} "
+                     f"{r['runs']:5d} {f(r.get('floor_ratio'), 8, 2)} {f(r.get('target_ms'), 7, 1)} {'; '.join(extra)}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", default="figures/bench", help="folder for bench.json (default figures/bench)")
+    ap.add_argument("--backends", default="native,brian2", help="comma-separated backends (default native,brian2)")
+    ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated cases from {tuple(CASES)}")
+    ap.add_argument("--runs", type=int, default=21, help="timed runs per native row (median reported)")
+    ap.add_argument("--slow-runs", type=int, default=3, help="timed runs per row of the other backends")
+    a = ap.parse_args(argv)
+    cases = [c for c in a.cases.split(",") if c]
+    bad = [c for c in cases if c not in CASES]
+    if bad:
+        ap.error(f"unknown case(s) {bad}; choose from {tuple(CASES)}")
+    if a.runs < 1 or a.slow_runs < 1:
+        ap.error("--runs and --slow-runs must be >= 1")
+    recs = run_benchmarks([b for b in a.backends.split(",") if b], cases, a.runs, a.slow_runs)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    from . import _kernel
+
+    meta = {"isa": _kernel.lsm_set_isa("auto"), "time": time.strftime("%Y-%m-%d %H:%M:%S")}
+    for r in recs:
+        r.setdefault("meta", meta)
+    (out / "bench.json").write_text(json.dumps(recs, indent=1))
+    print(format_table(recs))
+    print(f"\nwrote {out / 'bench.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
