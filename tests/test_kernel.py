@@ -367,3 +367,23 @@ def test_errors(bee_spec, code):
         NativeBackend.closed_loop([bee_spec], nan_start, [TrialSetup(seed=0)])
     with pytest.raises(ValueError, match="threads"):
         NativeBackend.batch_closed_loop([bee_spec], task, [[TrialSetup(seed=0)]], threads=0)
+
+
+@pytest.mark.parametrize("semantics", ["bee", "exact", "spinnaker"])
+def test_odd_sized_liquid(semantics):
+    """27 neurons (not a multiple of the vector width): padding lanes change nothing."""
+    from lsmarm.liquid import maass_liquid
+
+    spec = maass_liquid((3, 3, 3), rng=2, semantics=semantics if semantics != "spinnaker" else "bee",
+                        stp=semantics == "exact")
+    T = 300
+    c, noise = constants_and_noise(spec, 1, T, sigma=3.0)
+    resets = draw_resets(1, T, spec.n, spec.params.v_reset)
+    act = np.zeros((T, 0), dtype=np.int64)
+    ref_spk, ref_v = step_trial(spec, None, act, c, noise, semantics=semantics, reset_draws=resets)
+    b = NativeBackend(spec, None, semantics=semantics)
+    b.reset(TrialSetup(seed=1, constants=c, noise=noise, reset_draws=resets))
+    r = b.run(act, record_v=True)
+    assert ref_spk.any()
+    np.testing.assert_array_equal(r.spikes, ref_spk)
+    np.testing.assert_array_equal(r.v, ref_v)
