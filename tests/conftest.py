@@ -9,6 +9,13 @@ import pytest
 TRIANGLE_LIQUID0 = [1604, 4865, 5606, 394, 3298]
 
 
+def pytest_addoption(parser):
+    """``--backends``: comma-separated backends for tests/equivalence (default native,brian2; env
+    LSMARM_BACKENDS)."""
+    parser.addoption("--backends", default=os.environ.get("LSMARM_BACKENDS", "native,brian2"),
+                     help="comma-separated backends the equivalence suite runs (default: native,brian2)")
+
+
 @pytest.fixture(scope="session")
 def bee_spec():
     from lsmarm.liquid import bee_liquid

@@ -514,15 +514,45 @@ class _BrianNetwork:
         self.last_run_s = el
 
 
+_MAX_NETWORKS = 6
+
+
+def _fingerprint(spec: LiquidSpec) -> str:
+    """What a Brian2 network depends on: structure, STP, delays in steps, parameters, semantics."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for a in (spec.inhibitory, spec.pre, spec.post, spec.weight, spec.delay_steps(), spec.U, spec.D, spec.F):
+        h.update(np.ascontiguousarray(a).tobytes())
+    h.update(repr((spec.params, spec.semantics, spec.stp, spec.delay_rule, spec.v_reset_per_spike)).encode())
+    return h.hexdigest()
+
+
+def _code_fingerprint(code: PopulationCode | None) -> str:
+    import hashlib
+
+    if code is None:
+        return "none"
+    h = hashlib.sha256()
+    for g in code.grids:
+        h.update(np.asarray(g, dtype=np.float64).tobytes())
+    h.update(repr((code.slice_size, code.amplitude, code.sigma, code.center_scale, code.excitatory_only)).encode())
+    return h.hexdigest()
+
+
 def _network(specs: Sequence[LiquidSpec], code: PopulationCode | None, target: str, reuse: bool) -> _BrianNetwork:
-    key = (tuple(id(s) for s in specs), id(code), target)
-    if reuse and key in _NETWORK_CACHE:
-        net, refs = _NETWORK_CACHE[key]
-        if all(a is b for a, b in zip(refs, (*specs, code))):
-            return net
+    """The network of these liquids and code: reused from the last few built (by content), else built."""
+    if not reuse:
+        return _BrianNetwork(specs, code, target)
+    key = (tuple(_fingerprint(s) for s in specs), _code_fingerprint(code), target)
+    if key in _NETWORK_CACHE:
+        net = _NETWORK_CACHE.pop(key)
+        _NETWORK_CACHE[key] = net  # most recently used last
+        return net
     net = _BrianNetwork(specs, code, target)
-    if reuse:
-        _NETWORK_CACHE[key] = (net, (*specs, code))
+    _NETWORK_CACHE[key] = net
+    while len(_NETWORK_CACHE) > _MAX_NETWORKS:
+        _NETWORK_CACHE.pop(next(iter(_NETWORK_CACHE)))
     return net
 
 
@@ -579,12 +609,15 @@ class Brian2Backend(Backend):
     def reset(self, setup: TrialSetup) -> None:
         """Start a trial (constants, state, noise source, damage) from ``setup``."""
         self._net.reset([setup])
-        self._active_next = None
+        self._net.owner = self
         self._ready = True
 
     def _check_ready(self):
         if not self._ready:
             raise ValueError("call reset(setup) before step/run")
+        if getattr(self._net, "owner", None) is not self:
+            raise ValueError("another trial (e.g. closed_loop) has reset this shared Brian2 network since this "
+                             "backend's reset; call reset(setup) again")
 
     def _check_active(self, active, n_rows=None) -> np.ndarray:
         a = np.asarray(active, dtype=np.int64)
@@ -659,6 +692,7 @@ class Brian2Backend(Backend):
         target = resolve_target(options.get("target", "auto"))
         net = _network(specs, task.code, target, bool(options.get("reuse", True)))
         net.reset(list(setups))
+        net.owner = None
         loop = _Loop(specs, task)
         steps = int(task.steps)
         off = net.layout.offset
