@@ -59,3 +59,14 @@ def test_reduced_chapter_parallel_beats_serial_on_the_square(tmp_path):
     res = experiment.run(cfg, out=tmp_path, workers=2, progress=False)
     a = experiment.analyse(res)["square"]
     assert a["raw"]["parallel"].mean() < a["raw"]["serial"].mean()
+
+
+def test_author_readouts_on_our_liquids_reproduce_the_pipeline(tmp_path, author_data):
+    """The author's trained readouts, run on our re-created liquids with our kernel, draw the square:
+    the most direct check that liquid, encoding, filter and readout application are the thesis's.
+    (Random readouts never get below ~100 m; the independent re-implementation measured 21.6 / 67.2.)"""
+    cfg = Ch5Config(shapes=("square",), readouts="author", test_trials=6)
+    res = experiment.run(cfg, out=tmp_path, workers=1, progress=False, author_data=author_data)
+    a = experiment.analyse(res)["square"]
+    assert a["raw"]["parallel"].mean() < 45.0
+    assert a["raw"]["parallel"].mean() < a["raw"]["serial"].mean()

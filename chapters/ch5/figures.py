@@ -33,6 +33,11 @@ MODE_LABEL = {"parallel": "parallel (five liquids, shared feedback)", "serial": 
 
 
 def _save(fig, folder: Path, name: str) -> list[Path]:
+    from matplotlib.ticker import MaxNLocator
+
+    for ax in fig.axes:
+        if ax.get_xlabel().startswith("X (m)"):
+            ax.xaxis.set_major_locator(MaxNLocator(5))
     folder.mkdir(parents=True, exist_ok=True)
     paths = [folder / f"{name}.png", folder / f"{name}.pdf"]
     fig.savefig(paths[0], dpi=120, bbox_inches="tight")
