@@ -12,7 +12,7 @@ export MPLBACKEND ?= Agg
 .PHONY: help install test test-slow demo chapter3 chapter4 chapter5 chapter6 chapter7 figures bench \
         equivalence spinnaker export clean
 
-NOT_BUILT := chapter3 chapter4 chapter6 chapter7 spinnaker export
+NOT_BUILT := chapter3 chapter4 chapter6 chapter7
 
 help: ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 14
@@ -49,6 +49,12 @@ bench: install ## benchmarks: figures/bench/bench.json and a table
 
 equivalence: install ## backend equivalence suite and report in figures/equivalence/
 	$(PY) -m lsmarm.equivalence --out figures/equivalence
+
+spinnaker: install ## SpiNNaker portability study (square, rows a-d): report in figures/spinnaker/
+	$(PY) -m spinnaker.study --out $(OUT) --figures figures/spinnaker $(if $(WORKERS),--workers $(WORKERS))
+
+export: install ## the trained square controller as a SpiNNaker description + PyNN script in figures/spinnaker/export/
+	$(PY) -m spinnaker.study export --out $(OUT) --folder figures/spinnaker/export $(if $(WORKERS),--workers $(WORKERS))
 
 clean: ## remove the build, the venv, results and regenerated figures
 	rm -rf build $(VENV) $(OUT) .pytest_cache .hypothesis
