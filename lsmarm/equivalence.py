@@ -344,3 +344,263 @@ def ks_compare(a: np.ndarray, b: np.ndarray) -> dict:
     d = float((a.mean() - b.mean()) / sp) if sp > 0 else 0.0
     return {"p": float(r.pvalue), "D": float(r.statistic), "cohen_d": d, "mean_a": float(a.mean()),
             "mean_b": float(b.mean()), "sd_a": float(a.std(ddof=1)), "sd_b": float(b.std(ddof=1))}
+
+
+# --------------------------------------------------------------------------------------------------
+# report (make equivalence)
+
+
+def _reference_module():
+    """``tests.reference_steppers`` when importable (from the repository root), else None."""
+    try:
+        import importlib
+
+        return importlib.import_module("tests.reference_steppers")
+    except Exception:  # noqa: BLE001 - the report works without it
+        return None
+
+
+def _reference_run(ref, case: Case) -> TrialResult:
+    from .readout import filter_states
+
+    st = case.setup
+    spikes, v = ref.step_trial(case.spec, case.code, case.active, st.constants, st.noise,
+                               reset_draws=st.reset_draws, damage=st.damage)
+    return TrialResult(spikes=spikes, filtered=filter_states(spikes, case.spec.params.dt), v=v)
+
+
+def _fmt(x, p=3):
+    if x is None:
+        return "-"
+    if isinstance(x, bool):
+        return "yes" if x else "**NO**"
+    if isinstance(x, (float, np.floating)):
+        return f"{x:.{p}g}"
+    return str(x)
+
+
+def _save(fig, folder: Path, name: str) -> list[Path]:
+    paths = []
+    for ext in ("png", "pdf"):
+        p = folder / f"{name}.{ext}"
+        fig.savefig(p, dpi=150, bbox_inches="tight")
+        paths.append(p)
+    return paths
+
+
+def raster_overlay_figure(results: dict, folder: Path, steps: int = 150, neurons: int = 120) -> list[Path]:
+    """Raster overlay of the part-2 ``bee`` liquid: every backend's spikes over the first ``steps``
+    steps of ``neurons`` neurons, drawn on top of each other (identical rasters coincide)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    styles = [dict(marker="|", s=28, color="C0", linewidths=1.0), dict(marker="o", s=7, facecolors="none",
+                                                                     edgecolors="C3", linewidths=0.6),
+              dict(marker="x", s=6, color="C2", linewidths=0.5)]
+    for (name, res), st in zip(results.items(), styles):
+        k, j = np.nonzero(res.spikes[:steps, :neurons])
+        ax.scatter(k * 2.0, j, label=f"{name} ({k.size} spikes)", **st)
+    ax.set_xlabel("time (ms)")
+    ax.set_ylabel("neuron")
+    ax.set_title("bee liquid (square liquid 0), shared noise and input: raster overlay")
+    ax.legend(loc="upper right", fontsize=8)
+    paths = _save(fig, folder, "raster_overlay")
+    plt.close(fig)
+    return paths
+
+
+def rate_histogram_figure(stats: dict, folder: Path) -> list[Path]:
+    """Histograms of per-neuron firing rates (all part-4 trials pooled) and of the per-trial metrics,
+    one colour per backend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 4, figsize=(14, 3.2))
+    names = list(stats)
+    allr = np.concatenate([np.ravel(stats[n]["neuron_rates_hz"]) for n in names])
+    bins = np.linspace(0, max(1.0, allr.max()), 40)
+    for i, n in enumerate(names):
+        axes[0].hist(np.ravel(stats[n]["neuron_rates_hz"]), bins=bins, histtype="step", lw=1.5, color=f"C{i}",
+                     label=n, density=True)
+    axes[0].set_xlabel("neuron firing rate (Hz)")
+    axes[0].set_ylabel("density")
+    axes[0].legend(fontsize=8)
+    for ax, key, lab in zip(axes[1:], ("rate_hz", "isi_cv", "dtw_m"),
+                            ("trial mean rate (Hz)", "trial ISI CV", "square DTW cost (m)")):
+        vals = np.concatenate([stats[n][key] for n in names])
+        b = np.linspace(vals.min(), vals.max() + 1e-12, 12)
+        for i, n in enumerate(names):
+            ax.hist(stats[n][key], bins=b, histtype="step", lw=1.5, color=f"C{i}", label=n)
+        ax.set_xlabel(lab)
+    fig.suptitle("independent noise, 20 closed-loop square trials per backend")
+    fig.tight_layout()
+    paths = _save(fig, folder, "rate_histograms")
+    plt.close(fig)
+    return paths
+
+
+def run_report(out: str | Path, names: Sequence[str] | None = None, trials: int = 20) -> Path:
+    """Run parts 1-4 on the available backends and write ``<out>/report.md`` with the figures."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    names = available_backends(names or ("native", "brian2"))
+    if not names:
+        raise ValueError("no backend is available")
+    t_start = time.perf_counter()
+    ref = _reference_module()
+    pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]]
+    lines = ["# Backend equivalence report", "",
+             f"Backends: {', '.join(names)}" + ("; numpy reference steppers (tests/reference_steppers.py)" if ref else ""),
+             f"Generated {time.strftime('%Y-%m-%d %H:%M:%S')} by `python -m lsmarm.equivalence`.", ""]
+    if "brian2" in names:
+        from .backends.brian2 import resolve_target
+
+        import brian2
+
+        lines += [f"Brian2 {brian2.__version__}, runtime mode, target `{resolve_target('auto')}`.", ""]
+    lines += ["Floating point: float64 everywhere; the remaining differences are the order of operations "
+              "(Brian2 works in SI units with symbolically simplified expressions, the kernel in ms / mV / nA "
+              "with precomputed propagators; synaptic sums in presynaptic-index order on both sides). They are "
+              f"not hidden by a tolerance on spikes: spike steps must be identical, v within {V_TOL_MV:g} mV "
+              f"(1e-9 V), commands within {COMMAND_TOL_RAD:g} rad.", ""]
+    ok_all = True
+
+    def pair_rows(case, results):
+        nonlocal ok_all
+        rows = []
+        comps = list(pairs)
+        if ref is not None:
+            results = dict(results)
+            results["reference"] = _reference_run(ref, case)
+            comps += [(n, "reference") for n in names]
+        for a, b in comps:
+            c = compare_results(results[a], results[b])
+            good = c["spikes_equal"] and c.get("max_dv_mV", 0.0) <= V_TOL_MV
+            ok_all &= good
+            rows.append(f"| {case.name} | {a} vs {b} | {c['n_spikes'][0]} | {_fmt(c['spikes_equal'])} | "
+                        f"{_fmt(c.get('max_dv_mV'))} | {_fmt(good)} |")
+        return rows, results
+
+    head = ["| case | comparison | spikes | identical spike steps | max abs dv (mV) | pass |",
+            "|---|---|---|---|---|---|"]
+    # part 1
+    lines += ["## 1. Single neuron (both semantics; constant / step / noisy current; with and without a synapse)", ""]
+    lines += head
+    for sem in SEMANTICS:
+        for syn in (False, True):
+            for cur in CURRENTS:
+                case = single_neuron_case(sem, syn, cur)
+                rows, _ = pair_rows(case, {n: run_case(n, case) for n in names})
+                lines += rows
+    # part 2
+    lines += ["", "## 2. Full 600-neuron liquids, shared noise array and input sequence", "",
+              "`bee`: chapter-5 square liquid 0, square teacher input with training index noise, 1000 steps. "
+              "`exact`: chapter-3 liquid with STP and rounded delays (EE 1 step), chapter-3 line 1 input, 250 steps.", ""]
+    lines += head
+    bee_results = None
+    times = {}
+    for sem in SEMANTICS:
+        case = liquid_case(sem)
+        res = {}
+        for n in names:
+            t0 = time.perf_counter()
+            res[n] = run_case(n, case)
+            times[(sem, n)] = time.perf_counter() - t0
+        rows, allres = pair_rows(case, res)
+        lines += rows
+        if sem == "bee":
+            bee_results = allres
+        rates = ", ".join(f"{n} {firing_rate_hz(r.spikes):.2f} Hz" for n, r in allres.items())
+        lines += [f"| {case.name} | mean rates: {rates} | | | | |"]
+    figs = raster_overlay_figure(bee_results, out)
+    lines += ["", f"Raster overlay (bee liquid): `{figs[0].name}` / `{figs[1].name}`.", ""]
+    # part 3
+    lines += ["## 3. Closed-loop square trial, trained readout, shared noise (1000 steps, mode single)", "",
+              "Readout: Ridge(1) on 5 teacher-forced square trials of liquid 0 (Brian2 backend), used by every backend.", "",
+              "| comparison | identical rasters | max abs command diff (rad) | DTW a (m) | DTW b (m) | pass |",
+              "|---|---|---|---|---|---|"]
+    loops = {n: closed_loop_case(n) for n in names}
+    if ref is not None:
+        from .liquid import trial_constants as _tc
+
+        spec = square_spec()
+        task = closed_loop_task()
+        noise = np.random.default_rng(99).standard_normal((1000, spec.n)) * spec.params.i_noise
+        cmd, outs, spk = ref.closed_loop_reference([spec], task, [_tc(spec, np.random.default_rng(100))], [noise])
+
+        class _R:
+            pass
+
+        r = _R()
+        r.command, r.outputs, r.spikes = cmd, outs, spk
+        loops["reference"] = r
+    comps = list(pairs) + ([(n, "reference") for n in names] if ref is not None else [])
+    for a, b in comps:
+        same = all(np.array_equal(x, y) for x, y in zip(loops[a].spikes, loops[b].spikes))
+        d = float(np.abs(loops[a].command - loops[b].command).max())
+        good = same and d <= COMMAND_TOL_RAD
+        ok_all &= good
+        lines.append(f"| {a} vs {b} | {_fmt(same)} | {d:.3g} | {square_dtw(loops[a].command):.4f} | "
+                     f"{square_dtw(loops[b].command):.4f} | {_fmt(good)} |")
+    # part 4
+    lines += ["", f"## 4. Independent noise, {trials} closed-loop square trials per backend", "",
+              "Each backend's own noise generator, disjoint seeds. Two-sample KS test (pass: p > 0.01) with "
+              "effect sizes (KS D, Cohen's d on the pooled SD).", ""]
+    stats = {n: independent_statistics(n, trials=trials) for n in names}
+    lines += ["| metric | " + " | ".join(f"{n} mean +- sd" for n in names) + " | comparison | KS D | p | Cohen's d | pass |",
+              "|---|" + "---|" * len(names) + "---|---|---|---|---|"]
+    for key, lab in (("rate_hz", "mean firing rate (Hz)"), ("isi_cv", "ISI CV"), ("dtw_m", "square DTW cost (m)")):
+        for a, b in pairs or [(names[0], names[0])]:
+            r = ks_compare(stats[a][key], stats[b][key])
+            good = r["p"] > KS_ALPHA
+            ok_all &= good
+            cells = " | ".join(f"{stats[n][key].mean():.4g} +- {stats[n][key].std(ddof=1):.3g}" for n in names)
+            lines.append(f"| {lab} | {cells} | {a} vs {b} | {r['D']:.3f} | {r['p']:.3g} | {r['cohen_d']:.3f} | {_fmt(good)} |")
+    figs = rate_histogram_figure(stats, out)
+    lines += ["", f"Rate histograms: `{figs[0].name}` / `{figs[1].name}`.", ""]
+    # timings
+    lines += ["## Timings (this run, wall clock on a shared 2-core machine)", "",
+              "| backend | part-2 bee 1000 steps (s) | part-2 exact 250 steps (s) | part-4 closed-loop 1000 steps, median s/trial |",
+              "|---|---|---|---|"]
+    for n in names:
+        lines.append(f"| {n} | {times[('bee', n)]:.3f} | {times[('exact', n)]:.3f} | {np.median(stats[n]['seconds']):.3f} |")
+    if "brian2" in names:
+        from .backends.brian2 import compile_report
+
+        lines += ["", "Brian2 networks built in this run (first run = code generation, plus compilation when the "
+                  "on-disk cache is cold; later trials reuse the network):", "",
+                  "| semantics | neurons | liquids | target | build (s) | first run (s) | steps |", "|---|---|---|---|---|---|---|"]
+        for r in compile_report():
+            lines.append(f"| {r['semantics']} | {r['n']} | {r['liquids']} | {r['target']} | {r['build_s']:.2f} | "
+                         f"{r['first_run_s']:.2f} | {r['first_run_steps']} |")
+    lines += ["", f"**Overall: {'all parts pass' if ok_all else 'SOME CHECKS FAIL'}** "
+              f"({time.perf_counter() - t_start:.0f} s).", ""]
+    path = out / "report.md"
+    path.write_text("\n".join(lines))
+    (out / "report.json").write_text(json.dumps({"backends": names, "pass": bool(ok_all)}, indent=1))
+    return path
+
+
+def main(argv=None) -> int:
+    """``python -m lsmarm.equivalence --out figures/equivalence [--backends native,brian2]``."""
+    ap = argparse.ArgumentParser(description="Backend equivalence report (issue 4 parts 1-4)")
+    ap.add_argument("--out", default="figures/equivalence", help="output folder (default figures/equivalence)")
+    ap.add_argument("--backends", default="native,brian2", help="comma-separated backends (default native,brian2)")
+    ap.add_argument("--trials", type=int, default=20, help="part-4 trials per backend (default 20)")
+    a = ap.parse_args(argv)
+    if a.trials < 3:
+        ap.error("--trials must be >= 3")
+    path = run_report(a.out, [b for b in a.backends.split(",") if b], a.trials)
+    print(path.read_text())
+    print(f"wrote {path}")
+    ok = json.loads((path.parent / "report.json").read_text())["pass"]
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
