@@ -253,6 +253,14 @@ def run_benchmarks(backends=("native", "brian2"), cases=tuple(CASES), runs: int 
                 rec["target_ms"] = TARGETS_MS[case]
             records.append(rec)
             print(f"  {case:24s} {be:16s} {rec['ms_per_trial']:10.3f} ms", file=sys.stderr, flush=True)
+    if "brian2" in backends and "closed_single_1000" in cases:
+        try:  # Brian2's first-run cost (code generation / compilation), measured in fresh processes
+            from .backends.brian2 import brian2_bench_rows
+
+            records += brian2_bench_rows()
+        except (ImportError, ValueError, OSError) as e:
+            records.append({"case": "closed_single_1000", "backend": "brian2-first-run", "ms_per_trial": None,
+                            "min": None, "max": None, "runs": 0, "floor_ratio": None, "note": f"unavailable: {e}"})
     return records
 
 

@@ -791,3 +791,66 @@ class _Loop:
                 self.feedback = outs.copy()
         self.command[k + 1] = cmd
         return outs
+
+
+# --------------------------------------------------------------------------------------------------
+# benchmark rows: the first-compile cost (make bench)
+
+_FIRST_RUN_SCRIPT = r"""
+import json, sys, time
+t0 = time.perf_counter()
+import numpy as np
+from brian2 import prefs
+cache = sys.argv[1]
+if cache:
+    prefs.codegen.runtime.cython.cache_dir = cache
+from lsmarm.backends.brian2 import Brian2Backend
+from lsmarm.backends.protocol import ClosedLoopTask, TrialSetup
+from lsmarm.encoding import baxter_code
+from lsmarm.liquid import bee_liquid
+spec = bee_liquid([1604, 4865, 5606, 394, 3298])
+rng = np.random.default_rng(0)
+task = ClosedLoopTask(code=baxter_code(), readouts=[(rng.normal(0, 0.02, (4, 600)), rng.normal(0, 0.1, 4))],
+                      bias=np.zeros(4), range_=np.ones(4), start=np.array([0.1, -0.2, 0.3, 0.0]), steps=1000,
+                      mode="single")
+t1 = time.perf_counter()
+Brian2Backend.closed_loop([spec], task, [TrialSetup(seed=1)], target=sys.argv[2])
+t2 = time.perf_counter()
+Brian2Backend.closed_loop([spec], task, [TrialSetup(seed=2)], target=sys.argv[2])
+t3 = time.perf_counter()
+print(json.dumps({"setup_s": t1 - t0, "first_trial_s": t2 - t1, "second_trial_s": t3 - t2}))
+"""
+
+
+def first_compile_cost(cold: bool = True, target: str = "auto") -> dict:
+    """Seconds of the first 1000-step closed-loop ``bee`` trial in a fresh process (code generation,
+    and with ``cold`` a Cython compilation into an empty cache folder), of the second trial in that
+    process, and of the imports + liquid build before them."""
+    import json
+    import subprocess
+    import sys
+    import tempfile
+
+    target = resolve_target(target)
+    with tempfile.TemporaryDirectory(prefix="brian2-cold-cache-") as tmp:
+        cache = tmp if cold else ""
+        out = subprocess.run([sys.executable, "-c", _FIRST_RUN_SCRIPT, cache, target], capture_output=True,
+                             text=True, check=True)
+    rec = json.loads(out.stdout.strip().splitlines()[-1])
+    rec.update({"cold_cache": bool(cold), "target": target})
+    return rec
+
+
+def brian2_bench_rows(target: str = "auto") -> list:
+    """Benchmark records (``lsmarm.bench`` format) of the Brian2 first-compile cost: the first
+    1000-step closed-loop trial of a fresh process with a cold and with a warm compiled-code cache."""
+    rows = []
+    for cold in (True, False):
+        r = first_compile_cost(cold, target)
+        ms = r["first_trial_s"] * 1e3
+        rows.append({"case": "closed_single_1000", "backend": f"brian2-first-run-{'cold' if cold else 'warm'}-cache",
+                     "ms_per_trial": ms, "min": ms, "max": ms, "runs": 1, "floor_ratio": None,
+                     "note": (f"{r['target']}: first trial of a fresh process "
+                              f"({'code generation + compilation into an empty cache' if cold else 'code generation, compiled code from the cache'}); "
+                              f"second trial {r['second_trial_s'] * 1e3:.0f} ms; imports + liquid {r['setup_s']:.1f} s")})
+    return rows
