@@ -31,6 +31,12 @@ ensemble is one block of a single ``NeuronGroup`` (so one compiled code serves a
     end            0  network_operation   read step k's spikes, filter, readout, set the next inputs
 
 The hold needs the explicit timer: Brian's own refractoriness holds nothing at dt = 2 ms (FACTS 8).
+The kernel (:mod:`lsmarm.backends.native`), line by line next to it: ``ie *= 1 - dt/tau_syn_E;
+ii *= 1 - dt/tau_syn_I`` (slot start/2); deliver the previous step's spikes, ascending pre, spec order
+(synapses/0); ``ie += input`` (synapses/1); spike if ``v >= v_thresh`` (start/0, moved ahead of the
+decay: it reads only v, which lines 1-3 do not touch); ``v = v_reset_i, timer = tau_refrac_i``
+(start/1); held: ``v = v_reset_i`` else ``v += (ie + ii + i_offset + noise) dt/cm + (v_rest - v)
+dt/tau_m`` (after_synapses/0-1); clamp, ``timer = max(timer, 0) - dt`` (after_synapses/2).
 
 ``"exact"`` (``method='exact'``), the chapter-3 Brian 1.4 rules made explicit (FACTS sections 2, 8)::
 
@@ -47,6 +53,12 @@ The hold needs the explicit timer: Brian's own refractoriness holds nothing at d
     synapses       1  input Synapses, delay 0
     resets         0  liquid resetter     v = v_next; timer = dt   (one-step hold)
     end            0  network_operation
+
+The kernel, next to it: ``v = v_rest + (v - v_rest) Pmm + ie Pme + ii Pmi + (i_offset + noise) Pmc``
+unless held (groups/0, Brian2's exact solution of the same linear system), ``ie *= Pee; ii *= Pii``
+(groups/0); spike if ``v > v_thresh`` (thresholds); deliver the spikes of step ``k - d`` for
+``d = dmax .. 0`` (synapses/0: Brian2's queue holds them in that push order), then this step's input
+(synapses/1); reset to the redrawn value and hold one step (resets/0, then groups of the next step).
 
 Tsodyks-Markram (thesis Listing 2.1 in Brian2 syntax, FACTS 2 and 8; u = U, x = 1 at the start)::
 
