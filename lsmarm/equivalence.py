@@ -253,9 +253,13 @@ def trained_square_readout(trials: int = 5, backend: str = "brian2", seed: int =
 
 
 def closed_loop_task(steps: int = 1000, mode: str = "single", n_liquids: int = 1) -> ClosedLoopTask:
-    """The closed-loop square task with the trained readout (copies of it for ``n_liquids``)."""
+    """The closed-loop square task with the trained readout (copies of it for ``n_liquids``; for
+    ``monolithic`` one readout over the concatenated states, the copies' mean)."""
     coef, icpt, bias, rng_ = trained_square_readout()
-    return ClosedLoopTask(code=baxter_code(), readouts=[(coef, icpt)] * n_liquids, bias=bias, range_=rng_,
+    readouts = [(coef, icpt)] * n_liquids
+    if mode == "monolithic":
+        readouts = [(np.tile(coef, (1, n_liquids)) / n_liquids, icpt)]
+    return ClosedLoopTask(code=baxter_code(), readouts=readouts, bias=bias, range_=rng_,
                           start=square_teacher()[0], steps=steps, mode=mode)
 
 

@@ -39,7 +39,7 @@ def test_closed_loop_square_backends_agree(backend_pair):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("mode", ["parallel", "serial"])
+@pytest.mark.parametrize("mode", ["parallel", "serial", "monolithic"])
 def test_closed_loop_ensemble_backends_agree(backend_pair, mode):
     a_name, b_name = backend_pair
     a = loop(a_name, 2000, mode, 5)
