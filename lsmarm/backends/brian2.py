@@ -344,7 +344,6 @@ class _BrianNetwork:
             Sin.w = np.concatenate(iw) * nA
             Sin.pre.order = 1
             objs += [self.inp, Sin]
-            self.inp_fire = None
         self._driver = None
         op = b2.NetworkOperation(self._end_of_step, dt=dt, when="end", order=0, name="end_of_step")
         objs.append(op)
@@ -352,7 +351,6 @@ class _BrianNetwork:
         self.net.store("built")
         self.build_s = time.perf_counter() - t0
         self.first_run_s = None
-        self._arrays = None
 
     # ----- timed arrays with a fixed name and padded shape (no recompilation per trial length)
     def _set_timed_arrays(self, rows: int, noise: np.ndarray | None = None, resets: np.ndarray | None = None):
@@ -376,7 +374,7 @@ class _BrianNetwork:
         return g.variables[name].get_value()
 
     # ----- trial set-up
-    def reset(self, setups: Sequence[TrialSetup], steps_hint: int = _MIN_ROWS) -> None:
+    def reset(self, setups: Sequence[TrialSetup]) -> None:
         """Restore the built state, then write every liquid's constants, noise source and damage."""
         b2 = _b2()
         if len(setups) != len(self.specs):
