@@ -53,6 +53,7 @@ from lsmarm.encoding import PopulationCode
 from lsmarm.liquid import LiquidSpec, TrialConstants, trial_constants
 from lsmarm.backends.protocol import (Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup,
                                       check_mode)
+from lsmarm.backends.hostloop import HostLoop
 from lsmarm.readout import FILTER_TAU_MS, MembraneFilter
 
 from . import description as D
@@ -543,73 +544,3 @@ def _ensemble(specs, code, options) -> list:
     if len(_ENSEMBLE_CACHE) > 64:
         _ENSEMBLE_CACHE.clear()
     return out
-
-
-class HostLoop:
-    """The host side of the closed loop (protocol semantics): encoder input, readout, de-normalisation,
-    ensemble combination, in float64."""
-
-    def __init__(self, specs: Sequence[LiquidSpec], task: ClosedLoopTask):
-        self.task = task
-        self.L = L = len(specs)
-        bias = np.asarray(task.bias, dtype=np.float64)
-        rng_ = np.asarray(task.range_, dtype=np.float64)
-        start = np.asarray(task.start, dtype=np.float64)
-        self.J = J = bias.shape[0]
-        if rng_.shape != (J,) or start.shape != (J,):
-            raise ValueError(f"bias, range_ and start must all be shaped ({J},), got {rng_.shape}, {start.shape}")
-        if np.any(rng_ == 0):
-            raise ValueError(f"range_ must be non-zero for every joint, got {rng_}")
-        if task.code.n_groups != J:
-            raise ValueError(f"the code has {task.code.n_groups} groups, the task {J} joints")
-        self.bias, self.rng_ = bias, rng_
-        alive = np.ones(L, dtype=bool) if task.column_alive is None else np.asarray(task.column_alive, dtype=bool)
-        if alive.shape != (L,) or not alive.any():
-            raise ValueError(f"column_alive must be (L,) = ({L},) bool with at least one True, got {alive}")
-        self.alive = alive
-        ro = list(task.readouts)
-        ns = [s.n for s in specs]
-        if task.mode == "monolithic":
-            if len(ro) != 1:
-                raise ValueError(f"mode='monolithic' needs one readout, got {len(ro)}")
-            coef, icpt = (np.asarray(x, dtype=np.float64) for x in ro[0])
-            if coef.shape != (J, sum(ns)) or icpt.shape != (J,):
-                raise ValueError(f"the monolithic readout must be (({J}, {sum(ns)}), ({J},)), got ({coef.shape}, {icpt.shape})")
-            self.readouts = [(coef, icpt)]
-        else:
-            if len(ro) != L:
-                raise ValueError(f"mode={task.mode!r} needs one readout per liquid ({L}), got {len(ro)}")
-            self.readouts = []
-            for li, (coef, icpt) in enumerate(ro):
-                coef, icpt = np.asarray(coef, dtype=np.float64), np.asarray(icpt, dtype=np.float64)
-                if coef.shape != (J, ns[li]) or icpt.shape != (J,):
-                    raise ValueError(f"readouts[{li}] must be (({J}, {ns[li]}), ({J},)), got ({coef.shape}, {icpt.shape})")
-                self.readouts.append((coef, icpt))
-        self.n_out_rows = 1 if task.mode == "monolithic" else L
-        self.command = np.zeros((int(task.steps) + 1, J))
-        self.command[0] = start
-        self.feedback = np.tile(start, (L, 1))
-
-    def active(self) -> np.ndarray:
-        """(L, G) input indices encoding each liquid's feedback."""
-        return self.task.code.indices((self.feedback - self.bias) / self.rng_)
-
-    def step(self, k: int, states: list) -> np.ndarray:
-        """Outputs of tick k from the filtered states; sets command[k + 1] and the next feedback."""
-        mode = self.task.mode
-        if mode == "monolithic":
-            x = np.concatenate([s if a else np.zeros_like(s) for s, a in zip(states, self.alive)])
-            coef, icpt = self.readouts[0]
-            out = self.bias + (coef @ x + icpt) * self.rng_
-            outs = out[None, :]
-            cmd = out
-            self.feedback = np.tile(out, (self.L, 1))
-        else:
-            outs = np.stack([self.bias + (c @ s + b) * self.rng_ for (c, b), s in zip(self.readouts, states)])
-            cmd = outs[self.alive].mean(axis=0)
-            if mode in ("parallel", "modular"):
-                self.feedback = np.tile(cmd, (self.L, 1))
-            else:
-                self.feedback = outs.copy()
-        self.command[k + 1] = cmd
-        return outs
