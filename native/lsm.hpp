@@ -22,7 +22,7 @@ namespace lsm {
 enum Semantics : int { BEE = 0, EXACT = 1, SPINNAKER = 2 };
 enum Mode : int { SINGLE = 0, PARALLEL = 1, SERIAL = 2, MONOLITHIC = 3 };
 
-constexpr int VW = 4;  // lanes of the per-neuron loops; per-neuron arrays are padded to a multiple
+constexpr int VW = 8;  // lanes of the widest per-neuron loop; per-neuron arrays are padded to a multiple
 inline int64_t padded(int64_t n) { return (n + VW - 1) / VW * VW; }
 
 // ------------------------------------------------------------------------------------------------
@@ -139,6 +139,16 @@ struct TrialConfig {
 
 struct LoopArgs;
 
+// this step's spike list: ascending neuron indices in a buffer of padded(n) + VW slots (the vector
+// loops store whole lanes past the end), no per-step allocation or clearing
+struct SpikeList {
+    std::vector<int32_t> buf;
+    int64_t cnt = 0;
+    const int32_t *begin() const { return buf.data(); }
+    const int32_t *end() const { return buf.data() + cnt; }
+    int64_t size() const { return cnt; }
+};
+
 struct Trial {
     const Model *M = nullptr;
     int64_t k = 0;  // index of the next step
@@ -149,7 +159,7 @@ struct Trial {
     const double *w = nullptr;
     std::vector<double> su, sx, slast;  // STP state per CSR synapse
     std::vector<std::vector<int32_t>> hist;  // exact: spike lists of the last d1 steps
-    std::vector<int32_t> spikes;             // this step's spikes (ascending); the previous step's for bee
+    SpikeList spikes;                        // this step's spikes (ascending); the previous step's for bee
     std::vector<double> rbe, rbi;            // spinnaker ring buffers (R x n)
     int R = 1;
     const double *noise = nullptr;
@@ -159,6 +169,8 @@ struct Trial {
     std::vector<double> nbuf;
     const double *resets = nullptr;
     int64_t reset_rows = 0;
+    // membrane filter: value fm after the last spike of neuron i at step fl (fm = 0, fl = 0 before the
+    // first spike, which reads 0 * E[s] = 0, as filter_states's 0)
     std::vector<double> fm;
     std::vector<int64_t> fl;
 
@@ -166,8 +178,9 @@ struct Trial {
     // one step with G active input indices (validated by the caller); fills `spikes`, feeds the filter
     void step(const int64_t *active);
     // filter read at step s (the step whose spikes were fed last: s = k - 1)
-    inline double read(int64_t i, int64_t s) const { return fl[i] >= 0 ? fm[i] * M->ftab[s - fl[i]] : 0.0; }
+    inline double read(int64_t i, int64_t s) const { return fm[i] * M->ftab[s - fl[i]]; }
     void read_all(double *out) const;
+    void collect_spikes_public() { collect_spikes(); }
 
    private:
     void noise_row(const double *&nz);
@@ -175,15 +188,20 @@ struct Trial {
     void step_exact(const int64_t *active, const double *nz);
     void step_spinnaker(const int64_t *active, const double *nz);
     void deliver(int32_t pre, int d, double tnow);
+    void deliver_stp(int64_t s0, int64_t s1, double *tgt, double tnow);
     void add_input(const int64_t *active, double *target);
     void feed_filter();
     void collect_spikes();
     struct LoopArgs loop_args(const double *nz);
 };
 
-// ISA of the per-neuron loops: 1 = AVX2, 0 = SSE2 (same results); set_isa(-1) = auto
+// ISA of the vector loops: 2 = AVX-512 (F, DQ; with AVX2), 1 = AVX2, 0 = SSE2 (same results);
+// set_isa(-1) = the best the CPU has
 int isa_level();
 bool set_isa(int level);
+
+// out[i] = sigma * gauss_at(kn, kx, base + i) for i < n (vectorised, the same bits)
+void gauss_block(uint64_t kn, uint64_t kx, uint64_t base, int64_t n, double sigma, double *out);
 
 // fill out[i] = sigma * N(0,1) for counters step*n + i
 void fill_noise(uint64_t seed, int64_t step, int64_t n, double sigma, double *out);
@@ -201,7 +219,8 @@ struct ClosedLoop {
     int64_t M = 1;    // input neurons per group
     std::vector<double> grid;  // J x M
     bool grid_sorted = true;
-    std::vector<std::vector<double>> coefT;  // per readout (N_r x J), monolithic: one over sum N
+    std::vector<std::vector<double>> coef;   // per readout (J x N_r) row-major, monolithic: one over sum N
+    int64_t n_total = 0;                      // sum of the liquids' N (the monolithic readout's N_r)
     std::vector<double> intercept;           // readouts x J
     std::vector<double> bias, range, start;  // J
     std::vector<uint8_t> alive;              // L

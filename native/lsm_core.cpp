@@ -3,6 +3,8 @@
 // tests/reference_steppers.py; both must change together.
 #include "lsm.hpp"
 
+#include <immintrin.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -31,6 +33,15 @@ Ziggurat::Ziggurat() {
 
 const Ziggurat ZIG;
 
+// the tail beyond R (layer 0), continuing gauss_slow's counter j
+static double gauss_tail(uint64_t kx, uint64_t base, uint64_t &j, bool neg) {
+    for (;;) {
+        const double xx = -std::log1p(-u53(wy_at(kx, base + j++))) / ZIG.r;
+        const double yy = -std::log1p(-u53(wy_at(kx, base + j++)));
+        if (yy + yy > xx * xx) return neg ? -(ZIG.r + xx) : ZIG.r + xx;
+    }
+}
+
 double gauss_slow(uint64_t kx, uint64_t n, uint64_t r) {
     const uint64_t base = n * 64;
     uint64_t j = 0;
@@ -40,23 +51,204 @@ double gauss_slow(uint64_t kx, uint64_t n, uint64_t r) {
         const uint64_t rabs = r >> 12;
         const double x = (double)(int64_t)rabs * ZIG.w[idx];
         if (rabs < ZIG.k[idx]) return neg ? -x : x;
-        if (idx == 0) {
-            for (;;) {
-                const double xx = -std::log1p(-u53(wy_at(kx, base + j++))) / ZIG.r;
-                const double yy = -std::log1p(-u53(wy_at(kx, base + j++)));
-                if (yy + yy > xx * xx) return neg ? -(ZIG.r + xx) : ZIG.r + xx;
-            }
-        }
+        if (idx == 0) return gauss_tail(kx, base, j, neg);
         const double y = ZIG.f[idx] + u53(wy_at(kx, base + j++)) * (ZIG.f[idx + 1] - ZIG.f[idx]);
         if (y < zf(x)) return neg ? -x : x;
         r = wy_at(kx, base + j++);
     }
 }
 
+// Blocks of Gaussians: out[i] = sigma * gauss_at(kn, kx, base + i), i < n. The vector version computes
+// the same integers, the same double (rabs < 2^52 converts exactly), the same sign flip and the same
+// product with sigma, so every value is bit for bit the scalar one; lanes that miss the ziggurat's fast
+// test go through gauss_slow as in gauss_at.
+static void gauss_block_scalar(uint64_t kn, uint64_t kx, uint64_t base, int64_t n, double sigma, double *out) {
+    for (int64_t i = 0; i < n; ++i) out[i] = sigma * gauss_at(kn, kx, base + (uint64_t)i);
+}
+
+#define LSM_AVX512_NOISE __attribute__((target("avx512f,avx512dq,bmi2")))
+
+// wyrand's 64 x 64 -> 128 product folded (hi ^ lo), 8 lanes, from four 32 x 32 -> 64 products
+LSM_AVX512_NOISE static inline __m512i mum8(__m512i s, __m512i t) {
+    const __m512i M32 = _mm512_set1_epi64(0xffffffffLL);
+    const __m512i sh = _mm512_srli_epi64(s, 32), th = _mm512_srli_epi64(t, 32);
+    const __m512i p00 = _mm512_mul_epu32(s, t), p01 = _mm512_mul_epu32(s, th), p10 = _mm512_mul_epu32(sh, t),
+                  p11 = _mm512_mul_epu32(sh, th);
+    const __m512i mid = _mm512_add_epi64(_mm512_add_epi64(_mm512_srli_epi64(p00, 32), _mm512_and_si512(p01, M32)),
+                                         _mm512_and_si512(p10, M32));
+    const __m512i lo = _mm512_or_si512(_mm512_slli_epi64(mid, 32), _mm512_and_si512(p00, M32));
+    const __m512i hi = _mm512_add_epi64(_mm512_add_epi64(p11, _mm512_srli_epi64(p01, 32)),
+                                        _mm512_add_epi64(_mm512_srli_epi64(p10, 32), _mm512_srli_epi64(mid, 32)));
+    return _mm512_xor_si512(hi, lo);
+}
+
+// wy_at(key, c) for 8 counters
+LSM_AVX512_NOISE static inline __m512i wy8(uint64_t key, __m512i c) {
+    const __m512i s = _mm512_add_epi64(
+        _mm512_set1_epi64((long long)key),
+        _mm512_mullo_epi64(_mm512_add_epi64(c, _mm512_set1_epi64(1)), _mm512_set1_epi64((long long)WY_P0)));
+    return mum8(s, _mm512_xor_si512(s, _mm512_set1_epi64((long long)WY_P1)));
+}
+
+// exp(t) for t in [-7.5, 0] with relative error below 1e-15 (Cody-Waite reduction by ln 2, Taylor
+// polynomial of degree 13 on |r| <= 0.35, exact scaling by 2^k); only used to decide comparisons
+// that are far from the boundary (see gauss_slow8)
+LSM_AVX512_NOISE static inline __m512d exp_approx8(__m512d t) {
+    const __m512d kf = _mm512_roundscale_pd(_mm512_mul_pd(t, _mm512_set1_pd(1.4426950408889634)),
+                                            _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    // ln 2 = LN2_HI + LN2_LO with LN2_HI having 32 significant bits, so k * LN2_HI is exact for |k| < 2^20
+    const __m512d r = _mm512_sub_pd(_mm512_sub_pd(t, _mm512_mul_pd(kf, _mm512_set1_pd(0x1.62e42fefp-1))),
+                                    _mm512_mul_pd(kf, _mm512_set1_pd(0x1.473de6af278edp-34)));
+    __m512d p = _mm512_set1_pd(1.0 / 6227020800.0);  // 1/13!
+    const double inv[13] = {1.0 / 479001600.0, 1.0 / 39916800.0, 1.0 / 3628800.0, 1.0 / 362880.0, 1.0 / 40320.0,
+                            1.0 / 5040.0, 1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0};
+    for (int q = 0; q < 13; ++q) p = _mm512_add_pd(_mm512_mul_pd(p, r), _mm512_set1_pd(inv[q]));
+    const __m512i e = _mm512_slli_epi64(_mm512_add_epi64(_mm512_cvtpd_epi64(kf), _mm512_set1_epi64(1023)), 52);
+    return _mm512_mul_pd(p, _mm512_castsi512_pd(e));
+}
+
+// gauss_slow for cnt <= 8 draws at once (counters cn, first words rr), written as sigma * value to
+// out[pos]: the same algorithm, counters and doubles lane by lane. The wedge test y < exp(-0.5 x x)
+// is decided with exp_approx8 when y is more than 1e-13 (relative) away from it -- std::exp and the
+// approximation are both within 1e-15 -- and otherwise (in practice never) with std::exp itself; the
+// rare tail draws (layer 0) finish in scalar code.
+LSM_AVX512_NOISE static void gauss_slow8(uint64_t kx, const uint64_t *cn, const uint64_t *rr, int cnt, double sigma,
+                                         const int64_t *pos, double *out) {
+    const __mmask8 valid = (__mmask8)((1u << cnt) - 1);
+    const __m512i MFF = _mm512_set1_epi64(0xff), M100 = _mm512_set1_epi64(0x100), ONE = _mm512_set1_epi64(1);
+    __m512i r = _mm512_maskz_loadu_epi64(valid, rr);
+    const __m512i base = _mm512_slli_epi64(_mm512_maskz_loadu_epi64(valid, cn), 6);  // counter * 64
+    __m512i j = _mm512_setzero_si512();
+    __m512d res = _mm512_setzero_pd();
+    __mmask8 active = valid, tail = 0;
+    alignas(64) uint64_t tr_[8], tj[8];
+    alignas(64) double tx[8], ty[8];
+    while (active) {
+        const __m512i idx = _mm512_and_si512(r, MFF);
+        const __m512i rabs = _mm512_srli_epi64(r, 12);
+        const __m512i sgn = _mm512_slli_epi64(_mm512_and_si512(r, M100), 55);
+        const __m512d x = _mm512_mul_pd(_mm512_cvtepi64_pd(rabs), _mm512_i64gather_pd(idx, ZIG.w, 8));
+        const __m512d sx = _mm512_xor_pd(x, _mm512_castsi512_pd(sgn));
+        const __mmask8 fast = active & _mm512_cmplt_epi64_mask(rabs, _mm512_i64gather_epi64(idx, (const long long *)ZIG.k, 8));
+        res = _mm512_mask_mov_pd(res, fast, sx);
+        active &= ~fast;
+        const __mmask8 t0 = active & _mm512_cmpeq_epi64_mask(idx, _mm512_setzero_si512());
+        if (t0) {  // remember r and j of the lanes entering the tail
+            tail |= t0;
+            _mm512_mask_store_epi64(tr_, t0, r);
+            _mm512_mask_store_epi64(tj, t0, j);
+            active &= ~t0;
+        }
+        if (!active) break;
+        // wedge: y = f[idx] + U (f[idx + 1] - f[idx]) against exp(-0.5 x x)
+        const __m512i u = wy8(kx, _mm512_add_epi64(base, j));
+        j = _mm512_add_epi64(j, ONE);
+        const __m512d U = _mm512_mul_pd(_mm512_cvtepi64_pd(_mm512_srli_epi64(u, 11)), _mm512_set1_pd(0x1.0p-53));
+        const __m512d f0 = _mm512_i64gather_pd(idx, ZIG.f, 8);
+        const __m512d f1 = _mm512_i64gather_pd(_mm512_add_epi64(idx, ONE), ZIG.f, 8);
+        const __m512d y = _mm512_add_pd(f0, _mm512_mul_pd(U, _mm512_sub_pd(f1, f0)));
+        const __m512d e = exp_approx8(_mm512_mul_pd(_mm512_mul_pd(_mm512_set1_pd(-0.5), x), x));
+        const __mmask8 lt = active & _mm512_cmp_pd_mask(y, _mm512_mul_pd(e, _mm512_set1_pd(1.0 - 1e-13)), _CMP_LT_OQ);
+        const __mmask8 ge = active & _mm512_cmp_pd_mask(y, _mm512_mul_pd(e, _mm512_set1_pd(1.0 + 1e-13)), _CMP_GE_OQ);
+        __mmask8 acc = lt;
+        const __mmask8 amb = active & ~(lt | ge);
+        if (__builtin_expect(amb != 0, 0)) {
+            _mm512_store_pd(tx, x);
+            _mm512_store_pd(ty, y);
+            for (int q = 0; q < 8; ++q)
+                if (amb >> q & 1 && ty[q] < zf(tx[q])) acc |= (__mmask8)(1u << q);
+        }
+        res = _mm512_mask_mov_pd(res, acc, sx);
+        active &= ~acc;
+        // rejected: a new first word
+        r = _mm512_mask_mov_epi64(r, active, wy8(kx, _mm512_add_epi64(base, j)));
+        j = _mm512_mask_add_epi64(j, active, j, ONE);
+    }
+    alignas(64) double rv[8];
+    _mm512_store_pd(rv, _mm512_mul_pd(res, _mm512_set1_pd(sigma)));
+    for (int q = 0; q < cnt; ++q) {
+        if (tail >> q & 1) {
+            uint64_t jj = tj[q];
+            rv[q] = sigma * gauss_tail(kx, cn[q] * 64, jj, (tr_[q] & 0x100) != 0);
+        }
+        out[pos[q]] = rv[q];
+    }
+}
+
+// 8 lanes at a time on blocks of GB draws; the draws that miss the fast test are collected and finished
+// 8 at a time (a branch per vector would mispredict)
+constexpr int GB = 64;
+
+LSM_AVX512_NOISE static void gauss_block_avx512(uint64_t kn, uint64_t kx, uint64_t base, int64_t n, double sigma,
+                                               double *out) {
+    const __m512i MFF = _mm512_set1_epi64(0xff), M100 = _mm512_set1_epi64(0x100);
+    const __m512d SIG = _mm512_set1_pd(sigma);
+    alignas(64) uint64_t rr[GB];
+    // draws that missed the fast test, finished 8 at a time by gauss_slow8
+    uint64_t sl_n[GB + 8], sl_r[GB + 8];
+    int64_t sl_pos[GB + 8];
+    int ns = 0;
+    int64_t i = 0;
+    // s of lane q = kn + (base + i + q + 1) P0 (mod 2^64), advanced by 8 P0 per vector
+    const uint64_t s0 = kn + (base + 1) * WY_P0;
+    __m512i sv = _mm512_add_epi64(_mm512_set1_epi64((long long)s0),
+                                  _mm512_mullo_epi64(_mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0), _mm512_set1_epi64((long long)WY_P0)));
+    const __m512i P1v = _mm512_set1_epi64((long long)WY_P1), P8 = _mm512_set1_epi64((long long)(8 * WY_P0));
+    for (; i + 8 <= n;) {
+        const int64_t m = std::min<int64_t>(GB, (n - i) & ~int64_t(7));
+        uint64_t badbits = 0;  // lanes that miss the fast test
+        for (int64_t j = 0; j < m; j += 8) {
+            _mm512_store_si512((__m512i *)(rr + j), mum8(sv, _mm512_xor_si512(sv, P1v)));
+            sv = _mm512_add_epi64(sv, P8);
+        }
+        for (int64_t j = 0; j < m; j += 8) {
+            const __m512i r = _mm512_load_si512((const __m512i *)(rr + j));
+            const __m512i idx = _mm512_and_si512(r, MFF);
+            const __m512i rabs = _mm512_srli_epi64(r, 12);
+            const __m512d w = _mm512_i64gather_pd(idx, ZIG.w, 8);
+            const __m512i kk = _mm512_i64gather_epi64(idx, (const long long *)ZIG.k, 8);
+            const __m512d x = _mm512_xor_pd(_mm512_mul_pd(_mm512_cvtepi64_pd(rabs), w),
+                                            _mm512_castsi512_pd(_mm512_slli_epi64(_mm512_and_si512(r, M100), 55)));
+            _mm512_storeu_pd(out + i + j, _mm512_mul_pd(x, SIG));
+            badbits |= (uint64_t)_mm512_cmpge_epi64_mask(rabs, kk) << j;
+        }
+        while (badbits) {
+            const int j = __builtin_ctzll(badbits);
+            badbits &= badbits - 1;
+            sl_n[ns] = base + (uint64_t)(i + j);
+            sl_r[ns] = rr[j];
+            sl_pos[ns] = i + j;
+            ++ns;
+        }
+        if (ns >= 8) {
+            const int done = ns & ~7;
+            for (int q = 0; q < done; q += 8) gauss_slow8(kx, sl_n + q, sl_r + q, 8, sigma, sl_pos + q, out);
+            for (int q = done; q < ns; ++q) {
+                sl_n[q - done] = sl_n[q];
+                sl_r[q - done] = sl_r[q];
+                sl_pos[q - done] = sl_pos[q];
+            }
+            ns -= done;
+        }
+        i += m;
+    }
+    if (ns) gauss_slow8(kx, sl_n, sl_r, ns, sigma, sl_pos, out);
+    gauss_block_scalar(kn, kx, base + (uint64_t)i, n - i, sigma, out + i);
+}
+
+void gauss_block(uint64_t kn, uint64_t kx, uint64_t base, int64_t n, double sigma, double *out) {
+    switch (isa_level()) {
+        case 2:
+            gauss_block_avx512(kn, kx, base, n, sigma, out);
+            break;
+        default:  // with AVX2 alone (4 lanes, no 64-bit compare masks) the vector version is no faster
+            gauss_block_scalar(kn, kx, base, n, sigma, out);
+    }
+}
+
 void fill_noise(uint64_t seed, int64_t step, int64_t n, double sigma, double *out) {
     const uint64_t kn = stream_key(seed, DOMAIN_NOISE), kx = stream_key(seed, DOMAIN_EXTRA);
-    const uint64_t base = (uint64_t)step * (uint64_t)n;
-    for (int64_t i = 0; i < n; ++i) out[i] = sigma * gauss_at(kn, kx, base + (uint64_t)i);
+    gauss_block(kn, kx, (uint64_t)step * (uint64_t)n, n, sigma, out);
 }
 
 void fill_resets(uint64_t seed, int64_t step, int64_t n, double lo, double hi, double *out) {
@@ -142,8 +334,8 @@ void Trial::reset(const Model &model, const TrialConfig &cfg) {
         sx.assign(model.n_syn, 1.0);
         slast.assign(model.n_syn, -std::numeric_limits<double>::infinity());
     }
-    spikes.clear();
-    spikes.reserve(n);
+    spikes.buf.assign(np_ + VW, 0);
+    spikes.cnt = 0;
     if (model.sem == EXACT) hist.assign(model.d1, {});
     if (model.sem == SPINNAKER) {
         R = std::max(model.dmax, 1) + 1;
@@ -159,8 +351,8 @@ void Trial::reset(const Model &model, const TrialConfig &cfg) {
     nbuf.assign(np_, 0.0);
     resets = cfg.resets;
     reset_rows = cfg.reset_rows;
-    fm.assign(n, 0.0);
-    fl.assign(n, -1);
+    fm.assign(np_, 0.0);
+    fl.assign(np_, 0);
 }
 
 void Trial::noise_row(const double *&nz) {
@@ -173,11 +365,8 @@ void Trial::noise_row(const double *&nz) {
         }
         return;
     }
-    const uint64_t base = (uint64_t)k * (uint64_t)n;
-    double *b = nbuf.data();
-    const double s = sigma;
-    for (int64_t i = 0; i < n; ++i) b[i] = s * gauss_at(kn, kx, base + (uint64_t)i);
-    nz = b;
+    gauss_block(kn, kx, (uint64_t)k * (uint64_t)n, n, sigma, nbuf.data());
+    nz = nbuf.data();
 }
 
 void Trial::add_input(const int64_t *active, double *target) {
@@ -207,6 +396,11 @@ inline void Trial::deliver(int32_t pre, int d, double tnow) {
         for (int64_t s = s0; s < s1; ++s) tgt[m.post[s]] += w[s];
         return;
     }
+    deliver_stp(s0, s1, tgt, tnow);
+}
+
+void Trial::deliver_stp(int64_t s0, int64_t s1, double *tgt, double tnow) {
+    const Model &m = *M;
     for (int64_t s = s0; s < s1; ++s) {
         // Tsodyks-Markram, evaluated at delivery (FACTS sections 2 and 8)
         const double dtl = tnow - slast[s];
@@ -225,17 +419,34 @@ inline void Trial::deliver(int32_t pre, int d, double tnow) {
 void Trial::feed_filter() {
     const int64_t s = k;
     const double *E = M->ftab.data();
+    double *__restrict pm = fm.data();
+    int64_t *__restrict pl = fl.data();
     for (int32_t i : spikes) {
-        fm[i] = (fl[i] >= 0 ? fm[i] * E[s - fl[i]] : 0.0) + 1.0;
-        fl[i] = s;
+        pm[i] = pm[i] * E[s - pl[i]] + 1.0;
+        pl[i] = s;
     }
+}
+
+__attribute__((target("avx2"))) static void read_avx2(const double *fm, const int64_t *fl, const double *E, int64_t s,
+                                                      int64_t n, double *out) {
+    const __m256i S = _mm256_set1_epi64x(s);
+    int64_t i = 0;
+    for (; i + 4 <= n; i += 4) {
+        const __m256i idx = _mm256_sub_epi64(S, _mm256_loadu_si256((const __m256i *)(fl + i)));
+        _mm256_storeu_pd(out + i, _mm256_mul_pd(_mm256_loadu_pd(fm + i), _mm256_i64gather_pd(E, idx, 8)));
+    }
+    for (; i < n; ++i) out[i] = fm[i] * E[s - fl[i]];
 }
 
 void Trial::read_all(double *out) const {
     const int64_t s = k - 1;
     const int64_t n = M->n;
     const double *E = M->ftab.data();
-    for (int64_t i = 0; i < n; ++i) out[i] = fl[i] >= 0 ? fm[i] * E[s - fl[i]] : 0.0;
+    if (isa_level() >= 1) {
+        read_avx2(fm.data(), fl.data(), E, s, n, out);
+        return;
+    }
+    for (int64_t i = 0; i < n; ++i) out[i] = fm[i] * E[s - fl[i]];
 }
 
 void Trial::step(const int64_t *active) {
@@ -271,8 +482,15 @@ typedef double vd2 __attribute__((vector_size(16)));
 typedef int64_t vm2 __attribute__((vector_size(16)));
 typedef double vd4 __attribute__((vector_size(32)));
 typedef int64_t vm4 __attribute__((vector_size(32)));
+typedef double vd8 __attribute__((vector_size(64)));
+typedef int64_t vm8 __attribute__((vector_size(64)));
 template <int W>
 struct VT;
+template <>
+struct VT<8> {
+    typedef vd8 d;
+    typedef vm8 m;
+};
 template <>
 struct VT<2> {
     typedef vd2 d;
@@ -316,10 +534,32 @@ struct LoopArgs {
     double *rbe, *rbi;  // spinnaker: this tick's ring slots
     const double *c;
     double vth, vrest, dt;
+    int32_t *spk_out;  // AVX-512 loops: the spike list is written here directly (count returned)
 };
 
-template <int W>
-LSM_INLINE void bee_body(const LoopArgs &a) {
+// where a loop's spike mask goes: the flag array (then collect_spikes), or for the AVX-512 loops
+// straight into the spike list (compress the lane indices of the spiking lanes)
+struct FlagSink {
+    template <class M>
+    static LSM_INLINE void put(const LoopArgs &a, int64_t i, M spk, int64_t &) {
+        __builtin_memcpy(a.sf + i, &spk, sizeof spk);
+    }
+};
+struct ListSink8 {
+    __attribute__((target("avx512f,avx512dq,avx512vl"))) static inline void put(const LoopArgs &a, int64_t i, vm8 spk,
+                                                                                   int64_t &cnt) {
+        __m512i sv;
+        __builtin_memcpy(&sv, &spk, sizeof sv);
+        const __mmask8 mk = _mm512_movepi64_mask(sv);
+        const __m256i idx = _mm256_add_epi32(_mm256_set1_epi32((int)i), _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0));
+        _mm256_storeu_si256((__m256i *)(a.spk_out + cnt), _mm256_maskz_compress_epi32(mk, idx));
+        cnt += __builtin_popcount((unsigned)mk);
+    }
+};
+
+template <int W, class Sink = FlagSink>
+inline int64_t bee_body(const LoopArgs &a) {
+    int64_t cnt = 0;
     typedef Lane<W> L;
     typedef typename L::d d;
     typedef typename L::m m;
@@ -342,12 +582,14 @@ LSM_INLINE void bee_body(const LoopArgs &a) {
         vv = vv > VTH ? VTH : vv;
         L::st(a.v + i, al ? vv : v0);
         L::st(a.t + i, al ? (held ? t : ZERO) - DT : t0);
-        L::stm(a.sf + i, spk);
+        Sink::put(a, i, spk, cnt);
     }
+    return cnt;
 }
 
-template <int W>
-LSM_INLINE void exact_body(const LoopArgs &a) {
+template <int W, class Sink = FlagSink>
+inline int64_t exact_body(const LoopArgs &a) {
+    int64_t cnt = 0;
     typedef Lane<W> L;
     typedef typename L::d d;
     typedef typename L::m m;
@@ -364,12 +606,14 @@ LSM_INLINE void exact_body(const LoopArgs &a) {
         L::st(a.t + i, al ? ZERO : t0);
         L::st(a.ie + i, al ? e * PEE : e);
         L::st(a.ii + i, al ? h * PII : h);
-        L::stm(a.sf + i, spk);
+        Sink::put(a, i, spk, cnt);
     }
+    return cnt;
 }
 
-template <int W>
-LSM_INLINE void spinnaker_body(const LoopArgs &a) {
+template <int W, class Sink = FlagSink>
+inline int64_t spinnaker_body(const LoopArgs &a) {
+    int64_t cnt = 0;
     typedef Lane<W> L;
     typedef typename L::d d;
     typedef typename L::m m;
@@ -396,24 +640,51 @@ LSM_INLINE void spinnaker_body(const LoopArgs &a) {
         L::st(a.t + i, al ? t : t0);
         L::st(a.ie + i, al ? e * DECE : e0);
         L::st(a.ii + i, al ? h * DECI : h0);
-        L::stm(a.sf + i, spk);
+        Sink::put(a, i, spk, cnt);
     }
+    return cnt;
 }
 
-__attribute__((target("avx2"))) static void bee_avx2(const LoopArgs &a) { bee_body<4>(a); }
-__attribute__((target("avx2"))) static void exact_avx2(const LoopArgs &a) { exact_body<4>(a); }
-__attribute__((target("avx2"))) static void spinnaker_avx2(const LoopArgs &a) { spinnaker_body<4>(a); }
-static void bee_sse2(const LoopArgs &a) { bee_body<2>(a); }
-static void exact_sse2(const LoopArgs &a) { exact_body<2>(a); }
-static void spinnaker_sse2(const LoopArgs &a) { spinnaker_body<2>(a); }
+// flatten: the loop bodies and the sink are inlined here, where the target allows the intrinsics
+#define LSM_AVX512 __attribute__((target("avx512f,avx512dq,avx512vl,avx2"), flatten))
+LSM_AVX512 static int64_t bee_avx512(const LoopArgs &a) { return bee_body<8, ListSink8>(a); }
+LSM_AVX512 static int64_t exact_avx512(const LoopArgs &a) { return exact_body<8, ListSink8>(a); }
+LSM_AVX512 static int64_t spinnaker_avx512(const LoopArgs &a) { return spinnaker_body<8, ListSink8>(a); }
+__attribute__((target("avx2"), flatten)) static void bee_avx2(const LoopArgs &a) { bee_body<4>(a); }
+__attribute__((target("avx2"), flatten)) static void exact_avx2(const LoopArgs &a) { exact_body<4>(a); }
+__attribute__((target("avx2"), flatten)) static void spinnaker_avx2(const LoopArgs &a) { spinnaker_body<4>(a); }
+__attribute__((flatten)) static void bee_sse2(const LoopArgs &a) { bee_body<2>(a); }
+__attribute__((flatten)) static void exact_sse2(const LoopArgs &a) { exact_body<2>(a); }
+__attribute__((flatten)) static void spinnaker_sse2(const LoopArgs &a) { spinnaker_body<2>(a); }
 
-static std::atomic<int> g_isa{-1};  // -1 not chosen yet, 0 sse2, 1 avx2
+// run a semantics' per-neuron loop on the chosen ISA and leave this step's spike list in `spikes`
+template <class F8, class F4, class F2>
+static LSM_INLINE void run_loop(const LoopArgs &a, SpikeList &spikes, F8 f8, F4 f4, F2 f2, Trial &tr) {
+    const int isa = isa_level();
+    if (isa == 2) {
+        spikes.cnt = f8(a);
+        return;
+    }
+    if (isa == 1)
+        f4(a);
+    else
+        f2(a);
+    tr.collect_spikes_public();
+}
+
+static std::atomic<int> g_isa{-1};  // -1 not chosen yet, 0 sse2, 1 avx2, 2 avx512 (avx2 + AVX-512 F/DQ)
+
+static int best_isa() {
+    __builtin_cpu_init();
+    if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx2"))
+        return 2;
+    return __builtin_cpu_supports("avx2") ? 1 : 0;
+}
 
 int isa_level() {
     int v = g_isa.load(std::memory_order_relaxed);
     if (v < 0) {
-        __builtin_cpu_init();
-        v = __builtin_cpu_supports("avx2") ? 1 : 0;
+        v = best_isa();
         g_isa.store(v);
     }
     return v;
@@ -421,13 +692,11 @@ int isa_level() {
 
 bool set_isa(int level) {
     if (level < 0) {
-        g_isa.store(-1);
-        isa_level();
+        g_isa.store(best_isa());
         return true;
     }
-    __builtin_cpu_init();
-    if (level == 1 && !__builtin_cpu_supports("avx2")) return false;
-    g_isa.store(level ? 1 : 0);
+    if (level > 2 || level > best_isa()) return false;
+    g_isa.store(level);
     return true;
 }
 
@@ -449,20 +718,20 @@ LoopArgs Trial::loop_args(const double *nz) {
     a.vth = M->v_thresh;
     a.vrest = M->v_rest;
     a.dt = M->dt;
+    a.spk_out = spikes.buf.data();
     return a;
 }
 
 void Trial::collect_spikes() {
     const int64_t np_ = padded(M->n);
-    spikes.resize(np_);
-    int32_t *out = spikes.data();
+    int32_t *out = spikes.buf.data();
     const int64_t *f = sflag.data();
     int64_t cnt = 0;
     for (int64_t i = 0; i < np_; ++i) {
         out[cnt] = (int32_t)i;
         cnt += f[i] & 1;
     }
-    spikes.resize(cnt);
+    spikes.cnt = cnt;
 }
 
 // "bee" (FACTS section 1), with the constants de = 1 - dt/tau_syn_E, di = 1 - dt/tau_syn_I,
@@ -477,11 +746,7 @@ void Trial::step_bee(const int64_t *active, const double *nz) {
     for (int32_t p : spikes) deliver(p, 0, 0.0);
     add_input(active, ie.data());
     const LoopArgs a = loop_args(nz);
-    if (isa_level() == 1)
-        bee_avx2(a);
-    else
-        bee_sse2(a);
-    collect_spikes();
+    run_loop(a, spikes, bee_avx512, bee_avx2, bee_sse2, *this);
 }
 
 // "exact": c = [Pmm, Pme, Pmi, Pmc, Pee, Pii] (exact propagators over dt, native.step_constants):
@@ -496,17 +761,13 @@ void Trial::step_exact(const int64_t *active, const double *nz) {
     const Model &m = *M;
     const int64_t n = m.n;
     const LoopArgs a = loop_args(nz);
-    if (isa_level() == 1)
-        exact_avx2(a);
-    else
-        exact_sse2(a);
-    collect_spikes();
+    run_loop(a, spikes, exact_avx512, exact_avx2, exact_sse2, *this);
     double *pv = v.data(), *pt = timer.data();
     const double tnow = (double)k * m.dt;
     if (m.dmax == 0) {
         for (int32_t p : spikes) deliver(p, 0, tnow);
     } else {
-        hist[k % m.d1] = spikes;
+        hist[k % m.d1].assign(spikes.begin(), spikes.end());
         for (int d = m.dmax; d >= 0; --d) {
             if (k - d < 0) continue;
             for (int32_t p : hist[(k - d) % m.d1]) deliver(p, d, tnow);
@@ -542,11 +803,7 @@ void Trial::step_spinnaker(const int64_t *active, const double *nz) {
     LoopArgs a = loop_args(nz);
     a.rbe = rbe.data() + (size_t)(k % R) * np_;
     a.rbi = rbi.data() + (size_t)(k % R) * np_;
-    if (isa_level() == 1)
-        spinnaker_avx2(a);
-    else
-        spinnaker_sse2(a);
-    collect_spikes();
+    run_loop(a, spikes, spinnaker_avx512, spinnaker_avx2, spinnaker_sse2, *this);
     for (int32_t p : spikes) {
         double *rb = m.inh[p] ? rbi.data() : rbe.data();
         for (int d = 1; d <= m.dmax; ++d) {
@@ -596,24 +853,61 @@ int64_t encode_index(const double *grid, int64_t M, bool sorted, double value) {
     return best;
 }
 
-// the J = 4 readout over AVX2 registers holding the 4 outputs of one lane: the same products and
-// sums per (output, lane) as the scalar loop, hence the same bits
-__attribute__((target("avx2"))) static void dot4_avx2(const double *fm, const int64_t *fl, const double *E, int64_t k,
-                                                      const double *C, int64_t n, int64_t off, double *acc) {
-    vd4 A[4];
-    for (int lane = 0; lane < 4; ++lane)
-        for (int j = 0; j < 4; ++j) A[lane][j] = acc[4 * j + lane];
-    for (int64_t i = 0; i < n; ++i) {
-        const int64_t last = fl[i];
-        if (last < 0) continue;
-        const double r = fm[i] * E[k - last];
+// The readout dot products of one liquid, fused with the filter read r_i = fm_i E[k - fl_i]:
+// acc[4 j + l] += r_i C[j ldc + off + i] for the neurons with (off + i) % 4 == l, in ascending i (4
+// interleaved partial sums per output, combined (a0 + a1) + (a2 + a3) by the caller). Neurons that never
+// spiked have fm = 0 and add exact zeros (a sum that starts at +0 is unchanged by +-0).
+static void dot_scalar(const double *fm, const int64_t *fl, const double *E, int64_t k, const double *C, int64_t ldc,
+                       int J, int64_t i0, int64_t i1, int64_t off, double *acc) {
+    for (int64_t i = i0; i < i1; ++i) {
+        const double r = fm[i] * E[k - fl[i]];
         const int64_t gi = off + i;
-        vd4 c;
-        __builtin_memcpy(&c, C + (size_t)gi * 4, sizeof c);
-        A[gi & 3] += r * c;
+        double *a = acc + (gi & 3);
+        for (int j = 0; j < J; ++j) a[4 * j] += r * C[(size_t)j * ldc + gi];
     }
-    for (int lane = 0; lane < 4; ++lane)
-        for (int j = 0; j < 4; ++j) acc[4 * j + lane] = A[lane][j];
+}
+
+template <int J>
+__attribute__((target("avx2"))) static void dot_avx2(const double *fm, const int64_t *fl, const double *E, int64_t k,
+                                                     const double *C, int64_t ldc, int64_t n, int64_t off, double *acc) {
+    int64_t i0 = (4 - (off & 3)) & 3;
+    if (i0 > n) i0 = n;
+    dot_scalar(fm, fl, E, k, C, ldc, J, 0, i0, off, acc);
+    const int64_t i1 = i0 + (n - i0) / 4 * 4;
+    __m256d A[J];
+    for (int j = 0; j < J; ++j) A[j] = _mm256_loadu_pd(acc + 4 * j);
+    const __m256i K = _mm256_set1_epi64x(k);
+    const double *Cg = C + off;
+    for (int64_t i = i0; i < i1; i += 4) {
+        const __m256i idx = _mm256_sub_epi64(K, _mm256_loadu_si256((const __m256i *)(fl + i)));
+        const __m256d r = _mm256_mul_pd(_mm256_loadu_pd(fm + i), _mm256_i64gather_pd(E, idx, 8));
+        for (int j = 0; j < J; ++j) A[j] = _mm256_add_pd(A[j], _mm256_mul_pd(r, _mm256_loadu_pd(Cg + (size_t)j * ldc + i)));
+    }
+    for (int j = 0; j < J; ++j) _mm256_storeu_pd(acc + 4 * j, A[j]);
+    dot_scalar(fm, fl, E, k, C, ldc, J, i1, n, off, acc);
+}
+
+static void readout_dot(const double *fm, const int64_t *fl, const double *E, int64_t k, const double *C, int64_t ldc,
+                        int J, int64_t n, int64_t off, double *acc) {
+    if (isa_level() >= 1) {
+        switch (J) {
+#define LSM_DOT_CASE(JJ) \
+    case JJ:             \
+        return dot_avx2<JJ>(fm, fl, E, k, C, ldc, n, off, acc);
+            LSM_DOT_CASE(1)
+            LSM_DOT_CASE(2)
+            LSM_DOT_CASE(3)
+            LSM_DOT_CASE(4)
+            LSM_DOT_CASE(5)
+            LSM_DOT_CASE(6)
+            LSM_DOT_CASE(7)
+            LSM_DOT_CASE(8)
+#undef LSM_DOT_CASE
+            default:
+                break;
+        }
+    }
+    dot_scalar(fm, fl, E, k, C, ldc, J, 0, n, off, acc);
 }
 
 void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *command, double *outputs,
@@ -654,22 +948,9 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
                 gbase += n;
                 continue;
             }
-            const double *C = cl.coefT[mono ? 0 : l].data();
-            const int64_t off = mono ? gbase : 0;
-            const double *E = T.M->ftab.data();
-            if (J == 4 && isa_level() == 1) {
-                dot4_avx2(T.fm.data(), T.fl.data(), E, k, C, n, off, acc.data());
-            } else {
-                for (int64_t i = 0; i < n; ++i) {
-                    const int64_t last = T.fl[i];
-                    if (last < 0) continue;  // reads 0: adds exact zeros
-                    const double r = T.fm[i] * E[k - last];
-                    const int64_t gi = off + i;
-                    const double *ci = C + (size_t)gi * J;
-                    double *a = acc.data() + (gi & 3);
-                    for (int j = 0; j < J; ++j) a[4 * j] += r * ci[j];
-                }
-            }
+            const double *C = cl.coef[mono ? 0 : l].data();
+            const int64_t off = mono ? gbase : 0, ldc = mono ? cl.n_total : n;
+            readout_dot(T.fm.data(), T.fl.data(), T.M->ftab.data(), k, C, ldc, J, n, off, acc.data());
             if (!mono) {
                 double *o = out.data() + (size_t)l * J;
                 for (int j = 0; j < J; ++j) {

@@ -409,11 +409,9 @@ void register_lsm(py::module_ &m) {
                 if (C.ndim() != 2 || C.shape(0) != J || C.shape(1) != nr)
                     throw py::value_error("readout " + std::to_string(r) + " coef must be shaped (" + std::to_string(J) + ", " + std::to_string(nr) + "), got " + shape_str(C));
                 need_finite(C.data(), C.size(), "coef");
-                std::vector<double> t((size_t)nr * J);
-                for (int j = 0; j < J; ++j)
-                    for (int64_t i = 0; i < nr; ++i) t[(size_t)i * J + j] = C.data()[(size_t)j * nr + i];
-                cl.coefT.push_back(std::move(t));
+                cl.coef.emplace_back(C.data(), C.data() + C.size());
             }
+            cl.n_total = ntot;
             if (intercepts.ndim() != 2 || intercepts.shape(0) != nR || intercepts.shape(1) != J)
                 throw py::value_error("intercepts must be shaped (" + std::to_string(nR) + ", " + std::to_string(J) + ")");
             cl.intercept.assign(intercepts.data(), intercepts.data() + intercepts.size());
@@ -493,12 +491,13 @@ void register_lsm(py::module_ &m) {
     m.def(
         "lsm_set_isa",
         [](const std::string &isa) {
-            const int lvl = isa == "auto" ? -1 : isa == "avx2" ? 1 : isa == "sse2" ? 0 : -2;
-            if (lvl == -2) throw py::value_error("isa=" + isa + " is not allowed; choose 'auto', 'avx2' or 'sse2'");
-            if (!lsm::set_isa(lvl)) throw py::value_error("isa='avx2' is not supported by this CPU");
-            return std::string(lsm::isa_level() == 1 ? "avx2" : "sse2");
+            const int lvl = isa == "auto" ? -1 : isa == "avx512" ? 2 : isa == "avx2" ? 1 : isa == "sse2" ? 0 : -2;
+            if (lvl == -2) throw py::value_error("isa=" + isa + " is not allowed; choose 'auto', 'avx512', 'avx2' or 'sse2'");
+            if (!lsm::set_isa(lvl)) throw py::value_error("isa='" + isa + "' is not supported by this CPU");
+            const int cur = lsm::isa_level();
+            return std::string(cur == 2 ? "avx512" : cur == 1 ? "avx2" : "sse2");
         },
-        py::arg("isa"), "Choose the per-neuron loops' instruction set (same results); returns the one in use.");
+        py::arg("isa"), "Choose the vector loops' instruction set (same results); returns the one in use.");
 
     m.def(
         "lsm_floor",

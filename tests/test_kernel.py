@@ -180,11 +180,13 @@ def test_batch_open_loop_threads_identical(bee_spec, code):
 
 
 def test_instruction_sets_identical(bee_spec, brian_era_spec, code, code3):
-    if _kernel.lsm_set_isa("auto") != "avx2":
+    best = _kernel.lsm_set_isa("auto")
+    if best == "sse2":
         pytest.skip("no AVX2 on this CPU")
+    isas = ("sse2", "avx2", "avx512")[:("sse2", "avx2", "avx512").index(best) + 1]
     out = {}
     try:
-        for isa in ("sse2", "avx2"):
+        for isa in isas:
             _kernel.lsm_set_isa(isa)
             for name, spec, cd, act in (("bee", bee_spec, code, teacher_inputs(code, 200)),
                                         ("exact", brian_era_spec, code3, arm_inputs(code3, 200)),
@@ -197,11 +199,23 @@ def test_instruction_sets_identical(bee_spec, brian_era_spec, code, code3):
                                                            record_outputs=True)
     finally:
         _kernel.lsm_set_isa("auto")
-    for name in ("bee", "exact", "spinnaker"):
-        np.testing.assert_array_equal(out["sse2", name].spikes, out["avx2", name].spikes)
-        np.testing.assert_array_equal(out["sse2", name].v, out["avx2", name].v)
-    np.testing.assert_array_equal(out["sse2", "closed"].command, out["avx2", "closed"].command)
-    np.testing.assert_array_equal(out["sse2", "closed"].outputs, out["avx2", "closed"].outputs)
+    for isa in isas[1:]:
+        for name in ("bee", "exact", "spinnaker"):
+            np.testing.assert_array_equal(out["sse2", name].spikes, out[isa, name].spikes)
+            np.testing.assert_array_equal(out["sse2", name].v, out[isa, name].v)
+            np.testing.assert_array_equal(out["sse2", name].filtered, out[isa, name].filtered)
+        np.testing.assert_array_equal(out["sse2", "closed"].command, out[isa, "closed"].command)
+        np.testing.assert_array_equal(out["sse2", "closed"].outputs, out[isa, "closed"].outputs)
+    np.testing.assert_array_equal(draw_noise(3, 50, 613, 1.5), _noise_scalar(3, 50, 613, 1.5))
+
+
+def _noise_scalar(seed, steps, n, sigma):
+    """draw_noise on the scalar (SSE2) path, for comparing the vectorised generators with it."""
+    try:
+        _kernel.lsm_set_isa("sse2")
+        return draw_noise(seed, steps, n, sigma)
+    finally:
+        _kernel.lsm_set_isa("auto")
 
 
 def test_noise_draws_are_gaussian_and_seeded():
