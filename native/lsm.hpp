@@ -22,6 +22,7 @@ namespace lsm {
 enum Semantics : int { BEE = 0, EXACT = 1, SPINNAKER = 2 };
 enum Mode : int { SINGLE = 0, PARALLEL = 1, SERIAL = 2, MONOLITHIC = 3 };
 
+constexpr int DCHUNK = 8;  // synapses copied per spike by the branch-free delivery
 constexpr int VW = 8;  // lanes of the widest per-neuron loop; per-neuron arrays are padded to a multiple
 inline int64_t padded(int64_t n) { return (n + VW - 1) / VW * VW; }
 
@@ -106,6 +107,7 @@ struct Model {
     std::vector<int32_t> post;
     std::vector<double> w, U, D, F;
     std::vector<int64_t> orig;  // original synapse index of each CSR slot
+    std::vector<int32_t> tcode;  // (post << 1) | inhibitory(pre) per CSR slot (+ DCHUNK padding)
     bool stp = false;
     bool reset_redraw = false;  // exact: reset voltage redrawn from U[vr_lo, vr_hi) at every spike
     double vr_lo = 0.0, vr_hi = 0.0;
@@ -155,7 +157,9 @@ struct Trial {
     std::vector<double> v, ie, ii, timer, ioff, vr;
     std::vector<int64_t> amask;  // -1 alive, 0 dead (and the padding lanes)
     std::vector<int64_t> sflag;  // spike mask of this step
-    std::vector<double> w_eff;  // damaged weights (CSR order) or empty
+    std::vector<double> w_eff;  // damaged weights (CSR order, + DCHUNK padding) or empty
+    std::vector<int32_t> dcode;  // deliver_list's per-step list of (target code, weight)
+    std::vector<double> dw;
     const double *w = nullptr;
     std::vector<double> su, sx, slast;  // STP state per CSR synapse
     std::vector<std::vector<int32_t>> hist;  // exact: spike lists of the last d1 steps
@@ -188,6 +192,7 @@ struct Trial {
     void step_exact(const int64_t *active, const double *nz);
     void step_spinnaker(const int64_t *active, const double *nz);
     void deliver(int32_t pre, int d, double tnow);
+    void deliver_list(const int32_t *list, int64_t cnt, int d);
     void deliver_stp(int64_t s0, int64_t s1, double *tgt, double tnow);
     void add_input(const int64_t *active, double *target);
     void feed_filter();

@@ -287,6 +287,13 @@ void Model::build(const int64_t *pre, const int64_t *post_, const double *w_, co
         F[pos] = F_[s];
         orig[pos] = s;
     }
+    // delivery codes: (post << 1) | inhibitory(pre), and DCHUNK readable slots past the end of the
+    // synapse arrays (deliver_list copies whole chunks)
+    tcode.assign(S + DCHUNK, 0);
+    for (int64_t p = 0; p < n; ++p)
+        for (int64_t b = p * d1; b < (p + 1) * d1; ++b)
+            for (int64_t q = start[b]; q < start[b + 1]; ++q) tcode[q] = (post[q] << 1) | (inh[p] ? 1 : 0);
+    w.resize(S + DCHUNK, 0.0);
 }
 
 void Model::index_inputs() {
@@ -325,7 +332,7 @@ void Trial::reset(const Model &model, const TrialConfig &cfg) {
         w_eff.clear();
         w = model.w.data();
     } else {
-        w_eff.resize(model.n_syn);
+        w_eff.assign(model.n_syn + DCHUNK, 0.0);
         for (int64_t p = 0; p < model.n_syn; ++p) w_eff[p] = cfg.synapse_alive[model.orig[p]] ? model.w[p] : 0.0;
         w = w_eff.data();
     }
@@ -335,6 +342,8 @@ void Trial::reset(const Model &model, const TrialConfig &cfg) {
         slast.assign(model.n_syn, -std::numeric_limits<double>::infinity());
     }
     spikes.buf.assign(np_ + VW, 0);
+    dcode.assign(model.n_syn + DCHUNK, 0);
+    dw.assign(model.n_syn + DCHUNK, 0.0);
     spikes.cnt = 0;
     if (model.sem == EXACT) hist.assign(model.d1, {});
     if (model.sem == SPINNAKER) {
@@ -397,6 +406,36 @@ inline void Trial::deliver(int32_t pre, int d, double tnow) {
         return;
     }
     deliver_stp(s0, s1, tgt, tnow);
+}
+
+// The static synapses of every spike in `list` with delay d: the same additions in the same order as
+// deliver() spike by spike, in two passes without unpredictable branches (out-degrees vary around 2,
+// the target array with the pre's type): copy each pre's synapses (target code, weight) as a fixed
+// chunk into one list, then add them in list order.
+void Trial::deliver_list(const int32_t *list, int64_t cnt, int d) {
+    const Model &m = *M;
+    const int64_t *st = m.start.data();
+    const int32_t *tc = m.tcode.data();
+    const double *ww = w;
+    int32_t *__restrict oc = dcode.data();
+    double *__restrict ow = dw.data();
+    int64_t c = 0;
+    for (int64_t q = 0; q < cnt; ++q) {
+        const int64_t b = (int64_t)list[q] * m.d1 + d;
+        const int64_t s0 = st[b], len = st[b + 1] - s0;
+        __builtin_memcpy(oc + c, tc + s0, DCHUNK * sizeof(int32_t));
+        __builtin_memcpy(ow + c, ww + s0, DCHUNK * sizeof(double));
+        if (__builtin_expect(len > DCHUNK, 0)) {
+            std::copy(tc + s0 + DCHUNK, tc + s0 + len, oc + c + DCHUNK);
+            std::copy(ww + s0 + DCHUNK, ww + s0 + len, ow + c + DCHUNK);
+        }
+        c += len;
+    }
+    double *const base[2] = {ie.data(), ii.data()};
+    for (int64_t q = 0; q < c; ++q) {
+        const int32_t code = oc[q];
+        base[code & 1][code >> 1] += ow[q];
+    }
 }
 
 void Trial::deliver_stp(int64_t s0, int64_t s1, double *tgt, double tnow) {
@@ -560,28 +599,33 @@ struct ListSink8 {
 template <int W, class Sink = FlagSink>
 inline int64_t bee_body(const LoopArgs &a) {
     int64_t cnt = 0;
+    // local copies: the lane stores (memcpy) may alias anything, so members of `a` would be reloaded
+    double *const __restrict v_ = a.v, *const __restrict t_ = a.t, *const __restrict ie_ = a.ie, *const __restrict ii_ = a.ii;
+    const double *const io_ = a.io, *const nz_ = a.nz, *const vr_ = a.vr, *const tr_ = a.tr;
+    const int64_t *const am_ = a.am;
+    const int64_t np = a.np;
     typedef Lane<W> L;
     typedef typename L::d d;
     typedef typename L::m m;
     const d VTH = L::bc(a.vth), LO = L::bc(-a.vth), VREST = L::bc(a.vrest), DT = L::bc(a.dt), KC = L::bc(a.c[2]),
             KM = L::bc(a.c[3]), ZERO = L::bc(0.0), DE = L::bc(a.c[0]), DI = L::bc(a.c[1]);
-    for (int64_t i = 0; i < a.np; i += W) {
-        const m al = L::ldm(a.am + i);
-        const d v0 = L::ld(a.v + i), r = L::ld(a.vr + i), t0 = L::ld(a.t + i);
+    for (int64_t i = 0; i < np; i += W) {
+        const m al = L::ldm(am_ + i);
+        const d v0 = L::ld(v_ + i), r = L::ld(vr_ + i), t0 = L::ld(t_ + i);
         const m spk = (v0 >= VTH) & al;
         const d vi = spk ? r : v0;
-        const d t = spk ? L::ld(a.tr + i) : t0;
-        const d e = L::ld(a.ie + i), h = L::ld(a.ii + i);
-        const d vn = vi + ((e + h + L::ld(a.io + i) + L::ld(a.nz + i)) * KC + (VREST - vi) * KM);
+        const d t = spk ? L::ld(tr_ + i) : t0;
+        const d e = L::ld(ie_ + i), h = L::ld(ii_ + i);
+        const d vn = vi + ((e + h + L::ld(io_ + i) + L::ld(nz_ + i)) * KC + (VREST - vi) * KM);
         // the next step's decay (line 1) done here, one pass fewer; same values when they are used
-        L::st(a.ie + i, e * DE);
-        L::st(a.ii + i, h * DI);
+        L::st(ie_ + i, e * DE);
+        L::st(ii_ + i, h * DI);
         const m held = t > ZERO;
         d vv = held ? r : vn;
         vv = vv < LO ? LO : vv;
         vv = vv > VTH ? VTH : vv;
-        L::st(a.v + i, al ? vv : v0);
-        L::st(a.t + i, al ? (held ? t : ZERO) - DT : t0);
+        L::st(v_ + i, al ? vv : v0);
+        L::st(t_ + i, al ? (held ? t : ZERO) - DT : t0);
         Sink::put(a, i, spk, cnt);
     }
     return cnt;
@@ -590,22 +634,27 @@ inline int64_t bee_body(const LoopArgs &a) {
 template <int W, class Sink = FlagSink>
 inline int64_t exact_body(const LoopArgs &a) {
     int64_t cnt = 0;
+    // local copies: the lane stores (memcpy) may alias anything, so members of `a` would be reloaded
+    double *const __restrict v_ = a.v, *const __restrict t_ = a.t, *const __restrict ie_ = a.ie, *const __restrict ii_ = a.ii;
+    const double *const io_ = a.io, *const nz_ = a.nz, *const vr_ = a.vr, *const tr_ = a.tr;
+    const int64_t *const am_ = a.am;
+    const int64_t np = a.np;
     typedef Lane<W> L;
     typedef typename L::d d;
     typedef typename L::m m;
     const d PMM = L::bc(a.c[0]), PME = L::bc(a.c[1]), PMI = L::bc(a.c[2]), PMC = L::bc(a.c[3]), PEE = L::bc(a.c[4]),
             PII = L::bc(a.c[5]), VTH = L::bc(a.vth), VREST = L::bc(a.vrest), ZERO = L::bc(0.0);
-    for (int64_t i = 0; i < a.np; i += W) {
-        const m al = L::ldm(a.am + i);
-        const d v0 = L::ld(a.v + i), e = L::ld(a.ie + i), h = L::ld(a.ii + i), t0 = L::ld(a.t + i);
-        const d vn = VREST + (v0 - VREST) * PMM + e * PME + h * PMI + (L::ld(a.io + i) + L::ld(a.nz + i)) * PMC;
+    for (int64_t i = 0; i < np; i += W) {
+        const m al = L::ldm(am_ + i);
+        const d v0 = L::ld(v_ + i), e = L::ld(ie_ + i), h = L::ld(ii_ + i), t0 = L::ld(t_ + i);
+        const d vn = VREST + (v0 - VREST) * PMM + e * PME + h * PMI + (L::ld(io_ + i) + L::ld(nz_ + i)) * PMC;
         const m held = t0 > ZERO;
         const d vi = (held | ~al) ? v0 : vn;
         const m spk = ~held & al & (vi > VTH);
-        L::st(a.v + i, vi);
-        L::st(a.t + i, al ? ZERO : t0);
-        L::st(a.ie + i, al ? e * PEE : e);
-        L::st(a.ii + i, al ? h * PII : h);
+        L::st(v_ + i, vi);
+        L::st(t_ + i, al ? ZERO : t0);
+        L::st(ie_ + i, al ? e * PEE : e);
+        L::st(ii_ + i, al ? h * PII : h);
         Sink::put(a, i, spk, cnt);
     }
     return cnt;
@@ -614,32 +663,38 @@ inline int64_t exact_body(const LoopArgs &a) {
 template <int W, class Sink = FlagSink>
 inline int64_t spinnaker_body(const LoopArgs &a) {
     int64_t cnt = 0;
+    // local copies: the lane stores (memcpy) may alias anything, so members of `a` would be reloaded
+    double *const __restrict v_ = a.v, *const __restrict t_ = a.t, *const __restrict ie_ = a.ie, *const __restrict ii_ = a.ii;
+    const double *const io_ = a.io, *const nz_ = a.nz, *const vr_ = a.vr, *const tr_ = a.tr;
+    const int64_t *const am_ = a.am;
+    const int64_t np = a.np;
+    double *const __restrict rbe_ = a.rbe, *const __restrict rbi_ = a.rbi;
     typedef Lane<W> L;
     typedef typename L::d d;
     typedef typename L::m m;
     const d ETC = L::bc(a.c[0]), RM = L::bc(a.c[1]), INITE = L::bc(a.c[2]), INITI = L::bc(a.c[3]),
             DECE = L::bc(a.c[4]), DECI = L::bc(a.c[5]), VTH = L::bc(a.vth), VREST = L::bc(a.vrest), ZERO = L::bc(0.0),
             ONE = L::bc(1.0);
-    for (int64_t i = 0; i < a.np; i += W) {
-        const m al = L::ldm(a.am + i);
-        const d e0 = L::ld(a.ie + i), h0 = L::ld(a.ii + i);
-        const d e = e0 + L::ld(a.rbe + i) * INITE, h = h0 + L::ld(a.rbi + i) * INITI;
-        L::st(a.rbe + i, ZERO);
-        L::st(a.rbi + i, ZERO);
-        const d v0 = L::ld(a.v + i), t0 = L::ld(a.t + i);
-        const d I = e + h + L::ld(a.io + i) + L::ld(a.nz + i);
+    for (int64_t i = 0; i < np; i += W) {
+        const m al = L::ldm(am_ + i);
+        const d e0 = L::ld(ie_ + i), h0 = L::ld(ii_ + i);
+        const d e = e0 + L::ld(rbe_ + i) * INITE, h = h0 + L::ld(rbi_ + i) * INITI;
+        L::st(rbe_ + i, ZERO);
+        L::st(rbi_ + i, ZERO);
+        const d v0 = L::ld(v_ + i), t0 = L::ld(t_ + i);
+        const d I = e + h + L::ld(io_ + i) + L::ld(nz_ + i);
         const d alpha = I * RM + VREST;
         const d vn = alpha - ETC * (alpha - v0);
         const m held = t0 > ZERO;
         d vi = held ? v0 : vn;
         d t = held ? t0 - ONE : t0;
         const m spk = (vi >= VTH) & al;
-        vi = spk ? L::ld(a.vr + i) : vi;
-        t = spk ? L::ld(a.tr + i) : t;
-        L::st(a.v + i, al ? vi : v0);
-        L::st(a.t + i, al ? t : t0);
-        L::st(a.ie + i, al ? e * DECE : e0);
-        L::st(a.ii + i, al ? h * DECI : h0);
+        vi = spk ? L::ld(vr_ + i) : vi;
+        t = spk ? L::ld(tr_ + i) : t;
+        L::st(v_ + i, al ? vi : v0);
+        L::st(t_ + i, al ? t : t0);
+        L::st(ie_ + i, al ? e * DECE : e0);
+        L::st(ii_ + i, al ? h * DECI : h0);
         Sink::put(a, i, spk, cnt);
     }
     return cnt;
@@ -743,7 +798,7 @@ void Trial::collect_spikes() {
 //   is applied at the end of the previous step's loop, so between steps ie and ii hold decayed values.)
 void Trial::step_bee(const int64_t *active, const double *nz) {
     // ie, ii arrive already decayed by the previous step's loop (zero at the start: 0 * de = 0)
-    for (int32_t p : spikes) deliver(p, 0, 0.0);
+    deliver_list(spikes.begin(), spikes.size(), 0);
     add_input(active, ie.data());
     const LoopArgs a = loop_args(nz);
     run_loop(a, spikes, bee_avx512, bee_avx2, bee_sse2, *this);
@@ -765,12 +820,19 @@ void Trial::step_exact(const int64_t *active, const double *nz) {
     double *pv = v.data(), *pt = timer.data();
     const double tnow = (double)k * m.dt;
     if (m.dmax == 0) {
-        for (int32_t p : spikes) deliver(p, 0, tnow);
+        if (m.stp)
+            for (int32_t p : spikes) deliver(p, 0, tnow);
+        else
+            deliver_list(spikes.begin(), spikes.size(), 0);
     } else {
         hist[k % m.d1].assign(spikes.begin(), spikes.end());
         for (int d = m.dmax; d >= 0; --d) {
             if (k - d < 0) continue;
-            for (int32_t p : hist[(k - d) % m.d1]) deliver(p, d, tnow);
+            const std::vector<int32_t> &h = hist[(k - d) % m.d1];
+            if (m.stp)
+                for (int32_t p : h) deliver(p, d, tnow);
+            else
+                deliver_list(h.data(), (int64_t)h.size(), d);
         }
     }
     add_input(active, ie.data());
