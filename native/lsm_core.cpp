@@ -378,14 +378,25 @@ void Trial::noise_row(const double *&nz) {
     nz = nbuf.data();
 }
 
+// t[j] += w[j], j < len (elementwise: the same sums on any ISA)
+LSM_AVX512_NOISE static void add_dense_avx512(double *__restrict t, const double *__restrict w, int64_t len) {
+    int64_t j = 0;
+    for (; j + 8 <= len; j += 8) _mm512_storeu_pd(t + j, _mm512_add_pd(_mm512_loadu_pd(t + j), _mm512_loadu_pd(w + j)));
+    const __mmask8 mk = (__mmask8)((1u << (len - j)) - 1);
+    _mm512_mask_storeu_pd(t + j, mk, _mm512_add_pd(_mm512_maskz_loadu_pd(mk, t + j), _mm512_maskz_loadu_pd(mk, w + j)));
+}
+
 void Trial::add_input(const int64_t *active, double *target) {
     const Model &m = *M;
+    const bool wide = isa_level() == 2;
     for (int g = 0; g < m.G; ++g) {
         const int64_t a = active[g];
         if (a < 0) continue;
         const int64_t s0 = m.in_start[a], e = m.in_start[a + 1];
         const int64_t base = m.in_base[a];
-        if (base >= 0) {  // targets base, base + 1, ...: a dense, vectorisable add (same sums)
+        if (base >= 0 && wide) {
+            add_dense_avx512(target + base, m.in_w.data() + s0, e - s0);
+        } else if (base >= 0) {  // targets base, base + 1, ...: a dense, vectorisable add (same sums)
             double *__restrict t = target + base;
             const double *__restrict w = m.in_w.data() + s0;
             const int64_t len = e - s0;
@@ -574,17 +585,42 @@ struct LoopArgs {
     const double *c;
     double vth, vrest, dt;
     int32_t *spk_out;  // AVX-512 loops: the spike list is written here directly (count returned)
+    // AVX-512 bee loop: this step's external input, fused (nin = 0: already added by add_input);
+    // input g adds in_w[g][j] to neuron in_lo[g] + j, j < in_hi[g] - in_lo[g], in g order
+    int nin;
+    const double *in_w[MAX_FUSED_INPUTS];
+    int64_t in_lo[MAX_FUSED_INPUTS], in_hi[MAX_FUSED_INPUTS];
 };
 
 // where a loop's spike mask goes: the flag array (then collect_spikes), or for the AVX-512 loops
 // straight into the spike list (compress the lane indices of the spiking lanes)
 struct FlagSink {
+    template <class D>
+    static LSM_INLINE D input(const LoopArgs &, int64_t, D e) {
+        return e;
+    }
     template <class M>
     static LSM_INLINE void put(const LoopArgs &a, int64_t i, M spk, int64_t &) {
         __builtin_memcpy(a.sf + i, &spk, sizeof spk);
     }
 };
 struct ListSink8 {
+    __attribute__((target("avx512f,avx512dq,avx512vl"))) static inline vd8 input(const LoopArgs &a, int64_t i, vd8 e) {
+        if (!a.nin) return e;
+        __m512d x;
+        __builtin_memcpy(&x, &e, sizeof x);
+        for (int g = 0; g < a.nin; ++g) {
+            const int64_t lo = a.in_lo[g] - i, hi = a.in_hi[g] - i;  // lanes [lo, hi) of this block
+            if (hi <= 0 || lo >= 8) continue;
+            const unsigned top = hi >= 8 ? 0xffu : (1u << hi) - 1, bot = lo <= 0 ? 0u : (1u << lo) - 1;
+            const __mmask8 mk = (__mmask8)(top & ~bot);
+            // lane q reads in_w[g][i + q - in_lo[g]] (masked lanes are not read)
+            const double *wp = (const double *)((uintptr_t)a.in_w[g] - (uintptr_t)(lo * (int64_t)sizeof(double)));
+            x = _mm512_mask_add_pd(x, mk, x, _mm512_maskz_loadu_pd(mk, wp));
+        }
+        __builtin_memcpy(&e, &x, sizeof x);
+        return e;
+    }
     __attribute__((target("avx512f,avx512dq,avx512vl"))) static inline void put(const LoopArgs &a, int64_t i, vm8 spk,
                                                                                    int64_t &cnt) {
         __m512i sv;
@@ -615,7 +651,7 @@ inline int64_t bee_body(const LoopArgs &a) {
         const m spk = (v0 >= VTH) & al;
         const d vi = spk ? r : v0;
         const d t = spk ? L::ld(tr_ + i) : t0;
-        const d e = L::ld(ie_ + i), h = L::ld(ii_ + i);
+        const d e = Sink::input(a, i, L::ld(ie_ + i)), h = L::ld(ii_ + i);
         const d vn = vi + ((e + h + L::ld(io_ + i) + L::ld(nz_ + i)) * KC + (VREST - vi) * KM);
         // the next step's decay (line 1) done here, one pass fewer; same values when they are used
         L::st(ie_ + i, e * DE);
@@ -774,6 +810,7 @@ LoopArgs Trial::loop_args(const double *nz) {
     a.vrest = M->v_rest;
     a.dt = M->dt;
     a.spk_out = spikes.buf.data();
+    a.nin = 0;
     return a;
 }
 
@@ -799,8 +836,29 @@ void Trial::collect_spikes() {
 void Trial::step_bee(const int64_t *active, const double *nz) {
     // ie, ii arrive already decayed by the previous step's loop (zero at the start: 0 * de = 0)
     deliver_list(spikes.begin(), spikes.size(), 0);
-    add_input(active, ie.data());
-    const LoopArgs a = loop_args(nz);
+    LoopArgs a = loop_args(nz);
+    // the AVX-512 loop adds contiguous inputs itself (the same additions after the delivery, in g order)
+    bool fused = isa_level() == 2 && M->G <= MAX_FUSED_INPUTS;
+    if (fused) {
+        const Model &m = *M;
+        for (int g = 0; g < m.G; ++g) {
+            const int64_t u = active[g];
+            if (u < 0) continue;
+            const int64_t b = m.in_base[u];
+            if (b < 0) {
+                fused = false;
+                break;
+            }
+            a.in_w[a.nin] = m.in_w.data() + m.in_start[u];
+            a.in_lo[a.nin] = b;
+            a.in_hi[a.nin] = b + (m.in_start[u + 1] - m.in_start[u]);
+            ++a.nin;
+        }
+    }
+    if (!fused) {
+        a.nin = 0;
+        add_input(active, ie.data());
+    }
     run_loop(a, spikes, bee_avx512, bee_avx2, bee_sse2, *this);
 }
 
@@ -949,8 +1007,53 @@ __attribute__((target("avx2"))) static void dot_avx2(const double *fm, const int
     dot_scalar(fm, fl, E, k, C, ldc, J, i1, n, off, acc);
 }
 
+// the same sums with 8-neuron gathers and products: lanes 0-3 of a block are added before lanes 4-7
+template <int J>
+__attribute__((target("avx512f,avx512dq,avx512vl,avx2"))) static void dot_avx512(const double *fm, const int64_t *fl,
+                                                                                const double *E, int64_t k,
+                                                                                const double *C, int64_t ldc, int64_t n,
+                                                                                int64_t off, double *acc) {
+    int64_t i0 = (4 - (off & 3)) & 3;
+    if (i0 > n) i0 = n;
+    dot_scalar(fm, fl, E, k, C, ldc, J, 0, i0, off, acc);
+    const int64_t i1 = i0 + (n - i0) / 8 * 8;
+    __m256d A[J];
+    for (int j = 0; j < J; ++j) A[j] = _mm256_loadu_pd(acc + 4 * j);
+    const __m512i K = _mm512_set1_epi64(k);
+    const double *Cg = C + off;
+    for (int64_t i = i0; i < i1; i += 8) {
+        const __m512i idx = _mm512_sub_epi64(K, _mm512_loadu_si512((const void *)(fl + i)));
+        const __m512d r = _mm512_mul_pd(_mm512_loadu_pd(fm + i), _mm512_i64gather_pd(idx, E, 8));
+        for (int j = 0; j < J; ++j) {
+            const __m512d p = _mm512_mul_pd(r, _mm512_loadu_pd(Cg + (size_t)j * ldc + i));
+            A[j] = _mm256_add_pd(_mm256_add_pd(A[j], _mm512_castpd512_pd256(p)), _mm512_extractf64x4_pd(p, 1));
+        }
+    }
+    for (int j = 0; j < J; ++j) _mm256_storeu_pd(acc + 4 * j, A[j]);
+    // the remaining < 8 neurons start at a multiple of 4 from i0: the AVX2 loop finishes them in order
+    dot_avx2<J>(fm + i1, fl + i1, E, k, C, ldc, n - i1, off + i1, acc);
+}
+
 static void readout_dot(const double *fm, const int64_t *fl, const double *E, int64_t k, const double *C, int64_t ldc,
                         int J, int64_t n, int64_t off, double *acc) {
+    if (isa_level() == 2) {
+        switch (J) {
+#define LSM_DOT_CASE(JJ) \
+    case JJ:             \
+        return dot_avx512<JJ>(fm, fl, E, k, C, ldc, n, off, acc);
+            LSM_DOT_CASE(1)
+            LSM_DOT_CASE(2)
+            LSM_DOT_CASE(3)
+            LSM_DOT_CASE(4)
+            LSM_DOT_CASE(5)
+            LSM_DOT_CASE(6)
+            LSM_DOT_CASE(7)
+            LSM_DOT_CASE(8)
+#undef LSM_DOT_CASE
+            default:
+                break;
+        }
+    }
     if (isa_level() >= 1) {
         switch (J) {
 #define LSM_DOT_CASE(JJ) \
