@@ -175,64 +175,54 @@ LSM_AVX512_NOISE static void gauss_slow8(uint64_t kx, const uint64_t *cn, const 
     }
 }
 
-// 8 lanes at a time on blocks of GB draws; the draws that miss the fast test are collected and finished
-// 8 at a time (a branch per vector would mispredict)
-constexpr int GB = 64;
+// 8 lanes at a time; the draws that miss the fast test are collected and finished 8 at a time (a
+// branch per vector would mispredict)
+constexpr int GB = 8;
 
 LSM_AVX512_NOISE static void gauss_block_avx512(uint64_t kn, uint64_t kx, uint64_t base, int64_t n, double sigma,
                                                double *out) {
     const __m512i MFF = _mm512_set1_epi64(0xff), M100 = _mm512_set1_epi64(0x100);
     const __m512d SIG = _mm512_set1_pd(sigma);
-    alignas(64) uint64_t rr[GB];
-    // draws that missed the fast test, finished 8 at a time by gauss_slow8
-    uint64_t sl_n[GB + 8], sl_r[GB + 8];
-    int64_t sl_pos[GB + 8];
+    // draws that missed the fast test (appended branch-free by compressing the lanes), finished 8 at a
+    // time by gauss_slow8: position and first word
+    alignas(64) int64_t sl_pos[GB + 16];
+    alignas(64) uint64_t sl_r[GB + 16], sl_n[8];
     int ns = 0;
     int64_t i = 0;
     // s of lane q = kn + (base + i + q + 1) P0 (mod 2^64), advanced by 8 P0 per vector
     const uint64_t s0 = kn + (base + 1) * WY_P0;
-    __m512i sv = _mm512_add_epi64(_mm512_set1_epi64((long long)s0),
-                                  _mm512_mullo_epi64(_mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0), _mm512_set1_epi64((long long)WY_P0)));
+    const __m512i LANE = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
+    __m512i sv = _mm512_add_epi64(_mm512_set1_epi64((long long)s0), _mm512_mullo_epi64(LANE, _mm512_set1_epi64((long long)WY_P0)));
     const __m512i P1v = _mm512_set1_epi64((long long)WY_P1), P8 = _mm512_set1_epi64((long long)(8 * WY_P0));
-    for (; i + 8 <= n;) {
-        const int64_t m = std::min<int64_t>(GB, (n - i) & ~int64_t(7));
-        uint64_t badbits = 0;  // lanes that miss the fast test
-        for (int64_t j = 0; j < m; j += 8) {
-            _mm512_store_si512((__m512i *)(rr + j), mum8(sv, _mm512_xor_si512(sv, P1v)));
-            sv = _mm512_add_epi64(sv, P8);
-        }
-        for (int64_t j = 0; j < m; j += 8) {
-            const __m512i r = _mm512_load_si512((const __m512i *)(rr + j));
-            const __m512i idx = _mm512_and_si512(r, MFF);
-            const __m512i rabs = _mm512_srli_epi64(r, 12);
-            const __m512d w = _mm512_i64gather_pd(idx, ZIG.w, 8);
-            const __m512i kk = _mm512_i64gather_epi64(idx, (const long long *)ZIG.k, 8);
-            const __m512d x = _mm512_xor_pd(_mm512_mul_pd(_mm512_cvtepi64_pd(rabs), w),
-                                            _mm512_castsi512_pd(_mm512_slli_epi64(_mm512_and_si512(r, M100), 55)));
-            _mm512_storeu_pd(out + i + j, _mm512_mul_pd(x, SIG));
-            badbits |= (uint64_t)_mm512_cmpge_epi64_mask(rabs, kk) << j;
-        }
-        while (badbits) {
-            const int j = __builtin_ctzll(badbits);
-            badbits &= badbits - 1;
-            sl_n[ns] = base + (uint64_t)(i + j);
-            sl_r[ns] = rr[j];
-            sl_pos[ns] = i + j;
-            ++ns;
-        }
+    auto flush = [&](int cnt) {
+        for (int q = 0; q < cnt; ++q) sl_n[q] = base + (uint64_t)sl_pos[q];
+        gauss_slow8(kx, sl_n, sl_r, cnt, sigma, sl_pos, out);
+    };
+    for (; i + 8 <= n; i += 8) {
+        const __m512i r = mum8(sv, _mm512_xor_si512(sv, P1v));
+        sv = _mm512_add_epi64(sv, P8);
+        const __m512i idx = _mm512_and_si512(r, MFF);
+        const __m512i rabs = _mm512_srli_epi64(r, 12);
+        const __m512d w = _mm512_i64gather_pd(idx, ZIG.w, 8);
+        const __m512i kk = _mm512_i64gather_epi64(idx, (const long long *)ZIG.k, 8);
+        const __m512d x = _mm512_xor_pd(_mm512_mul_pd(_mm512_cvtepi64_pd(rabs), w),
+                                        _mm512_castsi512_pd(_mm512_slli_epi64(_mm512_and_si512(r, M100), 55)));
+        _mm512_storeu_pd(out + i, _mm512_mul_pd(x, SIG));
+        const __mmask8 bad = _mm512_cmpge_epi64_mask(rabs, kk);
+        _mm512_storeu_si512((void *)(sl_r + ns), _mm512_maskz_compress_epi64(bad, r));
+        _mm512_storeu_si512((void *)(sl_pos + ns),
+                            _mm512_maskz_compress_epi64(bad, _mm512_add_epi64(LANE, _mm512_set1_epi64(i))));
+        ns += __builtin_popcount((unsigned)bad);
         if (ns >= 8) {
-            const int done = ns & ~7;
-            for (int q = 0; q < done; q += 8) gauss_slow8(kx, sl_n + q, sl_r + q, 8, sigma, sl_pos + q, out);
-            for (int q = done; q < ns; ++q) {
-                sl_n[q - done] = sl_n[q];
-                sl_r[q - done] = sl_r[q];
-                sl_pos[q - done] = sl_pos[q];
+            flush(8);
+            ns -= 8;
+            for (int q = 0; q < ns; ++q) {
+                sl_r[q] = sl_r[q + 8];
+                sl_pos[q] = sl_pos[q + 8];
             }
-            ns -= done;
         }
-        i += m;
     }
-    if (ns) gauss_slow8(kx, sl_n, sl_r, ns, sigma, sl_pos, out);
+    if (ns) flush(ns);
     gauss_block_scalar(kn, kx, base + (uint64_t)i, n - i, sigma, out + i);
 }
 
@@ -488,10 +478,35 @@ __attribute__((target("avx2"))) static void read_avx2(const double *fm, const in
     for (; i < n; ++i) out[i] = fm[i] * E[s - fl[i]];
 }
 
+LSM_AVX512_NOISE static void read_avx512(const double *fm, const int64_t *fl, const double *E, int64_t s, int64_t n,
+                                        double *out) {
+    const __m512i S = _mm512_set1_epi64(s);
+    int64_t i = 0;
+    // a whole trial's states (T x N) do not stay in cache: aligned rows go out with streaming stores
+    // (no read for ownership)
+    if (n >= 64) {
+        for (; ((uintptr_t)(out + i) & 63) != 0; ++i) out[i] = fm[i] * E[s - fl[i]];
+        for (; i + 8 <= n; i += 8) {
+            const __m512i idx = _mm512_sub_epi64(S, _mm512_loadu_si512((const void *)(fl + i)));
+            _mm512_stream_pd(out + i, _mm512_mul_pd(_mm512_loadu_pd(fm + i), _mm512_i64gather_pd(idx, E, 8)));
+        }
+        _mm_sfence();
+    }
+    for (; i + 8 <= n; i += 8) {
+        const __m512i idx = _mm512_sub_epi64(S, _mm512_loadu_si512((const void *)(fl + i)));
+        _mm512_storeu_pd(out + i, _mm512_mul_pd(_mm512_loadu_pd(fm + i), _mm512_i64gather_pd(idx, E, 8)));
+    }
+    for (; i < n; ++i) out[i] = fm[i] * E[s - fl[i]];
+}
+
 void Trial::read_all(double *out) const {
     const int64_t s = k - 1;
     const int64_t n = M->n;
     const double *E = M->ftab.data();
+    if (isa_level() == 2) {
+        read_avx512(fm.data(), fl.data(), E, s, n, out);
+        return;
+    }
     if (isa_level() >= 1) {
         read_avx2(fm.data(), fl.data(), E, s, n, out);
         return;
