@@ -157,6 +157,7 @@ struct Trial {
     int64_t k = 0;  // index of the next step
     std::vector<double> v, ie, ii, timer, ioff, vr;
     std::vector<int64_t> amask;  // -1 alive, 0 dead (and the padding lanes)
+    bool all_alive = true;       // every lane alive (n a multiple of VW, no neuron killed)
     std::vector<int64_t> sflag;  // spike mask of this step
     std::vector<double> w_eff;  // damaged weights (CSR order, + DCHUNK padding) or empty
     std::vector<int32_t> dcode;  // deliver_list's per-step list of (target code, weight)

@@ -316,7 +316,12 @@ void Trial::reset(const Model &model, const TrialConfig &cfg) {
     ii.assign(np_, 0.0);
     timer.assign(np_, 0.0);
     amask.assign(np_, 0);
-    for (int64_t i = 0; i < n; ++i) amask[i] = (cfg.neuron_alive.empty() || cfg.neuron_alive[i]) ? -1 : 0;
+    all_alive = true;
+    for (int64_t i = 0; i < n; ++i) {
+        amask[i] = (cfg.neuron_alive.empty() || cfg.neuron_alive[i]) ? -1 : 0;
+        all_alive = all_alive && amask[i] != 0;
+    }
+    all_alive = all_alive && n == np_;  // padding lanes are dead lanes
     sflag.assign(np_, 0);
     if (cfg.synapse_alive.empty()) {
         w_eff.clear();
@@ -583,6 +588,10 @@ struct Lane {
     }
     static LSM_INLINE void st(double *p, d x) { __builtin_memcpy(p, &x, sizeof x); }
     static LSM_INLINE void stm(int64_t *p, m x) { __builtin_memcpy(p, &x, sizeof x); }
+    static LSM_INLINE m ones() {
+        m x = {};
+        return ~x;
+    }
     static LSM_INLINE d bc(double x) {
         d r;
         for (int j = 0; j < W; ++j) r[j] = x;
@@ -602,6 +611,7 @@ struct LoopArgs {
     int32_t *spk_out;  // AVX-512 loops: the spike list is written here directly (count returned)
     // AVX-512 bee loop: this step's external input, fused (nin = 0: already added by add_input);
     // input g adds in_w[g][j] to neuron in_lo[g] + j, j < in_hi[g] - in_lo[g], in g order
+    bool all_alive;  // no neuron killed (the padding lanes beyond n are then computed like live ones)
     int nin;
     const double *in_w[MAX_FUSED_INPUTS];
     int64_t in_lo[MAX_FUSED_INPUTS], in_hi[MAX_FUSED_INPUTS];
@@ -647,7 +657,7 @@ struct ListSink8 {
     }
 };
 
-template <int W, class Sink = FlagSink>
+template <int W, class Sink = FlagSink, bool ALL = false>
 inline int64_t bee_body(const LoopArgs &a) {
     int64_t cnt = 0;
     // local copies: the lane stores (memcpy) may alias anything, so members of `a` would be reloaded
@@ -661,7 +671,8 @@ inline int64_t bee_body(const LoopArgs &a) {
     const d VTH = L::bc(a.vth), LO = L::bc(-a.vth), VREST = L::bc(a.vrest), DT = L::bc(a.dt), KC = L::bc(a.c[2]),
             KM = L::bc(a.c[3]), ZERO = L::bc(0.0), DE = L::bc(a.c[0]), DI = L::bc(a.c[1]);
     for (int64_t i = 0; i < np; i += W) {
-        const m al = L::ldm(am_ + i);
+        // ALL: no dead neuron in this trial, the alive mask is all ones (its selects fold away)
+        const m al = ALL ? L::ones() : L::ldm(am_ + i);
         const d v0 = L::ld(v_ + i), r = L::ld(vr_ + i), t0 = L::ld(t_ + i);
         const m spk = (v0 >= VTH) & al;
         const d vi = spk ? r : v0;
@@ -682,7 +693,7 @@ inline int64_t bee_body(const LoopArgs &a) {
     return cnt;
 }
 
-template <int W, class Sink = FlagSink>
+template <int W, class Sink = FlagSink, bool ALL = false>
 inline int64_t exact_body(const LoopArgs &a) {
     int64_t cnt = 0;
     // local copies: the lane stores (memcpy) may alias anything, so members of `a` would be reloaded
@@ -696,7 +707,7 @@ inline int64_t exact_body(const LoopArgs &a) {
     const d PMM = L::bc(a.c[0]), PME = L::bc(a.c[1]), PMI = L::bc(a.c[2]), PMC = L::bc(a.c[3]), PEE = L::bc(a.c[4]),
             PII = L::bc(a.c[5]), VTH = L::bc(a.vth), VREST = L::bc(a.vrest), ZERO = L::bc(0.0);
     for (int64_t i = 0; i < np; i += W) {
-        const m al = L::ldm(am_ + i);
+        const m al = ALL ? L::ones() : L::ldm(am_ + i);
         const d v0 = L::ld(v_ + i), e = L::ld(ie_ + i), h = L::ld(ii_ + i), t0 = L::ld(t_ + i);
         const d vn = VREST + (v0 - VREST) * PMM + e * PME + h * PMI + (L::ld(io_ + i) + L::ld(nz_ + i)) * PMC;
         const m held = t0 > ZERO;
@@ -711,7 +722,7 @@ inline int64_t exact_body(const LoopArgs &a) {
     return cnt;
 }
 
-template <int W, class Sink = FlagSink>
+template <int W, class Sink = FlagSink, bool ALL = false>
 inline int64_t spinnaker_body(const LoopArgs &a) {
     int64_t cnt = 0;
     // local copies: the lane stores (memcpy) may alias anything, so members of `a` would be reloaded
@@ -727,7 +738,7 @@ inline int64_t spinnaker_body(const LoopArgs &a) {
             DECE = L::bc(a.c[4]), DECI = L::bc(a.c[5]), VTH = L::bc(a.vth), VREST = L::bc(a.vrest), ZERO = L::bc(0.0),
             ONE = L::bc(1.0);
     for (int64_t i = 0; i < np; i += W) {
-        const m al = L::ldm(am_ + i);
+        const m al = ALL ? L::ones() : L::ldm(am_ + i);
         const d e0 = L::ld(ie_ + i), h0 = L::ld(ii_ + i);
         const d e = e0 + L::ld(rbe_ + i) * INITE, h = h0 + L::ld(rbi_ + i) * INITI;
         L::st(rbe_ + i, ZERO);
@@ -753,9 +764,15 @@ inline int64_t spinnaker_body(const LoopArgs &a) {
 
 // flatten: the loop bodies and the sink are inlined here, where the target allows the intrinsics
 #define LSM_AVX512 __attribute__((target("avx512f,avx512dq,avx512vl,avx2"), flatten))
-LSM_AVX512 static int64_t bee_avx512(const LoopArgs &a) { return bee_body<8, ListSink8>(a); }
-LSM_AVX512 static int64_t exact_avx512(const LoopArgs &a) { return exact_body<8, ListSink8>(a); }
-LSM_AVX512 static int64_t spinnaker_avx512(const LoopArgs &a) { return spinnaker_body<8, ListSink8>(a); }
+LSM_AVX512 static int64_t bee_avx512(const LoopArgs &a) {
+    return a.all_alive ? bee_body<8, ListSink8, true>(a) : bee_body<8, ListSink8, false>(a);
+}
+LSM_AVX512 static int64_t exact_avx512(const LoopArgs &a) {
+    return a.all_alive ? exact_body<8, ListSink8, true>(a) : exact_body<8, ListSink8, false>(a);
+}
+LSM_AVX512 static int64_t spinnaker_avx512(const LoopArgs &a) {
+    return a.all_alive ? spinnaker_body<8, ListSink8, true>(a) : spinnaker_body<8, ListSink8, false>(a);
+}
 __attribute__((target("avx2"), flatten)) static void bee_avx2(const LoopArgs &a) { bee_body<4>(a); }
 __attribute__((target("avx2"), flatten)) static void exact_avx2(const LoopArgs &a) { exact_body<4>(a); }
 __attribute__((target("avx2"), flatten)) static void spinnaker_avx2(const LoopArgs &a) { spinnaker_body<4>(a); }
@@ -826,6 +843,7 @@ LoopArgs Trial::loop_args(const double *nz) {
     a.dt = M->dt;
     a.spk_out = spikes.buf.data();
     a.nin = 0;
+    a.all_alive = all_alive;
     return a;
 }
 
