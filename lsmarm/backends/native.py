@@ -263,6 +263,11 @@ def _float_rows(a, n: int, name: str) -> np.ndarray:
 
 
 def _vector(a, n: int, name: str) -> np.ndarray:
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (n,) and a.flags.c_contiguous:
+        # the common case, checked without dtype inspection (per-trial call overhead)
+        if not np.isfinite(a).all():
+            raise ValueError(f"{name} contains NaN or infinity")
+        return a
     arr = np.asarray(a)
     if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
         raise ValueError(f"{name} must be a real float array, got dtype {arr.dtype}")
