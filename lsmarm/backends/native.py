@@ -42,6 +42,12 @@ Membrane filter: the formula of :func:`lsmarm.readout.filter_states` with ``exp`
 (lane ``i % 4``, combined ``(a0 + a1) + (a2 + a3)``), so it differs from ``numpy``'s ``@`` in the
 last bits only.
 
+Speed: the per-neuron loops, the noise generator, the filter reads and the readout dot run on the
+widest instruction set the CPU has (AVX-512 F/DQ/VL, else AVX2, else SSE2; ``_kernel.lsm_set_isa``
+forces one), each computing the same IEEE operations in the same order, so results do not depend on
+it (tests/test_kernel.py checks every available set). Spike delivery is a branch-free two-pass copy
+and add in the order above; the AVX-512 ``bee`` loop adds contiguous input projections itself.
+
 Damage: ``Damage.synapse_alive`` zeroes weights, ``Damage.neuron_alive`` freezes neurons (never
 updated, never spike, filter 0; their recorded ``v`` stays the initial value),
 ``ClosedLoopTask.column_alive`` drops liquids from the mean (their block of a monolithic state is 0);
