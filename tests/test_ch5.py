@@ -70,3 +70,9 @@ def test_author_readouts_on_our_liquids_reproduce_the_pipeline(tmp_path, author_
     a = experiment.analyse(res)["square"]
     assert a["raw"]["parallel"].mean() < 45.0
     assert a["raw"]["parallel"].mean() < a["raw"]["serial"].mean()
+
+
+def test_changed_parameters_get_their_own_result_folder():
+    a = experiment.experiment_name(Ch5Config(test_trials=10))
+    assert a == experiment.experiment_name(Ch5Config(test_trials=10))
+    assert a != experiment.experiment_name(Ch5Config(test_trials=11))
