@@ -38,8 +38,11 @@ demo: install ## quick chapter-5 demo: the square, parallel vs serial, reduced t
 $(NOT_BUILT): install
 	@echo "make $@: not built yet (see the open issues); nothing was run" >&2; exit 2
 
-chapter5: install ## chapter 5 at the thesis's trial counts: report and figures in figures/ch5/
+chapter5: install ## chapter 5 at the thesis's trial counts: report and figures in figures/ch5/ (+ author-readouts/ when the author's data is there)
 	$(PY) -m chapters.ch5 --out $(OUT) $(if $(WORKERS),--workers $(WORKERS))
+	@if [ -n "$$LSMARM_AUTHOR_DATA" ]; then \
+	  $(PY) -m chapters.ch5 --readouts author --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)); \
+	else echo "(author data not found: skipping the author-readout validation; set LSMARM_AUTHOR_DATA)"; fi
 
 figures: install ## regenerate the robot figures (chapter figures come with make chapterN)
 	$(PY) -m lsmarm.robots.figures --out figures/robots
