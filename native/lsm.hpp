@@ -23,8 +23,7 @@ enum Semantics : int { BEE = 0, EXACT = 1, SPINNAKER = 2 };
 enum Mode : int { SINGLE = 0, PARALLEL = 1, SERIAL = 2, MONOLITHIC = 3 };
 
 constexpr int DCHUNK = 8;  // synapses copied per spike by the branch-free delivery
-constexpr int VW = 8;
-constexpr int MAX_FUSED_INPUTS = 16;  // input groups the AVX-512 bee loop adds itself  // lanes of the widest per-neuron loop; per-neuron arrays are padded to a multiple
+constexpr int VW = 8;  // lanes of the widest per-neuron loop; per-neuron arrays are padded to a multiple
 inline int64_t padded(int64_t n) { return (n + VW - 1) / VW * VW; }
 
 // ------------------------------------------------------------------------------------------------

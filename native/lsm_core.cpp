@@ -609,43 +609,18 @@ struct LoopArgs {
     const double *c;
     double vth, vrest, dt;
     int32_t *spk_out;  // AVX-512 loops: the spike list is written here directly (count returned)
-    // AVX-512 bee loop: this step's external input, fused (nin = 0: already added by add_input);
-    // input g adds in_w[g][j] to neuron in_lo[g] + j, j < in_hi[g] - in_lo[g], in g order
     bool all_alive;  // no neuron killed (the padding lanes beyond n are then computed like live ones)
-    int nin;
-    const double *in_w[MAX_FUSED_INPUTS];
-    int64_t in_lo[MAX_FUSED_INPUTS], in_hi[MAX_FUSED_INPUTS];
 };
 
 // where a loop's spike mask goes: the flag array (then collect_spikes), or for the AVX-512 loops
 // straight into the spike list (compress the lane indices of the spiking lanes)
 struct FlagSink {
-    template <class D>
-    static LSM_INLINE D input(const LoopArgs &, int64_t, D e) {
-        return e;
-    }
     template <class M>
     static LSM_INLINE void put(const LoopArgs &a, int64_t i, M spk, int64_t &) {
         __builtin_memcpy(a.sf + i, &spk, sizeof spk);
     }
 };
 struct ListSink8 {
-    __attribute__((target("avx512f,avx512dq,avx512vl"))) static inline vd8 input(const LoopArgs &a, int64_t i, vd8 e) {
-        if (!a.nin) return e;
-        __m512d x;
-        __builtin_memcpy(&x, &e, sizeof x);
-        for (int g = 0; g < a.nin; ++g) {
-            const int64_t lo = a.in_lo[g] - i, hi = a.in_hi[g] - i;  // lanes [lo, hi) of this block
-            if (hi <= 0 || lo >= 8) continue;
-            const unsigned top = hi >= 8 ? 0xffu : (1u << hi) - 1, bot = lo <= 0 ? 0u : (1u << lo) - 1;
-            const __mmask8 mk = (__mmask8)(top & ~bot);
-            // lane q reads in_w[g][i + q - in_lo[g]] (masked lanes are not read)
-            const double *wp = (const double *)((uintptr_t)a.in_w[g] - (uintptr_t)(lo * (int64_t)sizeof(double)));
-            x = _mm512_mask_add_pd(x, mk, x, _mm512_maskz_loadu_pd(mk, wp));
-        }
-        __builtin_memcpy(&e, &x, sizeof x);
-        return e;
-    }
     __attribute__((target("avx512f,avx512dq,avx512vl"))) static inline void put(const LoopArgs &a, int64_t i, vm8 spk,
                                                                                    int64_t &cnt) {
         __m512i sv;
@@ -677,7 +652,7 @@ inline int64_t bee_body(const LoopArgs &a) {
         const m spk = (v0 >= VTH) & al;
         const d vi = spk ? r : v0;
         const d t = spk ? L::ld(tr_ + i) : t0;
-        const d e = Sink::input(a, i, L::ld(ie_ + i)), h = L::ld(ii_ + i);
+        const d e = L::ld(ie_ + i), h = L::ld(ii_ + i);
         const d vn = vi + ((e + h + L::ld(io_ + i) + L::ld(nz_ + i)) * KC + (VREST - vi) * KM);
         // the next step's decay (line 1) done here, one pass fewer; same values when they are used
         L::st(ie_ + i, e * DE);
@@ -842,7 +817,6 @@ LoopArgs Trial::loop_args(const double *nz) {
     a.vrest = M->v_rest;
     a.dt = M->dt;
     a.spk_out = spikes.buf.data();
-    a.nin = 0;
     a.all_alive = all_alive;
     return a;
 }
@@ -870,28 +844,9 @@ void Trial::step_bee(const int64_t *active, const double *nz) {
     // ie, ii arrive already decayed by the previous step's loop (zero at the start: 0 * de = 0)
     deliver_list(spikes.begin(), spikes.size(), 0);
     LoopArgs a = loop_args(nz);
-    // the AVX-512 loop adds contiguous inputs itself (the same additions after the delivery, in g order)
-    bool fused = isa_level() == 2 && M->G <= MAX_FUSED_INPUTS;
-    if (fused) {
-        const Model &m = *M;
-        for (int g = 0; g < m.G; ++g) {
-            const int64_t u = active[g];
-            if (u < 0) continue;
-            const int64_t b = m.in_base[u];
-            if (b < 0) {
-                fused = false;
-                break;
-            }
-            a.in_w[a.nin] = m.in_w.data() + m.in_start[u];
-            a.in_lo[a.nin] = b;
-            a.in_hi[a.nin] = b + (m.in_start[u + 1] - m.in_start[u]);
-            ++a.nin;
-        }
-    }
-    if (!fused) {
-        a.nin = 0;
-        add_input(active, ie.data());
-    }
+    // this step's input is added in its own pass: fused into the AVX-512 loop (a range test per input
+    // group and block) it made the loop slower than the dense adds (measured, round 2)
+    add_input(active, ie.data());
     run_loop(a, spikes, bee_avx512, bee_avx2, bee_sse2, *this);
 }
 
