@@ -12,6 +12,7 @@
 #include <exception>
 #include <functional>
 #include <mutex>
+#include <new>
 #include <stdexcept>
 #include <string>
 #include <thread>
@@ -25,6 +26,24 @@ enum Mode : int { SINGLE = 0, PARALLEL = 1, SERIAL = 2, MONOLITHIC = 3 };
 constexpr int DCHUNK = 8;  // synapses copied per spike by the branch-free delivery
 constexpr int VW = 8;  // lanes of the widest per-neuron loop; per-neuron arrays are padded to a multiple
 inline int64_t padded(int64_t n) { return (n + VW - 1) / VW * VW; }
+
+// Per-neuron arrays start on a 64-byte boundary: every 8-lane load and store of the vector loops then
+// stays inside one cache line (a line-split access costs two)
+template <class T>
+struct Aligned64 {
+    typedef T value_type;
+    Aligned64() = default;
+    template <class U>
+    Aligned64(const Aligned64<U> &) {}
+    T *allocate(size_t n) { return static_cast<T *>(::operator new(n * sizeof(T), std::align_val_t(64))); }
+    void deallocate(T *p, size_t) { ::operator delete(p, std::align_val_t(64)); }
+    template <class U>
+    bool operator==(const Aligned64<U> &) const { return true; }
+    template <class U>
+    bool operator!=(const Aligned64<U> &) const { return false; }
+};
+template <class T>
+using avec = std::vector<T, Aligned64<T>>;
 
 // ------------------------------------------------------------------------------------------------
 // Counter-based random numbers. A draw is a pure function of (stream key, counter): wyrand's output
@@ -99,7 +118,7 @@ struct Model {
     int d1 = 1;               // dmax + 1
     std::vector<double> c;    // semantics constants (see step_constants in native.py)
     double dt = 2.0, v_rest = 0.0, v_thresh = 15.0;
-    std::vector<double> tref; // per neuron, padded: ms (bee) or ticks (spinnaker); unused by exact
+    avec<double> tref;        // per neuron, padded: ms (bee) or ticks (spinnaker); unused by exact
     std::vector<uint8_t> inh; // per neuron
     // recurrent synapses, CSR by (pre, delay): synapses of pre p with delay d are
     // [start[p*d1 + d], start[p*d1 + d + 1]), in their original order
@@ -154,10 +173,10 @@ struct SpikeList {
 struct Trial {
     const Model *M = nullptr;
     int64_t k = 0;  // index of the next step
-    std::vector<double> v, ie, ii, timer, ioff, vr;
-    std::vector<int64_t> amask;  // -1 alive, 0 dead (and the padding lanes)
+    avec<double> v, ie, ii, timer, ioff, vr;
+    avec<int64_t> amask;  // -1 alive, 0 dead (and the padding lanes)
     bool all_alive = true;       // every lane alive (n a multiple of VW, no neuron killed)
-    std::vector<int64_t> sflag;  // spike mask of this step
+    avec<int64_t> sflag;  // spike mask of this step
     std::vector<double> w_eff;  // damaged weights (CSR order, + DCHUNK padding) or empty
     std::vector<int32_t> dcode;  // deliver_list's per-step list of (target code, weight)
     std::vector<double> dw;
@@ -165,19 +184,19 @@ struct Trial {
     std::vector<double> su, sx, slast;  // STP state per CSR synapse
     std::vector<std::vector<int32_t>> hist;  // exact: spike lists of the last d1 steps
     SpikeList spikes;                        // this step's spikes (ascending); the previous step's for bee
-    std::vector<double> rbe, rbi;            // spinnaker ring buffers (R x n)
+    avec<double> rbe, rbi;                 // spinnaker ring buffers (R x n)
     int R = 1;
     const double *noise = nullptr;
     int64_t noise_rows = 0;
     double sigma = 0.0;
     uint64_t kn = 0, kx = 0, kr = 0;
-    std::vector<double> nbuf;
+    avec<double> nbuf;
     const double *resets = nullptr;
     int64_t reset_rows = 0;
     // membrane filter: value fm after the last spike of neuron i at step fl (fm = 0, fl = 0 before the
     // first spike, which reads 0 * E[s] = 0, as filter_states's 0)
-    std::vector<double> fm;
-    std::vector<int64_t> fl;
+    avec<double> fm;
+    avec<int64_t> fl;
 
     void reset(const Model &model, const TrialConfig &cfg);
     // one step with G active input indices (validated by the caller); fills `spikes`, feeds the filter

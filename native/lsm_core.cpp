@@ -305,7 +305,7 @@ void Trial::reset(const Model &model, const TrialConfig &cfg) {
     M = &model;
     const int64_t n = model.n, np_ = padded(n);
     k = 0;
-    auto padcopy = [&](std::vector<double> &dst, const std::vector<double> &src) {
+    auto padcopy = [&](avec<double> &dst, const std::vector<double> &src) {
         dst.assign(np_, 0.0);
         std::copy(src.begin(), src.end(), dst.begin());
     };
@@ -962,64 +962,80 @@ int64_t encode_index(const double *grid, int64_t M, bool sorted, double value) {
 }
 
 // The readout dot products of one liquid, fused with the filter read r_i = fm_i E[k - fl_i]:
-// acc[4 j + l] += r_i C[j ldc + off + i] for the neurons with (off + i) % 4 == l, in ascending i (4
-// interleaved partial sums per output, combined (a0 + a1) + (a2 + a3) by the caller). Neurons that never
-// spiked have fm = 0 and add exact zeros (a sum that starts at +0 is unchanged by +-0).
+// acc[8 j + l] += r_i C[j ldc + off + i] for the neurons with (off + i) % 8 == l, in ascending i (8
+// interleaved partial sums per output, combined ((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7)) by
+// dot_combine). Every ISA adds the same products in the same order per partial sum. Neurons that
+// never spiked have fm = 0 and add exact zeros (a sum that starts at +0 is unchanged by +-0).
+constexpr int DOTW = 8;
+
+static inline double dot_combine(const double *a) {
+    return ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
+}
+
 static void dot_scalar(const double *fm, const int64_t *fl, const double *E, int64_t k, const double *C, int64_t ldc,
                        int J, int64_t i0, int64_t i1, int64_t off, double *acc) {
     for (int64_t i = i0; i < i1; ++i) {
         const double r = fm[i] * E[k - fl[i]];
         const int64_t gi = off + i;
-        double *a = acc + (gi & 3);
-        for (int j = 0; j < J; ++j) a[4 * j] += r * C[(size_t)j * ldc + gi];
+        double *a = acc + (gi & (DOTW - 1));
+        for (int j = 0; j < J; ++j) a[DOTW * j] += r * C[(size_t)j * ldc + gi];
     }
 }
 
+// first neuron whose global index is a multiple of 8
+static inline int64_t dot_head(int64_t off, int64_t n) { return std::min<int64_t>((DOTW - (off & (DOTW - 1))) & (DOTW - 1), n); }
+
+// partial sums 0-3 and 4-7 in two 4-lane registers per output
 template <int J>
 __attribute__((target("avx2"))) static void dot_avx2(const double *fm, const int64_t *fl, const double *E, int64_t k,
                                                      const double *C, int64_t ldc, int64_t n, int64_t off, double *acc) {
-    int64_t i0 = (4 - (off & 3)) & 3;
-    if (i0 > n) i0 = n;
+    const int64_t i0 = dot_head(off, n);
     dot_scalar(fm, fl, E, k, C, ldc, J, 0, i0, off, acc);
-    const int64_t i1 = i0 + (n - i0) / 4 * 4;
-    __m256d A[J];
-    for (int j = 0; j < J; ++j) A[j] = _mm256_loadu_pd(acc + 4 * j);
+    const int64_t i1 = i0 + (n - i0) / 8 * 8;
+    __m256d A[J], B[J];
+    for (int j = 0; j < J; ++j) {
+        A[j] = _mm256_loadu_pd(acc + DOTW * j);
+        B[j] = _mm256_loadu_pd(acc + DOTW * j + 4);
+    }
     const __m256i K = _mm256_set1_epi64x(k);
     const double *Cg = C + off;
-    for (int64_t i = i0; i < i1; i += 4) {
-        const __m256i idx = _mm256_sub_epi64(K, _mm256_loadu_si256((const __m256i *)(fl + i)));
-        const __m256d r = _mm256_mul_pd(_mm256_loadu_pd(fm + i), _mm256_i64gather_pd(E, idx, 8));
-        for (int j = 0; j < J; ++j) A[j] = _mm256_add_pd(A[j], _mm256_mul_pd(r, _mm256_loadu_pd(Cg + (size_t)j * ldc + i)));
+    for (int64_t i = i0; i < i1; i += 8) {
+        const __m256i ia = _mm256_sub_epi64(K, _mm256_loadu_si256((const __m256i *)(fl + i)));
+        const __m256i ib = _mm256_sub_epi64(K, _mm256_loadu_si256((const __m256i *)(fl + i + 4)));
+        const __m256d ra = _mm256_mul_pd(_mm256_loadu_pd(fm + i), _mm256_i64gather_pd(E, ia, 8));
+        const __m256d rb = _mm256_mul_pd(_mm256_loadu_pd(fm + i + 4), _mm256_i64gather_pd(E, ib, 8));
+        for (int j = 0; j < J; ++j) {
+            A[j] = _mm256_add_pd(A[j], _mm256_mul_pd(ra, _mm256_loadu_pd(Cg + (size_t)j * ldc + i)));
+            B[j] = _mm256_add_pd(B[j], _mm256_mul_pd(rb, _mm256_loadu_pd(Cg + (size_t)j * ldc + i + 4)));
+        }
     }
-    for (int j = 0; j < J; ++j) _mm256_storeu_pd(acc + 4 * j, A[j]);
+    for (int j = 0; j < J; ++j) {
+        _mm256_storeu_pd(acc + DOTW * j, A[j]);
+        _mm256_storeu_pd(acc + DOTW * j + 4, B[j]);
+    }
     dot_scalar(fm, fl, E, k, C, ldc, J, i1, n, off, acc);
 }
 
-// the same sums with 8-neuron gathers and products: lanes 0-3 of a block are added before lanes 4-7
+// one 8-lane register per output: one dependent add per 8 neurons
 template <int J>
 __attribute__((target("avx512f,avx512dq,avx512vl,avx2"))) static void dot_avx512(const double *fm, const int64_t *fl,
                                                                                 const double *E, int64_t k,
                                                                                 const double *C, int64_t ldc, int64_t n,
                                                                                 int64_t off, double *acc) {
-    int64_t i0 = (4 - (off & 3)) & 3;
-    if (i0 > n) i0 = n;
+    const int64_t i0 = dot_head(off, n);
     dot_scalar(fm, fl, E, k, C, ldc, J, 0, i0, off, acc);
     const int64_t i1 = i0 + (n - i0) / 8 * 8;
-    __m256d A[J];
-    for (int j = 0; j < J; ++j) A[j] = _mm256_loadu_pd(acc + 4 * j);
+    __m512d A[J];
+    for (int j = 0; j < J; ++j) A[j] = _mm512_loadu_pd(acc + DOTW * j);
     const __m512i K = _mm512_set1_epi64(k);
     const double *Cg = C + off;
     for (int64_t i = i0; i < i1; i += 8) {
         const __m512i idx = _mm512_sub_epi64(K, _mm512_loadu_si512((const void *)(fl + i)));
         const __m512d r = _mm512_mul_pd(_mm512_loadu_pd(fm + i), _mm512_i64gather_pd(idx, E, 8));
-        for (int j = 0; j < J; ++j) {
-            const __m512d p = _mm512_mul_pd(r, _mm512_loadu_pd(Cg + (size_t)j * ldc + i));
-            A[j] = _mm256_add_pd(_mm256_add_pd(A[j], _mm512_castpd512_pd256(p)), _mm512_extractf64x4_pd(p, 1));
-        }
+        for (int j = 0; j < J; ++j) A[j] = _mm512_add_pd(A[j], _mm512_mul_pd(r, _mm512_loadu_pd(Cg + (size_t)j * ldc + i)));
     }
-    for (int j = 0; j < J; ++j) _mm256_storeu_pd(acc + 4 * j, A[j]);
-    // the remaining < 8 neurons start at a multiple of 4 from i0: the AVX2 loop finishes them in order
-    dot_avx2<J>(fm + i1, fl + i1, E, k, C, ldc, n - i1, off + i1, acc);
+    for (int j = 0; j < J; ++j) _mm512_storeu_pd(acc + DOTW * j, A[j]);
+    dot_scalar(fm, fl, E, k, C, ldc, J, i1, n, off, acc);
 }
 
 static void readout_dot(const double *fm, const int64_t *fl, const double *E, int64_t k, const double *C, int64_t ldc,
@@ -1070,7 +1086,7 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
     const int n_out = mono ? 1 : L;
     std::vector<double> cmd(cl.start), out((size_t)L * J, 0.0), fb((size_t)L * J);
     std::vector<int64_t> active((size_t)L * J);
-    std::vector<double> acc((size_t)J * 4);
+    std::vector<double> acc((size_t)J * DOTW);
     for (int j = 0; j < J; ++j) command[j] = cl.start[j];
     for (int l = 0; l < L; ++l)
         for (int j = 0; j < J; ++j) fb[(size_t)l * J + j] = cl.start[j];
@@ -1094,8 +1110,8 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
                 uint8_t *row = spikes[l] + (size_t)k * n;
                 for (int32_t i : T.spikes) row[i] = 1;
             }
-            // filter read at t = k dt fused with the readout dot product (4 interleaved partial sums
-            // per output: lane i % 4, lanes combined as (a0 + a1) + (a2 + a3))
+            // filter read at t = k dt fused with the readout dot product (8 interleaved partial sums
+            // per output, see dot_scalar)
             if (!mono) std::fill(acc.begin(), acc.end(), 0.0);
             if (mono && !cl.alive[l]) {  // a disconnected column's block of the state is zero
                 gbase += n;
@@ -1107,8 +1123,7 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
             if (!mono) {
                 double *o = out.data() + (size_t)l * J;
                 for (int j = 0; j < J; ++j) {
-                    const double *a = acc.data() + 4 * j;
-                    const double dot = (a[0] + a[1]) + (a[2] + a[3]);
+                    const double dot = dot_combine(acc.data() + DOTW * j);
                     o[j] = cl.bias[j] + (dot + cl.intercept[(size_t)l * J + j]) * cl.range[j];
                 }
             }
@@ -1116,8 +1131,7 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
         }
         if (mono) {
             for (int j = 0; j < J; ++j) {
-                const double *a = acc.data() + 4 * j;
-                const double dot = (a[0] + a[1]) + (a[2] + a[3]);
+                const double dot = dot_combine(acc.data() + DOTW * j);
                 cmd[j] = cl.bias[j] + (dot + cl.intercept[j]) * cl.range[j];
                 out[j] = cmd[j];
             }

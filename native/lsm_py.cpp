@@ -150,7 +150,10 @@ void register_lsm(py::module_ &m) {
                  md->dt = dt;
                  md->v_rest = v_rest;
                  md->v_thresh = v_thresh;
-                 md->tref = vec_f(tref, n, "tref");
+                 {
+                     const std::vector<double> t = vec_f(tref, n, "tref");
+                     md->tref.assign(t.begin(), t.end());
+                 }
                  md->tref.resize(lsm::padded(n), 0.0);
                  md->inh.assign(inh.data(), inh.data() + n);
                  const py::ssize_t S = pre.ndim() == 1 ? pre.shape(0) : -1;

@@ -38,8 +38,9 @@ another backend identically. Supplied arrays (``TrialSetup.noise``, ``TrialSetup
 
 Membrane filter: the formula of :func:`lsmarm.readout.filter_states` with ``exp`` taken from a table
 ``numpy.exp(-(n dt)/tau)``; for a ``dt`` with an exact binary expansion (2 ms) the states equal
-``filter_states`` bit for bit. The closed loop's readout dot product sums in 4 interleaved partial sums
-(lane ``i % 4``, combined ``(a0 + a1) + (a2 + a3)``), so it differs from ``numpy``'s ``@`` in the
+``filter_states`` bit for bit. The closed loop's readout dot product sums in 8 interleaved partial sums
+(lane ``i % 8`` of the global neuron index, combined ``((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7))``,
+the same on every instruction set), so it differs from ``numpy``'s ``@`` in the
 last bits only.
 
 Speed: the per-neuron loops, the noise generator, the filter reads and the readout dot run on the
