@@ -126,7 +126,8 @@ struct Model {
     std::vector<int32_t> post;
     std::vector<double> w, U, D, F;
     std::vector<int64_t> orig;  // original synapse index of each CSR slot
-    std::vector<int32_t> tcode;  // (post << 1) | inhibitory(pre) per CSR slot (+ DCHUNK padding)
+    std::vector<int32_t> tcode;  // per CSR slot (+ DCHUNK padding): post, + padded(n) when pre is inhibitory
+                                 // (the offset of the target in Trial::syn)
     bool stp = false;
     bool reset_redraw = false;  // exact: reset voltage redrawn from U[vr_lo, vr_hi) at every spike
     double vr_lo = 0.0, vr_hi = 0.0;
@@ -173,7 +174,12 @@ struct SpikeList {
 struct Trial {
     const Model *M = nullptr;
     int64_t k = 0;  // index of the next step
-    avec<double> v, ie, ii, timer, ioff, vr;
+    avec<double> v, timer, ioff, vr;
+    avec<double> syn;  // the synaptic currents: ie = syn[0, padded(n)), ii = syn[padded(n), 2 padded(n))
+    double *pie() { return syn.data(); }
+    double *pii() { return syn.data() + padded(M->n); }
+    const double *pie() const { return syn.data(); }
+    const double *pii() const { return syn.data() + padded(M->n); }
     avec<int64_t> amask;  // -1 alive, 0 dead (and the padding lanes)
     bool all_alive = true;       // every lane alive (n a multiple of VW, no neuron killed)
     avec<int64_t> sflag;  // spike mask of this step
@@ -244,7 +250,7 @@ struct ClosedLoop {
     int64_t M = 1;    // input neurons per group
     std::vector<double> grid;  // J x M
     bool grid_sorted = true;
-    std::vector<std::vector<double>> coef;   // per readout (J x N_r) row-major, monolithic: one over sum N
+    std::vector<avec<double>> coef;          // per readout (J x N_r) row-major, monolithic: one over sum N
     int64_t n_total = 0;                      // sum of the liquids' N (the monolithic readout's N_r)
     std::vector<double> intercept;           // readouts x J
     std::vector<double> bias, range, start;  // J

@@ -282,7 +282,7 @@ void Model::build(const int64_t *pre, const int64_t *post_, const double *w_, co
     tcode.assign(S + DCHUNK, 0);
     for (int64_t p = 0; p < n; ++p)
         for (int64_t b = p * d1; b < (p + 1) * d1; ++b)
-            for (int64_t q = start[b]; q < start[b + 1]; ++q) tcode[q] = (post[q] << 1) | (inh[p] ? 1 : 0);
+            for (int64_t q = start[b]; q < start[b + 1]; ++q) tcode[q] = post[q] + (inh[p] ? (int32_t)padded(n) : 0);
     w.resize(S + DCHUNK, 0.0);
 }
 
@@ -312,8 +312,7 @@ void Trial::reset(const Model &model, const TrialConfig &cfg) {
     padcopy(v, cfg.v_init);
     padcopy(ioff, cfg.i_offset);
     padcopy(vr, cfg.v_reset);
-    ie.assign(np_, 0.0);
-    ii.assign(np_, 0.0);
+    syn.assign(2 * np_, 0.0);
     timer.assign(np_, 0.0);
     amask.assign(np_, 0);
     all_alive = true;
@@ -406,7 +405,7 @@ inline void Trial::deliver(int32_t pre, int d, double tnow) {
     const Model &m = *M;
     const int64_t b = (int64_t)pre * m.d1 + d;
     const int64_t s0 = m.start[b], s1 = m.start[b + 1];
-    double *tgt = m.inh[pre] ? ii.data() : ie.data();
+    double *tgt = m.inh[pre] ? pii() : pie();
     if (!m.stp) {
         for (int64_t s = s0; s < s1; ++s) tgt[m.post[s]] += w[s];
         return;
@@ -437,11 +436,8 @@ void Trial::deliver_list(const int32_t *list, int64_t cnt, int d) {
         }
         c += len;
     }
-    double *const base[2] = {ie.data(), ii.data()};
-    for (int64_t q = 0; q < c; ++q) {
-        const int32_t code = oc[q];
-        base[code & 1][code >> 1] += ow[q];
-    }
+    double *const sy = syn.data();  // ie and ii in one array: the target code is the offset
+    for (int64_t q = 0; q < c; ++q) sy[oc[q]] += ow[q];
 }
 
 void Trial::deliver_stp(int64_t s0, int64_t s1, double *tgt, double tnow) {
@@ -803,8 +799,8 @@ LoopArgs Trial::loop_args(const double *nz) {
     a.np = padded(M->n);
     a.v = v.data();
     a.t = timer.data();
-    a.ie = ie.data();
-    a.ii = ii.data();
+    a.ie = pie();
+    a.ii = pii();
     a.io = ioff.data();
     a.nz = nz;
     a.vr = vr.data();
@@ -846,7 +842,7 @@ void Trial::step_bee(const int64_t *active, const double *nz) {
     LoopArgs a = loop_args(nz);
     // this step's input is added in its own pass: fused into the AVX-512 loop (a range test per input
     // group and block) it made the loop slower than the dense adds (measured, round 2)
-    add_input(active, ie.data());
+    add_input(active, pie());
     run_loop(a, spikes, bee_avx512, bee_avx2, bee_sse2, *this);
 }
 
@@ -881,7 +877,7 @@ void Trial::step_exact(const int64_t *active, const double *nz) {
                 deliver_list(h.data(), (int64_t)h.size(), d);
         }
     }
-    add_input(active, ie.data());
+    add_input(active, pie());
     if (m.reset_redraw) {
         if (resets) {
             const double *row = resets + std::min(k, reset_rows - 1) * n;

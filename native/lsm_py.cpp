@@ -297,8 +297,8 @@ void register_lsm(py::module_ &m) {
              })
         .def_property_readonly("k", [](const PyTrial &t) { return t.trial.k; })
         .def_property_readonly("v", [](const PyTrial &t) { return py::array_t<double>(t.model->n, t.trial.v.data()); })
-        .def_property_readonly("ie", [](const PyTrial &t) { return py::array_t<double>(t.model->n, t.trial.ie.data()); })
-        .def_property_readonly("ii", [](const PyTrial &t) { return py::array_t<double>(t.model->n, t.trial.ii.data()); });
+        .def_property_readonly("ie", [](const PyTrial &t) { return py::array_t<double>(t.model->n, t.trial.pie()); })
+        .def_property_readonly("ii", [](const PyTrial &t) { return py::array_t<double>(t.model->n, t.trial.pii()); });
 
     m.def(
         "lsm_batch_open_loop",
