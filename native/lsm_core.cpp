@@ -417,16 +417,14 @@ inline void Trial::deliver(int32_t pre, int d, double tnow) {
 // deliver() spike by spike, in two passes without unpredictable branches (out-degrees vary around 2,
 // the target array with the pre's type): copy each pre's synapses (target code, weight) as a fixed
 // chunk into one list, then add them in list order.
-void Trial::deliver_list(const int32_t *list, int64_t cnt, int d) {
-    const Model &m = *M;
-    const int64_t *st = m.start.data();
-    const int32_t *tc = m.tcode.data();
-    const double *ww = w;
-    int32_t *__restrict oc = dcode.data();
-    double *__restrict ow = dw.data();
+template <int D1>  // D1 = 1: no delays (bee), 0: any d1
+static inline __attribute__((always_inline)) void deliver_body(const int32_t *list, int64_t cnt, int d, int d1,
+                                                               const int64_t *st, const int32_t *tc, const double *ww,
+                                                               int32_t *__restrict oc, double *__restrict ow,
+                                                               double *__restrict sy) {
     int64_t c = 0;
     for (int64_t q = 0; q < cnt; ++q) {
-        const int64_t b = (int64_t)list[q] * m.d1 + d;
+        const int64_t b = D1 == 1 ? (int64_t)list[q] : (int64_t)list[q] * d1 + d;
         const int64_t s0 = st[b], len = st[b + 1] - s0;
         __builtin_memcpy(oc + c, tc + s0, DCHUNK * sizeof(int32_t));
         __builtin_memcpy(ow + c, ww + s0, DCHUNK * sizeof(double));
@@ -436,8 +434,39 @@ void Trial::deliver_list(const int32_t *list, int64_t cnt, int d) {
         }
         c += len;
     }
-    double *const sy = syn.data();  // ie and ii in one array: the target code is the offset
     for (int64_t q = 0; q < c; ++q) sy[oc[q]] += ow[q];
+}
+
+// the same copies and additions; the wider targets copy a chunk in one or two vector moves
+typedef void (*DeliverFn)(const int32_t *, int64_t, int, int, const int64_t *, const int32_t *, const double *,
+                          int32_t *, double *, double *);
+template <int D1>
+__attribute__((target("avx512f,avx512dq,avx512vl,avx2"))) static void deliver_avx512(
+    const int32_t *list, int64_t cnt, int d, int d1, const int64_t *st, const int32_t *tc, const double *ww, int32_t *oc,
+    double *ow, double *sy) {
+    deliver_body<D1>(list, cnt, d, d1, st, tc, ww, oc, ow, sy);
+}
+template <int D1>
+__attribute__((target("avx2"))) static void deliver_avx2(const int32_t *list, int64_t cnt, int d, int d1,
+                                                         const int64_t *st, const int32_t *tc, const double *ww,
+                                                         int32_t *oc, double *ow, double *sy) {
+    deliver_body<D1>(list, cnt, d, d1, st, tc, ww, oc, ow, sy);
+}
+template <int D1>
+static void deliver_sse2(const int32_t *list, int64_t cnt, int d, int d1, const int64_t *st, const int32_t *tc,
+                         const double *ww, int32_t *oc, double *ow, double *sy) {
+    deliver_body<D1>(list, cnt, d, d1, st, tc, ww, oc, ow, sy);
+}
+
+void Trial::deliver_list(const int32_t *list, int64_t cnt, int d) {
+    const Model &m = *M;
+    const int isa = isa_level();
+    const bool one = m.d1 == 1;
+    const DeliverFn f = isa == 2 ? (one ? deliver_avx512<1> : deliver_avx512<0>)
+                        : isa == 1 ? (one ? deliver_avx2<1> : deliver_avx2<0>)
+                                   : (one ? deliver_sse2<1> : deliver_sse2<0>);
+    // ie and ii in one array (syn): the target code is the offset
+    f(list, cnt, d, m.d1, m.start.data(), m.tcode.data(), w, dcode.data(), dw.data(), syn.data());
 }
 
 void Trial::deliver_stp(int64_t s0, int64_t s1, double *tgt, double tnow) {
