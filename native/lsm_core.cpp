@@ -176,7 +176,10 @@ LSM_AVX512_NOISE static void gauss_slow8(uint64_t kx, const uint64_t *cn, const 
 }
 
 // 8 lanes at a time; the draws that miss the fast test are collected and finished 8 at a time (a
-// branch per vector would mispredict)
+// branch per vector would mispredict: skipping the compress when no lane misses measured 2 % slower).
+// The two table gathers bound this loop. Tables small enough for registers (permutes instead of
+// gathers) need fewer layers, and the slow-path share grows from 1.5 % (256 layers) to 5 % (64) or
+// 9 % (32), eating the gain (estimated, round 2; not built).
 constexpr int GB = 8;
 
 LSM_AVX512_NOISE static void gauss_block_avx512(uint64_t kn, uint64_t kx, uint64_t base, int64_t n, double sigma,
@@ -570,6 +573,12 @@ void Trial::step(const int64_t *active) {
 // dead lanes. Each loop has an AVX2 instance (W = 4) chosen at run time when the CPU has AVX2 and an
 // SSE2 instance (W = 2): the same IEEE operations in the same order, hence the same bits (no FMA:
 // -ffp-contract=off, and the avx2 target does not enable FMA instructions).
+//
+// Measured (round 2, in-process A/B on the benchmark trials): the AVX-512 bee loop is fastest lean.
+// Fusing more work into it made whole trials slower every time: the external input adds (a range test
+// per input group and block, +4-7 %), the filter feed and read (+2-5 %), the noise draw (+15-25 %); so
+// did a pull delivery (incoming synapses as 8-lane slots tested against a spike bitset: ~300 slot
+// vectors per step cost more than the ~250 scalar adds of the push delivery at these rates, +5-10 %).
 
 #define LSM_INLINE inline __attribute__((always_inline))
 
