@@ -211,6 +211,19 @@ def _time(fn: Callable, runs: int) -> list[float]:
     return out
 
 
+def _time_interleaved(fns: dict, runs: int) -> dict:
+    """Time several callables in turn, ``runs`` rounds after one warm-up round; ms per call by key."""
+    for f in fns.values():
+        f()
+    out = {k: [] for k in fns}
+    for _ in range(runs):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            f()
+            out[k].append((time.perf_counter() - t0) * 1e3)
+    return out
+
+
 def _record(case, backend, ms, floor=None, **extra) -> dict:
     med = statistics.median(ms)
     rec = {"case": case, "backend": backend, "ms_per_trial": med, "min": min(ms), "max": max(ms), "runs": len(ms),
@@ -241,8 +254,11 @@ def run_benchmarks(backends=("native", "brian2"), cases=tuple(CASES), runs: int 
             if isinstance(fn, dict):
                 B = fn["per_call_trials"]
                 per = {}
-                for th, f in fn["threads"].items():
-                    ms = [m / B for m in _time(f, max(3, n_runs // 3))]
+                # the thread counts are timed interleaved (call 1 thread, 2 threads, 1, 2, ...): the
+                # speedup is a ratio, and the machine's speed drifts between blocks of runs
+                timed = _time_interleaved(fn["threads"], n_runs)
+                for th, ms in timed.items():
+                    ms = [m / B for m in ms]
                     per[th] = statistics.median(ms)
                     records.append(_record(case, f"{be}-{th}thread", ms, floor, threads=th))
                 records[-1]["speedup"] = per[1] / per[max(per)]
