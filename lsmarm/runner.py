@@ -66,12 +66,14 @@ def _run_batch(fn: Callable, condition: Mapping, items: Sequence[tuple[int, int]
 def run_trials(fn: Callable[[Any, Mapping, int, int], Mapping[str, Any]], store: ResultStore, context: Any,
                conditions: Mapping[str, Mapping], n_trials: int | Mapping[str, int], workers: int | None = None,
                batch_size: int = 4, progress: bool = True, root_seed: int = 0,
-               desc: str | None = None) -> dict[str, dict[int, dict[str, np.ndarray]]]:
+               desc: str | None = None, seed_key: str | None = None) -> dict[str, dict[int, dict[str, np.ndarray]]]:
     """Run ``n_trials`` trials of every condition, resuming from ``store``; return all stored results.
 
     fn: a top-level (picklable) function ``fn(context, condition, trial, seed)``. context: data every trial
     reads (sent once to each worker). conditions: {name: settings}. n_trials: per condition, or one
     number for all. workers: processes (1 runs in this process). batch_size: trials per stored batch.
+    root_seed, seed_key: seeds derive from (root_seed, seed_key or the store's experiment name,
+    condition, trial); a fixed ``seed_key`` keeps trial k's seed when other settings change.
     """
     workers = check_workers(workers)
     if batch_size < 1:
@@ -82,7 +84,7 @@ def run_trials(fn: Callable[[Any, Mapping, int, int], Mapping[str, Any]], store:
         n = n_trials[name] if isinstance(n_trials, Mapping) else n_trials
         if int(n) < 0:
             raise ValueError(f"n_trials={n} is out of range; allowed [0, inf)")
-        seeds = {t: trial_seed(store.experiment, name, t, root_seed) for t in range(int(n))}
+        seeds = {t: trial_seed(seed_key or store.experiment, name, t, root_seed) for t in range(int(n))}
         store.record_seeds(name, seeds)
         done = store.done(name)
         missing = [(t, seeds[t]) for t in range(int(n)) if t not in done]

@@ -25,6 +25,8 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--author-data", help="folder of the author's data (or set LSMARM_AUTHOR_DATA)")
     p.add_argument("--seed", type=int, help="root seed (default 0)")
     p.add_argument("--ik", choices=("start", "vertical"), help="teacher pen orientation (default start)")
+    p.add_argument("--teacher", choices=("ik", "vrep"),
+                   help="train on our IK joints (default) or the author's V-REP joints (needs the author's data)")
     p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
     p.add_argument("--out", default="results", help="results folder (default results/)")
     p.add_argument("--figures", default=None, help="figures/report folder (default figures/ch5, demo figures/demo)")
@@ -38,7 +40,8 @@ def config_from(args: argparse.Namespace) -> Ch5Config:
     changes = {k: v for k, v in {
         "shapes": tuple(args.shapes) if args.shapes else None, "train_trials": args.train_trials,
         "test_trials": args.trials, "steps": args.steps, "noise_sigma": args.noise, "backend": args.backend,
-        "liquids": args.liquids, "readouts": args.readouts, "seed": args.seed, "ik": args.ik}.items() if v is not None}
+        "liquids": args.liquids, "readouts": args.readouts, "seed": args.seed, "ik": args.ik,
+        "teacher": args.teacher}.items() if v is not None}
     return base.replace(**changes)
 
 
@@ -62,6 +65,8 @@ def main(argv=None) -> int:
     folder = Path(args.figures or ("figures/demo" if args.demo else "figures/ch5"))
     if cfg.readouts == "author":
         folder = folder / "author-readouts"
+    elif cfg.teacher == "vrep":
+        folder = folder / "vrep-teacher"
     extra = experiment.extra_outputs(result, analysis, folder, args.author_data)
     sections = list(extra.get("sections", []))
     if not args.no_figures:

@@ -49,6 +49,7 @@ BACKENDS = ("native", "brian2", "spinnaker")
 LIQUIDS = ("thesis", "random")
 READOUTS = ("ours", "author")
 IK_ORIENTATIONS = ("start", "vertical")
+TEACHERS = ("ik", "vrep")
 
 
 @dataclass(frozen=True)
@@ -61,7 +62,9 @@ class Ch5Config:
     liquids (``thesis`` seeds or ``random``), readouts (``ours`` trained here or the ``author``'s),
     n_liquids: liquids per ensemble. seed: root seed of every derived seed. ik: the teacher's pen
     orientation -- ``start`` holds the start pose's (as the author's V-REP trajectories do, ~2 degrees
-    from vertical), ``vertical`` keeps the pen exactly vertical.
+    from vertical), ``vertical`` keeps the pen exactly vertical. teacher: ``ik`` (our Baxter IK of the
+    shape, the default) or ``vrep`` (the author's recorded V-REP joints, from the author's data: tells
+    robot/IK effects apart from network effects).
     """
 
     shapes: tuple = SHAPES
@@ -77,6 +80,7 @@ class Ch5Config:
     n_liquids: int = 5
     seed: int = 0
     ik: str = "start"
+    teacher: str = "ik"
 
     def __post_init__(self) -> None:
         shapes = tuple(self.shapes)
@@ -94,7 +98,7 @@ class Ch5Config:
         if not self.alpha >= 0:
             raise ValueError(f"alpha={self.alpha} is out of range; allowed [0, inf)")
         for name, allowed in (("backend", BACKENDS), ("liquids", LIQUIDS), ("readouts", READOUTS),
-                              ("ik", IK_ORIENTATIONS)):
+                              ("ik", IK_ORIENTATIONS), ("teacher", TEACHERS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name}={getattr(self, name)!r} is not allowed; choose one of {allowed}")
         if self.readouts == "author" and (self.liquids != "thesis" or self.n_liquids != 5):

@@ -79,7 +79,12 @@ def prepare(config: Ch5Config, author_data: str | Path | None = None) -> dict[st
             seeds = [s[:5] for s in art.seeds]
             author = art.readouts
         else:
-            teacher = teacher_joints(shape, config.train_steps, config.ik)
+            if config.teacher == "vrep":
+                from lsmarm.thesis_data import load_shape
+
+                teacher = load_shape(shape, author_data).joints[: config.train_steps]
+            else:
+                teacher = teacher_joints(shape, config.train_steps, config.ik)
             bias, rng_ = normalisation(teacher)
             seeds = LIQUID_SEEDS[shape]
             author = None
@@ -163,7 +168,7 @@ def run(config: Ch5Config, out: str | Path = "results", workers: int | None = No
     if config.readouts == "ours":
         conds = {f"train-{s}-L{k}": {"shape": s, "liquid": k} for s in config.shapes for k in range(config.n_liquids)}
         trained = run_trials(train_trial, store, context, conds, 1, workers=workers, batch_size=1,
-                             progress=progress, root_seed=config.seed, desc="ch5 training")
+                             progress=progress, root_seed=config.seed, desc="ch5 training", seed_key="ch5")
         readouts = {s: [(trained[f"train-{s}-L{k}"][0]["coef"], trained[f"train-{s}-L{k}"][0]["intercept"])
                         for k in range(config.n_liquids)] for s in config.shapes}
         fits = {s: [trained[f"train-{s}-L{k}"][0] for k in range(config.n_liquids)] for s in config.shapes}
@@ -172,7 +177,7 @@ def run(config: Ch5Config, out: str | Path = "results", workers: int | None = No
     context["readouts"] = readouts
     conds = {f"{s}-{m}": {"shape": s, "mode": m} for s in config.shapes for m in MODES}
     tests = run_trials(closed_loop_trial, store, context, conds, config.test_trials, workers=workers, batch_size=1,
-                       progress=progress, root_seed=config.seed, desc="ch5 tests")
+                       progress=progress, root_seed=config.seed, desc="ch5 tests", seed_key="ch5")
     seconds = time.perf_counter() - t0
     store.note(wall_seconds=round(seconds, 2), workers=workers)
     return {"config": config, "store": store, "shapes": shapes, "readouts": readouts, "fits": fits,
@@ -231,7 +236,7 @@ def extra_outputs(result: dict, analysis: dict, folder: str | Path, author_data:
                          f"{1000 * err.max():.2f} / {1000 * np.sqrt(np.mean(err ** 2)):.2f} |")
     sections.append(("MuJoCo replay", "\n".join(lines)))
     cfg = result["config"]
-    if cfg.readouts == "ours":
+    if cfg.readouts == "ours" and cfg.teacher == "ik":
         try:
             vlines = ["| shape | joint | max |ours - V-REP| (rad) | RMS (rad) |", "|---|---|---|---|"]
             for shape in analysis:

@@ -59,6 +59,8 @@ def write(result: dict, analysis: dict, folder: str | Path, extra_sections=()) -
     store = result["store"]
     header = {
         "backend": cfg.backend, "liquids": cfg.liquids, "readouts": cfg.readouts,
+        "teacher": "author's readouts' own" if cfg.readouts == "author" else
+                   ("author's V-REP joints" if cfg.teacher == "vrep" else f"our IK (pen orientation '{cfg.ik}')"),
         "shapes": list(cfg.shapes), "training trials per liquid": cfg.train_trials,
         "test trials per mode": cfg.test_trials, "steps": cfg.steps, "noise sigma (nA)": cfg.noise_sigma,
         "wall time (s)": round(result["seconds"], 1), "results": str(store.folder),
