@@ -98,11 +98,10 @@ def _native():
     return NativeBackend
 
 
-@register("open_loop_1000", "native")
-def _native_open(ctx):
+def _open(ctx, backend_cls):
     from .backends.protocol import TrialSetup
 
-    b = _native()(ctx.specs(1)[0], ctx.code)
+    b = backend_cls(ctx.specs(1)[0], ctx.code)
     act = ctx.inputs(1000)
     seeds = iter(range(10 ** 9))
 
@@ -124,16 +123,6 @@ def _closed(ctx, L, mode, steps, backend_cls, **options):
         backend_cls.closed_loop(specs, task, [TrialSetup(seed=next(seeds)) for _ in specs], **options)
 
     return run
-
-
-@register("closed_single_1000", "native")
-def _native_single(ctx):
-    return _closed(ctx, 1, "single", 1000, _native())
-
-
-@register("closed_parallel5_2000", "native")
-def _native_parallel(ctx):
-    return _closed(ctx, 5, "parallel", 2000, _native())
 
 
 @register("batch_single_1000", "native")
@@ -173,29 +162,15 @@ def _brian2():
     return Brian2Backend
 
 
-@register("open_loop_1000", "brian2")
-def _brian_open(ctx):
-    from .backends.protocol import TrialSetup
-
-    b = _brian2()(ctx.specs(1)[0], ctx.code)
-    act = ctx.inputs(1000)
-    seeds = iter(range(10 ** 9))
-
-    def run():
-        b.reset(TrialSetup(seed=next(seeds)))
-        b.run(act, filtered=True)
-
-    return run
+def _register_backend(name: str, get_cls: Callable) -> None:
+    """The same trials on every backend: 1000-step open loop, closed single, closed parallel of five."""
+    register("open_loop_1000", name)(lambda ctx: _open(ctx, get_cls()))
+    register("closed_single_1000", name)(lambda ctx: _closed(ctx, 1, "single", 1000, get_cls()))
+    register("closed_parallel5_2000", name)(lambda ctx: _closed(ctx, 5, "parallel", 2000, get_cls()))
 
 
-@register("closed_single_1000", "brian2")
-def _brian_single(ctx):
-    return _closed(ctx, 1, "single", 1000, _brian2())
-
-
-@register("closed_parallel5_2000", "brian2")
-def _brian_parallel(ctx):
-    return _closed(ctx, 5, "parallel", 2000, _brian2())
+_register_backend("native", _native)
+_register_backend("brian2", _brian2)
 
 
 # --------------------------------------------------------------------------------------------------
