@@ -43,6 +43,7 @@ from .backends.protocol import ClosedLoopTask, TrialResult, TrialSetup
 from .encoding import PopulationCode, arm2dof_code, baxter_code, baxter_index_noise, normalisation, normalise
 from .liquid import LiquidSpec, TrialConstants, bee_liquid, brian_era_liquid, trial_constants
 from .params import BEE_PARAMS, BRIAN_ERA_PARAMS
+from .plotting import save_figure
 from .readout import RidgeAccumulator, baxter_training_rows
 
 SQUARE_LIQUID0 = [8504, 6373, 6528, 9820, 4728]
@@ -383,15 +384,6 @@ def _fmt(x, p=3):
     return str(x)
 
 
-def _save(fig, folder: Path, name: str) -> list[Path]:
-    paths = []
-    for ext in ("png", "pdf"):
-        p = folder / f"{name}.{ext}"
-        fig.savefig(p, dpi=150, bbox_inches="tight")
-        paths.append(p)
-    return paths
-
-
 def raster_overlay_figure(results: dict, folder: Path, steps: int = 150, neurons: int = 120) -> list[Path]:
     """Raster overlay of the part-2 ``bee`` liquid: every backend's spikes over the first ``steps``
     steps of ``neurons`` neurons, drawn on top of each other (identical rasters coincide)."""
@@ -411,8 +403,7 @@ def raster_overlay_figure(results: dict, folder: Path, steps: int = 150, neurons
     ax.set_ylabel("neuron")
     ax.set_title("bee liquid (square liquid 0), shared noise and input: raster overlay")
     ax.legend(loc="upper right", fontsize=8)
-    paths = _save(fig, folder, "raster_overlay")
-    plt.close(fig)
+    paths = save_figure(fig, folder, "raster_overlay")
     return paths
 
 
@@ -443,8 +434,7 @@ def rate_histogram_figure(stats: dict, folder: Path) -> list[Path]:
         ax.set_xlabel(lab)
     fig.suptitle("independent noise, 20 closed-loop square trials per backend")
     fig.tight_layout()
-    paths = _save(fig, folder, "rate_histograms")
-    plt.close(fig)
+    paths = save_figure(fig, folder, "rate_histograms")
     return paths
 
 

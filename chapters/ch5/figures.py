@@ -16,6 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from lsmarm.encoding import normalise  # noqa: E402
+from lsmarm.plotting import save_figure  # noqa: E402
 from lsmarm.tasks import shape_path  # noqa: E402
 
 from .experiment import MODES  # noqa: E402
@@ -38,12 +39,7 @@ def _save(fig, folder: Path, name: str) -> list[Path]:
     for ax in fig.axes:
         if ax.get_xlabel().startswith("X (m)"):
             ax.xaxis.set_major_locator(MaxNLocator(5))
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = [folder / f"{name}.png", folder / f"{name}.pdf"]
-    fig.savefig(paths[0], dpi=120, bbox_inches="tight")
-    fig.savefig(paths[1], bbox_inches="tight")
-    plt.close(fig)
-    return paths
+    return save_figure(fig, folder, name, dpi=120)
 
 
 def fig_shapes(folder: Path) -> list[Path]:

@@ -24,20 +24,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..plotting import save_figure  # noqa: E402
 from ..tasks import ARM_LINES, SHAPES, baxter_line, shape_path  # noqa: E402
 from . import baxter, planar2dof as p2, render  # noqa: E402
 
 JOINT_LABELS = ("S0", "S1", "E1", "W1")
-
-
-def _save(fig, out: Path, name: str) -> list[Path]:
-    paths = []
-    for ext in ("png", "pdf"):
-        p = out / f"{name}.{ext}"
-        fig.savefig(p, dpi=150, bbox_inches="tight")
-        paths.append(p)
-    plt.close(fig)
-    return paths
 
 
 def _chain_points(joints) -> np.ndarray:
@@ -84,7 +75,7 @@ def fig_pose(out: Path, name: str, joints, title: str) -> list[Path]:
                 aspect="equal")
     axes[1].legend(fontsize=7, loc="lower left")
     axes[2].legend(fontsize=7, loc="lower left")
-    return _save(fig, out, name)
+    return save_figure(fig, out, name)
 
 
 def fig_ink(out: Path, name: str) -> tuple[list[Path], dict]:
@@ -110,7 +101,7 @@ def fig_ink(out: Path, name: str) -> tuple[list[Path], dict]:
     ax.legend(fontsize=8)
     info = {"max_tip_error_m": rep.max_tip_error, "rms_tip_error_m": rep.rms_tip_error,
             "max_table_deviation_m": float(np.max(np.abs(rep.tip[:, 2] - baxter.TABLE_Z)))}
-    return _save(fig, out, f"baxter_ink_{name}"), info
+    return save_figure(fig, out, f"baxter_ink_{name}"), info
 
 
 def fig_workspace(out: Path) -> list[Path]:
@@ -127,7 +118,7 @@ def fig_workspace(out: Path) -> list[Path]:
     ax.plot(0, 0, "ks", label="shoulder")
     ax.set(xlabel="x (m)", ylabel="y (m)", aspect="equal", title="Planar 2-DOF arm: workspace and the four lines")
     ax.legend(fontsize=7, loc="lower left")
-    return _save(fig, out, "planar_workspace")
+    return save_figure(fig, out, "planar_workspace")
 
 
 def fig_planar_teacher(out: Path, mt_ms: float) -> list[Path]:
@@ -146,7 +137,7 @@ def fig_planar_teacher(out: Path, mt_ms: float) -> list[Path]:
                 axes[1, k].axhline(v, color="0.5", ls=":", lw=1)
     axes[0, 0].legend(fontsize=7)
     fig.suptitle(f"Planar arm teacher data, movement time {mt_ms:g} ms (dotted: the thesis's torque range)")
-    return _save(fig, out, f"planar_teacher_{int(mt_ms)}ms")
+    return save_figure(fig, out, f"planar_teacher_{int(mt_ms)}ms")
 
 
 def fig_baxter_teacher(out: Path, name: str, joints, path_xy, start, vrep=None) -> list[Path]:
@@ -168,7 +159,7 @@ def fig_baxter_teacher(out: Path, name: str, joints, path_xy, start, vrep=None) 
         axes[1].plot(vt[:, 0], vt[:, 1], "C3", lw=1, label="pen tip (V-REP joints)")
     axes[1].set(xlabel="world x (m)", ylabel="world y (m)", aspect="equal", title="tip on the table")
     axes[1].legend(fontsize=7)
-    return _save(fig, out, f"baxter_teacher_{name}")
+    return save_figure(fig, out, f"baxter_teacher_{name}")
 
 
 def main(argv=None) -> int:
