@@ -52,7 +52,7 @@ import numpy as np
 from lsmarm.encoding import PopulationCode
 from lsmarm.liquid import LiquidSpec, TrialConstants, trial_constants
 from lsmarm.backends.protocol import (Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup,
-                                      check_mode)
+                                      check_ensemble)
 from lsmarm.backends.hostloop import HostLoop
 from lsmarm.readout import FILTER_TAU_MS, MembraneFilter
 
@@ -488,11 +488,8 @@ class SpinnakerBackend(Backend):
         with the option ``record_inputs=True``, ``inputs`` ((steps, L, G) input indices sent per tick)."""
         record_inputs = bool(options.pop("record_inputs", False))
         _check_options(options)
-        check_mode(task.mode)
-        specs = list(specs)
+        specs = check_ensemble(specs, task)
         L = len(specs)
-        if task.mode == "single" and L != 1:
-            raise ValueError(f"mode='single' needs exactly one liquid, got {L}")
         if len(setups) != L:
             raise ValueError(f"setups must have one TrialSetup per liquid ({L}), got {len(setups)}")
         liqs = _ensemble(specs, task.code, options)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import importlib
 
 from .protocol import (MODES, Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup,
-                       check_mode)
+                       check_ensemble, check_mode)
 
 BACKENDS = {
     "native": ("lsmarm.backends.native", "NativeBackend"),
@@ -30,4 +30,4 @@ def get(name: str) -> type[Backend]:
 
 
 __all__ = ["BACKENDS", "MODES", "Backend", "ClosedLoopResult", "ClosedLoopTask", "TrialResult",
-           "TrialSetup", "check_mode", "get"]
+           "TrialSetup", "check_ensemble", "check_mode", "get"]

@@ -91,7 +91,7 @@ from ..encoding import PopulationCode
 from ..liquid import LiquidSpec, TrialConstants, trial_constants
 from ..readout import FILTER_TAU_MS, MembraneFilter
 from .hostloop import HostLoop
-from .protocol import Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_mode
+from .protocol import Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_ensemble
 
 TARGETS = ("auto", "cython", "numpy")
 SUPPORTED_SEMANTICS = ("bee", "exact")
@@ -695,11 +695,8 @@ class Brian2Backend(Backend):
         the combination of outputs and the encoding of the next input run in a network operation at
         the end of every step (see :mod:`lsmarm.backends.protocol`)."""
         _check_options(options)
-        check_mode(task.mode)
-        specs = list(specs)
+        specs = check_ensemble(specs, task)
         L = len(specs)
-        if task.mode == "single" and L != 1:
-            raise ValueError(f"mode='single' needs exactly one liquid, got {L}")
         target = resolve_target(options.get("target", "auto"))
         net = _network(specs, task.code, target, bool(options.get("reuse", True)))
         net.reset(list(setups))

@@ -69,7 +69,7 @@ from ..encoding import PopulationCode
 from ..liquid import Damage, LiquidSpec, TrialConstants, trial_constants
 from ..params import check_delay_rule, check_semantics, delay_steps
 from ..readout import FILTER_TAU_MS
-from .protocol import Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_mode
+from .protocol import Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_ensemble
 
 SEMANTICS_CODE = {"bee": 0, "exact": 1, "spinnaker": 2}
 MODE_CODE = {"single": 0, "parallel": 1, "modular": 1, "serial": 2, "monolithic": 3}
@@ -439,15 +439,9 @@ class NativeBackend(Backend):
         """Many closed-loop trials of one ensemble and task: ``setups[b]`` holds trial b's TrialSetup
         per liquid. Runs on ``threads`` C++ workers (None = all cores) with the GIL released; every
         trial is independent, so the results do not depend on ``threads``."""
-        if not isinstance(task, ClosedLoopTask):
-            raise ValueError(f"task must be a ClosedLoopTask, got {type(task).__name__}")
-        mode = check_mode(task.mode)
-        specs = list(specs)
+        specs = check_ensemble(specs, task)
+        mode = task.mode
         L = len(specs)
-        if L < 1:
-            raise ValueError("specs must hold at least one LiquidSpec")
-        if mode == "single" and L != 1:
-            raise ValueError(f"mode='single' needs exactly one liquid, got {L}")
         opts = dict(options)
         th = _threads(threads if threads is not None else opts.pop("threads", None))
         opts.pop("threads", None)

@@ -144,3 +144,17 @@ class Backend(abc.ABC):
     def closed_loop(cls, specs: Sequence[LiquidSpec], task: ClosedLoopTask, setups: Sequence[TrialSetup],
                     record_outputs: bool = False, record_spikes: bool = False, **options) -> ClosedLoopResult:
         """One closed-loop trial of an ensemble (see the module docstring)."""
+
+
+def check_ensemble(specs: Sequence[LiquidSpec], task: ClosedLoopTask) -> list:
+    """The checks every backend's closed loop starts with: ``task`` is a :class:`ClosedLoopTask` with
+    a known mode, there is at least one liquid, and ``single`` has exactly one. Returns the specs as a list."""
+    if not isinstance(task, ClosedLoopTask):
+        raise ValueError(f"task must be a ClosedLoopTask, got {type(task).__name__}")
+    check_mode(task.mode)
+    specs = list(specs)
+    if len(specs) < 1:
+        raise ValueError("specs must hold at least one LiquidSpec")
+    if task.mode == "single" and len(specs) != 1:
+        raise ValueError(f"mode='single' needs exactly one liquid, got {len(specs)}")
+    return specs
