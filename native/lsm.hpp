@@ -46,10 +46,15 @@ template <class T>
 using avec = std::vector<T, Aligned64<T>>;
 
 // ------------------------------------------------------------------------------------------------
-// Counter-based random numbers. A draw is a pure function of (stream key, counter): wyrand's output
-// function applied to key + (counter + 1) * P0 (the wyrand stream started at key). Gaussians use a
-// 256-layer ziggurat (Marsaglia & Tsang); the rare slow path takes extra draws from a second stream
-// at counters counter * 64 + j. Results therefore do not depend on threads or call order.
+// Counter-based random numbers (noise.cpp). A word is a pure function of (stream key, counter):
+// wyrand's output function applied to key + (counter + 1) * P0 (the wyrand stream started at key).
+// Row r of n Gaussians (one per neuron, r = the step) uses the words r * ceil(n / 2) + i / 2: draw i
+// takes the low 32 bits of its word when i is even and the high 32 bits when i is odd. A 32-bit draw
+// u is a 256-layer ziggurat (Marsaglia & Tsang): layer u & 255, sign bit 8, magnitude u >> 9 (23
+// bits, x = magnitude * w[layer] in float32, then widened to double); the rare draws that miss the
+// fast test finish in double precision with extra words from a second stream at counters
+// id * 64 + j (id = r * n + i, the draw's global index). Results therefore depend on (seed, step,
+// neuron) only, never on threads, ISA or call order.
 
 constexpr uint64_t WY_P0 = 0xa0761d6478bd642fULL;
 constexpr uint64_t WY_P1 = 0xe7037ed1a0b428dbULL;
@@ -76,35 +81,38 @@ constexpr uint64_t DOMAIN_RESET = 0x5245534554000003ULL;
 
 inline uint64_t stream_key(uint64_t seed, uint64_t domain) { return splitmix(splitmix(seed) ^ domain); }
 
+constexpr int ZIG_BITS = 8;                      // layer bits of a draw
+constexpr int ZIG_LAYERS = 1 << ZIG_BITS;
+constexpr uint32_t ZIG_SIGN = 1u << ZIG_BITS;    // the sign bit follows the layer
+constexpr int ZIG_SHIFT = ZIG_BITS + 1;          // magnitude = u >> ZIG_SHIFT
+
 struct Ziggurat {
-    double x[257];
-    double f[257];
-    double w[256];
-    uint64_t k[256];
+    double x[ZIG_LAYERS + 1];  // layer edges, x[1] = R, x[0] = V / f(R) (base strip), x[256] = 0
+    double f[ZIG_LAYERS + 1];  // exp(-x^2 / 2)
+    float w[ZIG_LAYERS];       // x[i] * 2^-23 (float32)
+    uint32_t k[ZIG_LAYERS];    // fast test: magnitude < k[i]  <=>  magnitude * w[i] < x[i + 1]
     double r;
     Ziggurat();
 };
 extern const Ziggurat ZIG;
 
-double gauss_slow(uint64_t key_extra, uint64_t n, uint64_t r);
+// a 32-bit draw that missed the fast test (id: the draw's global index)
+double gauss_slow(uint64_t key_extra, uint64_t id, uint32_t u);
 
-// standard normal for counter n
-inline double gauss_at(uint64_t key, uint64_t key_extra, uint64_t n) {
-    const uint64_t r = wy_at(key, n);
-    const unsigned idx = (unsigned)(r & 0xff);
-    const uint64_t rabs = r >> 12;
-    // signed conversion (rabs < 2^52) and a branch-free sign: the sign bit is random, a branch on it
-    // would be mispredicted half the time
-    const double x = (double)(int64_t)rabs * ZIG.w[idx];
-    if (__builtin_expect(rabs < ZIG.k[idx], 1)) {
+// the standard normal of 32-bit draw u
+inline double gauss_u32(uint64_t key_extra, uint64_t id, uint32_t u) {
+    const unsigned idx = u & (ZIG_LAYERS - 1);
+    const uint32_t mag = u >> ZIG_SHIFT;
+    if (__builtin_expect(mag < ZIG.k[idx], 1)) {
+        const double x = (double)((float)(int32_t)mag * ZIG.w[idx]);
         uint64_t b;
         __builtin_memcpy(&b, &x, 8);
-        b ^= (r & 0x100) << 55;
+        b ^= (uint64_t)(u & ZIG_SIGN) << (63 - ZIG_BITS);  // branch-free sign: to bit 63
         double y;
         __builtin_memcpy(&y, &b, 8);
         return y;
     }
-    return gauss_slow(key_extra, n, r);
+    return gauss_slow(key_extra, id, u);
 }
 
 // ------------------------------------------------------------------------------------------------
@@ -231,10 +239,11 @@ struct Trial {
 int isa_level();
 bool set_isa(int level);
 
-// out[i] = sigma * gauss_at(kn, kx, base + i) for i < n (vectorised, the same bits)
-void gauss_block(uint64_t kn, uint64_t kx, uint64_t base, int64_t n, double sigma, double *out);
+// row `row` of n Gaussians times sigma: out[i] = sigma * N(0, 1) of draw i (see above); vectorised
+// where the CPU allows, the same bits on every ISA
+void gauss_block(uint64_t kn, uint64_t kx, uint64_t row, int64_t n, double sigma, double *out);
 
-// fill out[i] = sigma * N(0,1) for counters step*n + i
+// gauss_block of row `step` with the streams of `seed`
 void fill_noise(uint64_t seed, int64_t step, int64_t n, double sigma, double *out);
 // reset draws lo + (hi - lo) * U[0,1) for counters step*n + i
 void fill_resets(uint64_t seed, int64_t step, int64_t n, double lo, double hi, double *out);

@@ -11,245 +11,7 @@
 
 namespace lsm {
 
-// ------------------------------------------------------------------------------------------------
-// ziggurat tables (256 layers of area V; layer 0 is the base strip plus the tail beyond R)
-
-static double zf(double x) { return std::exp(-0.5 * x * x); }
-
-Ziggurat::Ziggurat() {
-    const double R = 3.6541528853610088, V = 4.92867323399e-3;
-    r = R;
-    x[0] = V / zf(R);
-    x[1] = R;
-    for (int i = 1; i < 255; ++i) x[i + 1] = std::sqrt(-2.0 * std::log(V / x[i] + zf(x[i])));
-    x[256] = 0.0;
-    for (int i = 0; i <= 256; ++i) f[i] = zf(x[i]);
-    f[256] = 1.0;
-    for (int i = 0; i < 256; ++i) {
-        w[i] = x[i] * 0x1.0p-52;
-        k[i] = (uint64_t)(x[i + 1] / x[i] * 0x1.0p52);
-    }
-}
-
-const Ziggurat ZIG;
-
-// the tail beyond R (layer 0), continuing gauss_slow's counter j
-static double gauss_tail(uint64_t kx, uint64_t base, uint64_t &j, bool neg) {
-    for (;;) {
-        const double xx = -std::log1p(-u53(wy_at(kx, base + j++))) / ZIG.r;
-        const double yy = -std::log1p(-u53(wy_at(kx, base + j++)));
-        if (yy + yy > xx * xx) return neg ? -(ZIG.r + xx) : ZIG.r + xx;
-    }
-}
-
-double gauss_slow(uint64_t kx, uint64_t n, uint64_t r) {
-    const uint64_t base = n * 64;
-    uint64_t j = 0;
-    for (;;) {
-        const unsigned idx = (unsigned)(r & 0xff);
-        const bool neg = (r & 0x100) != 0;
-        const uint64_t rabs = r >> 12;
-        const double x = (double)(int64_t)rabs * ZIG.w[idx];
-        if (rabs < ZIG.k[idx]) return neg ? -x : x;
-        if (idx == 0) return gauss_tail(kx, base, j, neg);
-        const double y = ZIG.f[idx] + u53(wy_at(kx, base + j++)) * (ZIG.f[idx + 1] - ZIG.f[idx]);
-        if (y < zf(x)) return neg ? -x : x;
-        r = wy_at(kx, base + j++);
-    }
-}
-
-// Blocks of Gaussians: out[i] = sigma * gauss_at(kn, kx, base + i), i < n. The vector version computes
-// the same integers, the same double (rabs < 2^52 converts exactly), the same sign flip and the same
-// product with sigma, so every value is bit for bit the scalar one; lanes that miss the ziggurat's fast
-// test go through gauss_slow as in gauss_at.
-static void gauss_block_scalar(uint64_t kn, uint64_t kx, uint64_t base, int64_t n, double sigma, double *out) {
-    for (int64_t i = 0; i < n; ++i) out[i] = sigma * gauss_at(kn, kx, base + (uint64_t)i);
-}
-
-#define LSM_AVX512_NOISE __attribute__((target("avx512f,avx512dq,bmi2")))
-
-// wyrand's 64 x 64 -> 128 product folded (hi ^ lo), 8 lanes, from four 32 x 32 -> 64 products
-LSM_AVX512_NOISE static inline __m512i mum8(__m512i s, __m512i t) {
-    const __m512i M32 = _mm512_set1_epi64(0xffffffffLL);
-    const __m512i sh = _mm512_srli_epi64(s, 32), th = _mm512_srli_epi64(t, 32);
-    const __m512i p00 = _mm512_mul_epu32(s, t), p01 = _mm512_mul_epu32(s, th), p10 = _mm512_mul_epu32(sh, t),
-                  p11 = _mm512_mul_epu32(sh, th);
-    const __m512i mid = _mm512_add_epi64(_mm512_add_epi64(_mm512_srli_epi64(p00, 32), _mm512_and_si512(p01, M32)),
-                                         _mm512_and_si512(p10, M32));
-    const __m512i lo = _mm512_or_si512(_mm512_slli_epi64(mid, 32), _mm512_and_si512(p00, M32));
-    const __m512i hi = _mm512_add_epi64(_mm512_add_epi64(p11, _mm512_srli_epi64(p01, 32)),
-                                        _mm512_add_epi64(_mm512_srli_epi64(p10, 32), _mm512_srli_epi64(mid, 32)));
-    return _mm512_xor_si512(hi, lo);
-}
-
-// wy_at(key, c) for 8 counters
-LSM_AVX512_NOISE static inline __m512i wy8(uint64_t key, __m512i c) {
-    const __m512i s = _mm512_add_epi64(
-        _mm512_set1_epi64((long long)key),
-        _mm512_mullo_epi64(_mm512_add_epi64(c, _mm512_set1_epi64(1)), _mm512_set1_epi64((long long)WY_P0)));
-    return mum8(s, _mm512_xor_si512(s, _mm512_set1_epi64((long long)WY_P1)));
-}
-
-// exp(t) for t in [-7.5, 0] with relative error below 1e-15 (Cody-Waite reduction by ln 2, Taylor
-// polynomial of degree 13 on |r| <= 0.35, exact scaling by 2^k); only used to decide comparisons
-// that are far from the boundary (see gauss_slow8)
-LSM_AVX512_NOISE static inline __m512d exp_approx8(__m512d t) {
-    const __m512d kf = _mm512_roundscale_pd(_mm512_mul_pd(t, _mm512_set1_pd(1.4426950408889634)),
-                                            _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
-    // ln 2 = LN2_HI + LN2_LO with LN2_HI having 32 significant bits, so k * LN2_HI is exact for |k| < 2^20
-    const __m512d r = _mm512_sub_pd(_mm512_sub_pd(t, _mm512_mul_pd(kf, _mm512_set1_pd(0x1.62e42fefp-1))),
-                                    _mm512_mul_pd(kf, _mm512_set1_pd(0x1.473de6af278edp-34)));
-    __m512d p = _mm512_set1_pd(1.0 / 6227020800.0);  // 1/13!
-    const double inv[13] = {1.0 / 479001600.0, 1.0 / 39916800.0, 1.0 / 3628800.0, 1.0 / 362880.0, 1.0 / 40320.0,
-                            1.0 / 5040.0, 1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0};
-    for (int q = 0; q < 13; ++q) p = _mm512_add_pd(_mm512_mul_pd(p, r), _mm512_set1_pd(inv[q]));
-    const __m512i e = _mm512_slli_epi64(_mm512_add_epi64(_mm512_cvtpd_epi64(kf), _mm512_set1_epi64(1023)), 52);
-    return _mm512_mul_pd(p, _mm512_castsi512_pd(e));
-}
-
-// gauss_slow for cnt <= 8 draws at once (counters cn, first words rr), written as sigma * value to
-// out[pos]: the same algorithm, counters and doubles lane by lane. The wedge test y < exp(-0.5 x x)
-// is decided with exp_approx8 when y is more than 1e-13 (relative) away from it -- std::exp and the
-// approximation are both within 1e-15 -- and otherwise (in practice never) with std::exp itself; the
-// rare tail draws (layer 0) finish in scalar code.
-LSM_AVX512_NOISE static void gauss_slow8(uint64_t kx, const uint64_t *cn, const uint64_t *rr, int cnt, double sigma,
-                                         const int64_t *pos, double *out) {
-    const __mmask8 valid = (__mmask8)((1u << cnt) - 1);
-    const __m512i MFF = _mm512_set1_epi64(0xff), M100 = _mm512_set1_epi64(0x100), ONE = _mm512_set1_epi64(1);
-    __m512i r = _mm512_maskz_loadu_epi64(valid, rr);
-    const __m512i base = _mm512_slli_epi64(_mm512_maskz_loadu_epi64(valid, cn), 6);  // counter * 64
-    __m512i j = _mm512_setzero_si512();
-    __m512d res = _mm512_setzero_pd();
-    __mmask8 active = valid, tail = 0;
-    alignas(64) uint64_t tr_[8], tj[8];
-    alignas(64) double tx[8], ty[8];
-    while (active) {
-        const __m512i idx = _mm512_and_si512(r, MFF);
-        const __m512i rabs = _mm512_srli_epi64(r, 12);
-        const __m512i sgn = _mm512_slli_epi64(_mm512_and_si512(r, M100), 55);
-        const __m512d x = _mm512_mul_pd(_mm512_cvtepi64_pd(rabs), _mm512_i64gather_pd(idx, ZIG.w, 8));
-        const __m512d sx = _mm512_xor_pd(x, _mm512_castsi512_pd(sgn));
-        const __mmask8 fast = active & _mm512_cmplt_epi64_mask(rabs, _mm512_i64gather_epi64(idx, (const long long *)ZIG.k, 8));
-        res = _mm512_mask_mov_pd(res, fast, sx);
-        active &= ~fast;
-        const __mmask8 t0 = active & _mm512_cmpeq_epi64_mask(idx, _mm512_setzero_si512());
-        if (t0) {  // remember r and j of the lanes entering the tail
-            tail |= t0;
-            _mm512_mask_store_epi64(tr_, t0, r);
-            _mm512_mask_store_epi64(tj, t0, j);
-            active &= ~t0;
-        }
-        if (!active) break;
-        // wedge: y = f[idx] + U (f[idx + 1] - f[idx]) against exp(-0.5 x x)
-        const __m512i u = wy8(kx, _mm512_add_epi64(base, j));
-        j = _mm512_add_epi64(j, ONE);
-        const __m512d U = _mm512_mul_pd(_mm512_cvtepi64_pd(_mm512_srli_epi64(u, 11)), _mm512_set1_pd(0x1.0p-53));
-        const __m512d f0 = _mm512_i64gather_pd(idx, ZIG.f, 8);
-        const __m512d f1 = _mm512_i64gather_pd(_mm512_add_epi64(idx, ONE), ZIG.f, 8);
-        const __m512d y = _mm512_add_pd(f0, _mm512_mul_pd(U, _mm512_sub_pd(f1, f0)));
-        const __m512d e = exp_approx8(_mm512_mul_pd(_mm512_mul_pd(_mm512_set1_pd(-0.5), x), x));
-        const __mmask8 lt = active & _mm512_cmp_pd_mask(y, _mm512_mul_pd(e, _mm512_set1_pd(1.0 - 1e-13)), _CMP_LT_OQ);
-        const __mmask8 ge = active & _mm512_cmp_pd_mask(y, _mm512_mul_pd(e, _mm512_set1_pd(1.0 + 1e-13)), _CMP_GE_OQ);
-        __mmask8 acc = lt;
-        const __mmask8 amb = active & ~(lt | ge);
-        if (__builtin_expect(amb != 0, 0)) {
-            _mm512_store_pd(tx, x);
-            _mm512_store_pd(ty, y);
-            for (int q = 0; q < 8; ++q)
-                if (amb >> q & 1 && ty[q] < zf(tx[q])) acc |= (__mmask8)(1u << q);
-        }
-        res = _mm512_mask_mov_pd(res, acc, sx);
-        active &= ~acc;
-        // rejected: a new first word
-        r = _mm512_mask_mov_epi64(r, active, wy8(kx, _mm512_add_epi64(base, j)));
-        j = _mm512_mask_add_epi64(j, active, j, ONE);
-    }
-    alignas(64) double rv[8];
-    _mm512_store_pd(rv, _mm512_mul_pd(res, _mm512_set1_pd(sigma)));
-    for (int q = 0; q < cnt; ++q) {
-        if (tail >> q & 1) {
-            uint64_t jj = tj[q];
-            rv[q] = sigma * gauss_tail(kx, cn[q] * 64, jj, (tr_[q] & 0x100) != 0);
-        }
-        out[pos[q]] = rv[q];
-    }
-}
-
-// 8 lanes at a time; the draws that miss the fast test are collected and finished 8 at a time (a
-// branch per vector would mispredict: skipping the compress when no lane misses measured 2 % slower).
-// The two table gathers bound this loop. Tables small enough for registers (permutes instead of
-// gathers) need fewer layers, and the slow-path share grows from 1.5 % (256 layers) to 5 % (64) or
-// 9 % (32), eating the gain (estimated, round 2; not built).
-constexpr int GB = 8;
-
-LSM_AVX512_NOISE static void gauss_block_avx512(uint64_t kn, uint64_t kx, uint64_t base, int64_t n, double sigma,
-                                               double *out) {
-    const __m512i MFF = _mm512_set1_epi64(0xff), M100 = _mm512_set1_epi64(0x100);
-    const __m512d SIG = _mm512_set1_pd(sigma);
-    // draws that missed the fast test (appended branch-free by compressing the lanes), finished 8 at a
-    // time by gauss_slow8: position and first word
-    alignas(64) int64_t sl_pos[GB + 16];
-    alignas(64) uint64_t sl_r[GB + 16], sl_n[8];
-    int ns = 0;
-    int64_t i = 0;
-    // s of lane q = kn + (base + i + q + 1) P0 (mod 2^64), advanced by 8 P0 per vector
-    const uint64_t s0 = kn + (base + 1) * WY_P0;
-    const __m512i LANE = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
-    __m512i sv = _mm512_add_epi64(_mm512_set1_epi64((long long)s0), _mm512_mullo_epi64(LANE, _mm512_set1_epi64((long long)WY_P0)));
-    const __m512i P1v = _mm512_set1_epi64((long long)WY_P1), P8 = _mm512_set1_epi64((long long)(8 * WY_P0));
-    auto flush = [&](int cnt) {
-        for (int q = 0; q < cnt; ++q) sl_n[q] = base + (uint64_t)sl_pos[q];
-        gauss_slow8(kx, sl_n, sl_r, cnt, sigma, sl_pos, out);
-    };
-    for (; i + 8 <= n; i += 8) {
-        const __m512i r = mum8(sv, _mm512_xor_si512(sv, P1v));
-        sv = _mm512_add_epi64(sv, P8);
-        const __m512i idx = _mm512_and_si512(r, MFF);
-        const __m512i rabs = _mm512_srli_epi64(r, 12);
-        const __m512d w = _mm512_i64gather_pd(idx, ZIG.w, 8);
-        const __m512i kk = _mm512_i64gather_epi64(idx, (const long long *)ZIG.k, 8);
-        const __m512d x = _mm512_xor_pd(_mm512_mul_pd(_mm512_cvtepi64_pd(rabs), w),
-                                        _mm512_castsi512_pd(_mm512_slli_epi64(_mm512_and_si512(r, M100), 55)));
-        _mm512_storeu_pd(out + i, _mm512_mul_pd(x, SIG));
-        const __mmask8 bad = _mm512_cmpge_epi64_mask(rabs, kk);
-        _mm512_storeu_si512((void *)(sl_r + ns), _mm512_maskz_compress_epi64(bad, r));
-        _mm512_storeu_si512((void *)(sl_pos + ns),
-                            _mm512_maskz_compress_epi64(bad, _mm512_add_epi64(LANE, _mm512_set1_epi64(i))));
-        ns += __builtin_popcount((unsigned)bad);
-        if (ns >= 8) {
-            flush(8);
-            ns -= 8;
-            for (int q = 0; q < ns; ++q) {
-                sl_r[q] = sl_r[q + 8];
-                sl_pos[q] = sl_pos[q + 8];
-            }
-        }
-    }
-    if (ns) flush(ns);
-    gauss_block_scalar(kn, kx, base + (uint64_t)i, n - i, sigma, out + i);
-}
-
-void gauss_block(uint64_t kn, uint64_t kx, uint64_t base, int64_t n, double sigma, double *out) {
-    switch (isa_level()) {
-        case 2:
-            gauss_block_avx512(kn, kx, base, n, sigma, out);
-            break;
-        default:  // with AVX2 alone (4 lanes, no 64-bit compare masks) the vector version is no faster
-            gauss_block_scalar(kn, kx, base, n, sigma, out);
-    }
-}
-
-void fill_noise(uint64_t seed, int64_t step, int64_t n, double sigma, double *out) {
-    const uint64_t kn = stream_key(seed, DOMAIN_NOISE), kx = stream_key(seed, DOMAIN_EXTRA);
-    gauss_block(kn, kx, (uint64_t)step * (uint64_t)n, n, sigma, out);
-}
-
-void fill_resets(uint64_t seed, int64_t step, int64_t n, double lo, double hi, double *out) {
-    const uint64_t kr = stream_key(seed, DOMAIN_RESET);
-    const uint64_t base = (uint64_t)step * (uint64_t)n;
-    const double span = hi - lo;
-    for (int64_t i = 0; i < n; ++i) out[i] = lo + span * u53(wy_at(kr, base + (uint64_t)i));
-}
+#define LSM_AVX512_FN __attribute__((target("avx512f,avx512dq,bmi2")))
 
 // ------------------------------------------------------------------------------------------------
 // model
@@ -371,12 +133,12 @@ void Trial::noise_row(const double *&nz) {
         }
         return;
     }
-    gauss_block(kn, kx, (uint64_t)k * (uint64_t)n, n, sigma, nbuf.data());
+    gauss_block(kn, kx, (uint64_t)k, n, sigma, nbuf.data());
     nz = nbuf.data();
 }
 
 // t[j] += w[j], j < len (elementwise: the same sums on any ISA)
-LSM_AVX512_NOISE static void add_dense_avx512(double *__restrict t, const double *__restrict w, int64_t len) {
+LSM_AVX512_FN static void add_dense_avx512(double *__restrict t, const double *__restrict w, int64_t len) {
     int64_t j = 0;
     for (; j + 8 <= len; j += 8) _mm512_storeu_pd(t + j, _mm512_add_pd(_mm512_loadu_pd(t + j), _mm512_loadu_pd(w + j)));
     const __mmask8 mk = (__mmask8)((1u << (len - j)) - 1);
@@ -511,7 +273,7 @@ __attribute__((target("avx2"))) static void read_avx2(const double *fm, const in
     for (; i < n; ++i) out[i] = fm[i] * E[s - fl[i]];
 }
 
-LSM_AVX512_NOISE static void read_avx512(const double *fm, const int64_t *fl, const double *E, int64_t s, int64_t n,
+LSM_AVX512_FN static void read_avx512(const double *fm, const int64_t *fl, const double *E, int64_t s, int64_t n,
                                         double *out) {
     const __m512i S = _mm512_set1_epi64(s);
     int64_t i = 0;

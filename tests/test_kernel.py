@@ -222,6 +222,23 @@ def test_noise_draws_are_gaussian_and_seeded():
     z = draw_noise(7, 400, 500, 2.0)
     assert z.shape == (400, 500)
     assert abs(z.mean()) < 0.02 and abs(z.std() - 2.0) < 0.02
+    # the distribution, tails and wedges included: 1.2 M draws (a ziggurat without its slow path, or
+    # with a wrong tail, fails these by far)
+    from scipy import stats
+    big = draw_noise(11, 2000, 600, 1.0).ravel()
+    assert stats.kstest(big, "norm").pvalue > 1e-3
+    edges = np.linspace(-4.5, 4.5, 361)
+    h, _ = np.histogram(big, edges)
+    p = np.diff(stats.norm.cdf(edges)) * big.size
+    assert stats.chi2.sf(((h - p) ** 2 / p).sum(), len(h) - 1) > 1e-3
+    for t in (3.0, 3.6541528853610088, 4.0):  # the ziggurat's tail starts at R = 3.654
+        expect = 2 * stats.norm.sf(t) * big.size
+        assert abs((np.abs(big) > t).sum() - expect) < 5 * np.sqrt(expect)
+    pairs = draw_noise(3, 2000, 600, 1.0)  # the two halves of one random word are independent
+    assert abs(np.corrcoef(pairs[:, 0::2].ravel(), pairs[:, 1::2].ravel())[0, 1]) < 5e-3
+    assert abs(np.corrcoef(np.abs(pairs[:, 0::2]).ravel(), np.abs(pairs[:, 1::2]).ravel())[0, 1]) < 5e-3
+    for n in (1, 2, 15, 16, 17, 33, 1025, 2001):  # every row length: vector body, scalar rest, slow list
+        np.testing.assert_array_equal(draw_noise(5, 7, n, 1.3), _noise_scalar(5, 7, n, 1.3))
     np.testing.assert_array_equal(z, draw_noise(7, 400, 500, 2.0))
     assert not np.array_equal(z, draw_noise(8, 400, 500, 2.0))
     u = draw_resets(7, 100, 500, (13.8, 14.5))
