@@ -207,9 +207,27 @@ def _record(case, backend, ms, floor=None, **extra) -> dict:
     return rec
 
 
+def _blas_single_thread():
+    """OpenBLAS's idle worker threads spin for a while after every BLAS call (building the liquids
+    makes some); on a 2-core machine they take a core from the 2-thread batch rows. Limit BLAS to one
+    thread while timing (threadpoolctl comes with scikit-learn)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def run_benchmarks(backends=("native", "brian2"), cases=tuple(CASES), runs: int = 21, slow_runs: int = 3) -> list:
     """Run the registered (case, backend) pairs; returns the records. Backends that cannot be
     imported are reported as a record with ``note`` and no times."""
+    with _blas_single_thread():
+        return _run_benchmarks(backends, cases, runs, slow_runs)
+
+
+def _run_benchmarks(backends, cases, runs, slow_runs) -> list:
     ctx = Context()
     records = []
     for case in cases:

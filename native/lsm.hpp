@@ -91,6 +91,7 @@ struct Ziggurat {
     double f[ZIG_LAYERS + 1];  // exp(-x^2 / 2)
     float w[ZIG_LAYERS];       // x[i] * 2^-23 (float32)
     uint32_t k[ZIG_LAYERS];    // fast test: magnitude < k[i]  <=>  magnitude * w[i] < x[i + 1]
+    uint64_t wk[ZIG_LAYERS];   // (k[i] << 32) | bits of w[i]: one 64-bit gather fetches both
     double r;
     Ziggurat();
 };
@@ -212,9 +213,24 @@ struct Trial {
     avec<double> fm;
     avec<int64_t> fl;
 
+    // AVX-512 loops: this step's spikes also as bits (neuron i = bit i % 8 of byte i / 8; 8 spare bytes)
+    avec<uint8_t> smask;
+
     void reset(const Model &model, const TrialConfig &cfg);
     // one step with G active input indices (validated by the caller); fills `spikes`, feeds the filter
-    void step(const int64_t *active);
+    void step(const int64_t *active) {
+        advance(active);
+        feed_filter();
+    }
+    // the step without the filter feed: follow it by feed_filter() or by a call that feeds and reads
+    // in one pass (read_feed, the closed loop's readout)
+    void advance(const int64_t *active);
+    // feed this step's spikes to the filter and write its read at this step to out (n,): the values
+    // of feed_filter() + read_all(out), one pass over the neurons on AVX-512
+    void read_feed(double *out);
+    // this step's spikes as a bool row (n,): every entry written
+    void spike_row(bool *row) const;
+    void feed_filter();
     // filter read at step s (the step whose spikes were fed last: s = k - 1)
     inline double read(int64_t i, int64_t s) const { return fm[i] * M->ftab[s - fl[i]]; }
     void read_all(double *out) const;
@@ -229,7 +245,6 @@ struct Trial {
     void deliver_list(const int32_t *list, int64_t cnt, int d);
     void deliver_stp(int64_t s0, int64_t s1, double *tgt, double tnow);
     void add_input(const int64_t *active, double *target);
-    void feed_filter();
     void collect_spikes();
     struct LoopArgs loop_args(const double *nz);
 };

@@ -12,6 +12,7 @@
 namespace lsm {
 
 #define LSM_AVX512_FN __attribute__((target("avx512f,avx512dq,bmi2")))
+#define LSM_AVX512_BW __attribute__((target("avx512f,avx512dq,avx512bw,bmi2")))
 
 // ------------------------------------------------------------------------------------------------
 // model
@@ -121,6 +122,7 @@ void Trial::reset(const Model &model, const TrialConfig &cfg) {
     reset_rows = cfg.reset_rows;
     fm.assign(np_, 0.0);
     fl.assign(np_, 0);
+    smask.assign(np_ / 8 + 8, 0);
 }
 
 void Trial::noise_row(const double *&nz) {
@@ -252,7 +254,7 @@ void Trial::deliver_stp(int64_t s0, int64_t s1, double *tgt, double tnow) {
 }
 
 void Trial::feed_filter() {
-    const int64_t s = k;
+    const int64_t s = k - 1;  // the step just done
     const double *E = M->ftab.data();
     double *__restrict pm = fm.data();
     int64_t *__restrict pl = fl.data();
@@ -309,7 +311,72 @@ void Trial::read_all(double *out) const {
     for (int64_t i = 0; i < n; ++i) out[i] = fm[i] * E[s - fl[i]];
 }
 
-void Trial::step(const int64_t *active) {
+
+// feed + read in one pass: for a spiking neuron the read at this step is its new fm (E[0] = 1), for
+// the others fm E[s - fl]; both need E[s - fl] (one gather). Out goes with streaming stores as in
+// read_avx512.
+LSM_AVX512_FN static void read_feed_avx512(double *fm, int64_t *fl, const uint8_t *bits, const double *E, int64_t s,
+                                           int64_t n, double *out) {
+    const __m512i S = _mm512_set1_epi64(s);
+    const __m512d ONE = _mm512_set1_pd(1.0);
+    const bool stream = n >= 64 && ((uintptr_t)out & 63) == 0;
+    int64_t i = 0;
+    for (; i + 8 <= n; i += 8) {
+        const __mmask8 sp = _cvtu32_mask8(bits[i >> 3]);
+        const __m512i l = _mm512_loadu_si512((const void *)(fl + i));
+        const __m512d r = _mm512_mul_pd(_mm512_loadu_pd(fm + i), _mm512_i64gather_pd(_mm512_sub_epi64(S, l), E, 8));
+        const __m512d rr = _mm512_mask_add_pd(r, sp, r, ONE);
+        _mm512_mask_storeu_pd(fm + i, sp, rr);
+        _mm512_mask_storeu_epi64(fl + i, sp, S);
+        if (stream)
+            _mm512_stream_pd(out + i, rr);
+        else
+            _mm512_storeu_pd(out + i, rr);
+    }
+    if (stream) _mm_sfence();
+    for (; i < n; ++i) {
+        const double r = fm[i] * E[s - fl[i]];
+        if (bits[i >> 3] >> (i & 7) & 1) {
+            fm[i] = r + 1.0;
+            fl[i] = s;
+            out[i] = fm[i];
+        } else {
+            out[i] = r;
+        }
+    }
+}
+
+void Trial::read_feed(double *out) {
+    if (isa_level() == 2) {
+        read_feed_avx512(fm.data(), fl.data(), smask.data(), M->ftab.data(), k - 1, M->n, out);
+        return;
+    }
+    feed_filter();
+    read_all(out);
+}
+
+// AVX-512: the spike bits widened to bytes, 64 at a time
+LSM_AVX512_BW static void spike_row_avx512(const uint8_t *bits, int64_t n, bool *row) {
+    const __m512i ONE = _mm512_set1_epi8(1);
+    int64_t i = 0;
+    for (; i + 64 <= n; i += 64) {
+        uint64_t b;
+        __builtin_memcpy(&b, bits + (i >> 3), 8);
+        _mm512_storeu_si512((void *)(row + i), _mm512_maskz_mov_epi8(_cvtu64_mask64(b), ONE));
+    }
+    for (; i < n; ++i) row[i] = bits[i >> 3] >> (i & 7) & 1;
+}
+
+void Trial::spike_row(bool *row) const {
+    if (isa_level() == 2) {
+        spike_row_avx512(smask.data(), M->n, row);
+        return;
+    }
+    std::fill(row, row + M->n, false);
+    for (int32_t i : spikes) row[i] = true;
+}
+
+void Trial::advance(const int64_t *active) {
     const double *nz = nullptr;
     switch (M->sem) {
         case BEE:
@@ -326,7 +393,6 @@ void Trial::step(const int64_t *active) {
             step_spinnaker(active, nz);
             break;
     }
-    feed_filter();
     ++k;
 }
 
@@ -405,6 +471,7 @@ struct LoopArgs {
     const double *c;
     double vth, vrest, dt;
     int32_t *spk_out;  // AVX-512 loops: the spike list is written here directly (count returned)
+    uint8_t *smask;    // AVX-512 loops: and the spike bits
     bool all_alive;  // no neuron killed (the padding lanes beyond n are then computed like live ones)
 };
 
@@ -422,6 +489,7 @@ struct ListSink8 {
         __m512i sv;
         __builtin_memcpy(&sv, &spk, sizeof sv);
         const __mmask8 mk = _mm512_movepi64_mask(sv);
+        a.smask[i >> 3] = (uint8_t)mk;
         const __m256i idx = _mm256_add_epi32(_mm256_set1_epi32((int)i), _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0));
         _mm256_storeu_si256((__m256i *)(a.spk_out + cnt), _mm256_maskz_compress_epi32(mk, idx));
         cnt += __builtin_popcount((unsigned)mk);
@@ -613,6 +681,7 @@ LoopArgs Trial::loop_args(const double *nz) {
     a.vrest = M->v_rest;
     a.dt = M->dt;
     a.spk_out = spikes.buf.data();
+    a.smask = smask.data();
     a.all_alive = all_alive;
     return a;
 }
@@ -627,6 +696,11 @@ void Trial::collect_spikes() {
         cnt += f[i] & 1;
     }
     spikes.cnt = cnt;
+    for (int64_t b = 0; b < np_ / 8; ++b) {  // the spike bits too (as the AVX-512 loops write them)
+        unsigned x = 0;
+        for (int q = 0; q < 8; ++q) x |= (unsigned)(f[8 * b + q] & 1) << q;
+        smask[b] = (uint8_t)x;
+    }
 }
 
 // "bee" (FACTS section 1), with the constants de = 1 - dt/tau_syn_E, di = 1 - dt/tau_syn_I,
@@ -738,8 +812,19 @@ int64_t encode_index(const double *grid, int64_t M, bool sorted, double value) {
         }
         return best;
     }
-    // |grid[i] - value| is non-increasing left of the first grid >= value and non-decreasing from it
-    const int64_t p = std::lower_bound(grid, grid + M, value) - grid;
+    // |grid[i] - value| is non-increasing left of the first grid >= value and non-decreasing from it.
+    // That index p (std::lower_bound's) is found from a guess by linear interpolation between the
+    // ends, then corrected step by step: exact for any sorted grid, O(1) for an evenly spaced one.
+    int64_t p;
+    const double lo = grid[0], hi = grid[M - 1];
+    if (M > 2 && hi > lo && value > lo && value <= hi) {
+        p = (int64_t)((value - lo) / (hi - lo) * (double)(M - 1));
+        p = std::min<int64_t>(std::max<int64_t>(p, 0), M - 1);
+        while (p < M && grid[p] < value) ++p;
+        while (p > 0 && grid[p - 1] >= value) --p;
+    } else {
+        p = std::lower_bound(grid, grid + M, value) - grid;
+    }
     int64_t best;
     double bd;
     if (p == M) {
@@ -812,48 +897,59 @@ __attribute__((target("avx2"))) static void dot_avx2(const double *fm, const int
     dot_scalar(fm, fl, E, k, C, ldc, J, i1, n, off, acc);
 }
 
-// one 8-lane register per output: one dependent add per 8 neurons
+// dot_scalar that first feeds this step's spikes (bits) to the filter, as Trial::feed_filter would
+static void dot_scalar_feed(double *fm, int64_t *fl, const uint8_t *bits, const double *E, int64_t k, const double *C,
+                            int64_t ldc, int J, int64_t i0, int64_t i1, int64_t off, double *acc) {
+    for (int64_t i = i0; i < i1; ++i) {
+        double r = fm[i] * E[k - fl[i]];
+        if (bits[i >> 3] >> (i & 7) & 1) {
+            r = r + 1.0;
+            fm[i] = r;
+            fl[i] = k;
+        }
+        const int64_t gi = off + i;
+        double *a = acc + (gi & (DOTW - 1));
+        for (int j = 0; j < J; ++j) a[DOTW * j] += r * C[(size_t)j * ldc + gi];
+    }
+}
+
+// one 8-lane register per output: one dependent add per 8 neurons; this step's spikes (bits) are fed
+// to the filter in the same pass (the read of a spiking neuron is its new fm, E[0] = 1)
 template <int J>
-__attribute__((target("avx512f,avx512dq,avx512vl,avx2"))) static void dot_avx512(const double *fm, const int64_t *fl,
-                                                                                const double *E, int64_t k,
-                                                                                const double *C, int64_t ldc, int64_t n,
-                                                                                int64_t off, double *acc) {
+__attribute__((target("avx512f,avx512dq,avx512vl,avx2"))) static void dot_avx512(double *fm, int64_t *fl,
+                                                                                const uint8_t *bits, const double *E,
+                                                                                int64_t k, const double *C, int64_t ldc,
+                                                                                int64_t n, int64_t off, double *acc) {
     const int64_t i0 = dot_head(off, n);
-    dot_scalar(fm, fl, E, k, C, ldc, J, 0, i0, off, acc);
+    dot_scalar_feed(fm, fl, bits, E, k, C, ldc, J, 0, i0, off, acc);
     const int64_t i1 = i0 + (n - i0) / 8 * 8;
     __m512d A[J];
     for (int j = 0; j < J; ++j) A[j] = _mm512_loadu_pd(acc + DOTW * j);
     const __m512i K = _mm512_set1_epi64(k);
+    const __m512d ONE = _mm512_set1_pd(1.0);
     const double *Cg = C + off;
     for (int64_t i = i0; i < i1; i += 8) {
         const __m512i idx = _mm512_sub_epi64(K, _mm512_loadu_si512((const void *)(fl + i)));
-        const __m512d r = _mm512_mul_pd(_mm512_loadu_pd(fm + i), _mm512_i64gather_pd(idx, E, 8));
+        __m512d r = _mm512_mul_pd(_mm512_loadu_pd(fm + i), _mm512_i64gather_pd(idx, E, 8));
+        uint16_t b2;
+        __builtin_memcpy(&b2, bits + (i >> 3), 2);
+        const __mmask8 sp = _cvtu32_mask8((unsigned)(b2 >> (i & 7)) & 0xff);
+        r = _mm512_mask_add_pd(r, sp, r, ONE);
+        _mm512_mask_storeu_pd(fm + i, sp, r);
+        _mm512_mask_storeu_epi64(fl + i, sp, K);
         for (int j = 0; j < J; ++j) A[j] = _mm512_add_pd(A[j], _mm512_mul_pd(r, _mm512_loadu_pd(Cg + (size_t)j * ldc + i)));
     }
     for (int j = 0; j < J; ++j) _mm512_storeu_pd(acc + DOTW * j, A[j]);
-    dot_scalar(fm, fl, E, k, C, ldc, J, i1, n, off, acc);
+    dot_scalar_feed(fm, fl, bits, E, k, C, ldc, J, i1, n, off, acc);
 }
 
+// the filter read of trial T at its last step fused with the readout dot product; feeds the step's
+// spikes to the filter first (in the same pass on AVX-512)
+static void readout_dot_feed(Trial &T, const double *C, int64_t ldc, int J, int64_t off, double *acc);
+
+// (AVX2 and SSE2; AVX-512 feeds and reads in one pass, dot_avx512)
 static void readout_dot(const double *fm, const int64_t *fl, const double *E, int64_t k, const double *C, int64_t ldc,
                         int J, int64_t n, int64_t off, double *acc) {
-    if (isa_level() == 2) {
-        switch (J) {
-#define LSM_DOT_CASE(JJ) \
-    case JJ:             \
-        return dot_avx512<JJ>(fm, fl, E, k, C, ldc, n, off, acc);
-            LSM_DOT_CASE(1)
-            LSM_DOT_CASE(2)
-            LSM_DOT_CASE(3)
-            LSM_DOT_CASE(4)
-            LSM_DOT_CASE(5)
-            LSM_DOT_CASE(6)
-            LSM_DOT_CASE(7)
-            LSM_DOT_CASE(8)
-#undef LSM_DOT_CASE
-            default:
-                break;
-        }
-    }
     if (isa_level() >= 1) {
         switch (J) {
 #define LSM_DOT_CASE(JJ) \
@@ -873,6 +969,32 @@ static void readout_dot(const double *fm, const int64_t *fl, const double *E, in
         }
     }
     dot_scalar(fm, fl, E, k, C, ldc, J, 0, n, off, acc);
+}
+
+static void readout_dot_feed(Trial &T, const double *C, int64_t ldc, int J, int64_t off, double *acc) {
+    const int64_t k = T.k - 1, n = T.M->n;
+    const double *E = T.M->ftab.data();
+    if (isa_level() == 2 && J >= 1 && J <= 8) {
+        double *fm = T.fm.data();
+        int64_t *fl = T.fl.data();
+        const uint8_t *b = T.smask.data();
+        switch (J) {
+#define LSM_DOT_CASE(JJ) \
+    case JJ:             \
+        return dot_avx512<JJ>(fm, fl, b, E, k, C, ldc, n, off, acc);
+            LSM_DOT_CASE(1)
+            LSM_DOT_CASE(2)
+            LSM_DOT_CASE(3)
+            LSM_DOT_CASE(4)
+            LSM_DOT_CASE(5)
+            LSM_DOT_CASE(6)
+            LSM_DOT_CASE(7)
+            LSM_DOT_CASE(8)
+#undef LSM_DOT_CASE
+        }
+    }
+    T.feed_filter();
+    readout_dot(T.fm.data(), T.fl.data(), E, k, C, ldc, J, n, off, acc);
 }
 
 void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *command, double *outputs,
@@ -901,21 +1023,19 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
                                                  (f[j] - cl.bias[j]) / cl.range[j]);
             for (int j = 0; j < J; ++j)
                 if (act[j] < j * cl.M) act[j] = -1;
-            T.step(act);
-            if (spikes[l]) {
-                uint8_t *row = spikes[l] + (size_t)k * n;
-                for (int32_t i : T.spikes) row[i] = 1;
-            }
-            // filter read at t = k dt fused with the readout dot product (8 interleaved partial sums
-            // per output, see dot_scalar)
+            T.advance(act);
+            if (spikes[l]) T.spike_row(reinterpret_cast<bool *>(spikes[l] + (size_t)k * n));
+            // filter feed and read at t = k dt fused with the readout dot product (8 interleaved
+            // partial sums per output, see dot_scalar)
             if (!mono) std::fill(acc.begin(), acc.end(), 0.0);
             if (mono && !cl.alive[l]) {  // a disconnected column's block of the state is zero
+                T.feed_filter();
                 gbase += n;
                 continue;
             }
             const double *C = cl.coef[mono ? 0 : l].data();
             const int64_t off = mono ? gbase : 0, ldc = mono ? cl.n_total : n;
-            readout_dot(T.fm.data(), T.fl.data(), T.M->ftab.data(), k, C, ldc, J, n, off, acc.data());
+            readout_dot_feed(T, C, ldc, J, off, acc.data());
             if (!mono) {
                 double *o = out.data() + (size_t)l * J;
                 for (int j = 0; j < J; ++j) {

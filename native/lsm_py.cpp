@@ -116,19 +116,18 @@ void check_table(const lsm::Model &m, int64_t last_step) {
 void run_open(lsm::Trial &tr, const int64_t *act, int64_t T, bool *spk, double *vout, double *filt) {
     const int64_t n = tr.M->n, G = tr.M->G;
     for (int64_t t = 0; t < T; ++t) {
-        tr.step(act + t * G);
-        if (spk)
-            for (int32_t i : tr.spikes) spk[t * n + i] = true;
+        tr.advance(act + t * G);
+        if (spk) tr.spike_row(spk + t * n);
         if (vout) std::copy(tr.v.begin(), tr.v.begin() + n, vout + t * n);
-        if (filt) tr.read_all(filt + t * n);
+        if (filt)
+            tr.read_feed(filt + t * n);
+        else
+            tr.feed_filter();
     }
 }
 
-py::array_t<bool> zeros_bool(py::ssize_t a, py::ssize_t b) {
-    py::array_t<bool> r({a, b});
-    std::fill(r.mutable_data(), r.mutable_data() + r.size(), false);
-    return r;
-}
+// a (a, b) bool array for spike rasters: not cleared, every row is written (Trial::spike_row)
+py::array_t<bool> bool_rows(py::ssize_t a, py::ssize_t b) { return py::array_t<bool>({a, b}); }
 
 }  // namespace
 
@@ -265,7 +264,7 @@ void register_lsm(py::module_ &m) {
                  bool *ps = nullptr;
                  double *pv = nullptr, *pf = nullptr;
                  if (record_spikes) {
-                     auto a = zeros_bool(T, n);
+                     auto a = bool_rows(T, n);
                      ps = a.mutable_data();
                      spk = a;
                  }
@@ -327,7 +326,7 @@ void register_lsm(py::module_ &m) {
                 check_active(act[b].data(), act[b].size(), md);
                 check_table(md, T - 1);
                 if (record_spikes) {
-                    auto a = zeros_bool(T, n);
+                    auto a = bool_rows(T, n);
                     ps[b] = a.mutable_data();
                     spk_l.append(a);
                 } else {
@@ -444,7 +443,7 @@ void register_lsm(py::module_ &m) {
                 py::list per;
                 for (int l = 0; l < L; ++l) {
                     if (record_spikes) {
-                        auto a = zeros_bool(steps, models[l]->n);
+                        auto a = bool_rows(steps, models[l]->n);
                         sp[b][l] = reinterpret_cast<uint8_t *>(a.mutable_data());
                         per.append(a);
                     }
@@ -501,6 +500,22 @@ void register_lsm(py::module_ &m) {
             return std::string(cur == 2 ? "avx512" : cur == 1 ? "avx2" : "sse2");
         },
         py::arg("isa"), "Choose the vector loops' instruction set (same results); returns the one in use.");
+
+    m.def(
+        "lsm_encode_index",
+        [](Arr<double> grid, Arr<double> values) {
+            if (grid.ndim() != 1 || grid.shape(0) < 1) throw py::value_error("grid must be a non-empty 1-D array");
+            const int64_t M = grid.shape(0);
+            const double *g = grid.data();
+            bool sorted = true;
+            for (int64_t i = 1; i < M; ++i) sorted = sorted && g[i - 1] <= g[i];
+            py::array_t<int64_t> out(values.size());
+            for (py::ssize_t i = 0; i < values.size(); ++i)
+                out.mutable_data()[i] = lsm::encode_index(g, M, sorted, values.data()[i]);
+            return out;
+        },
+        py::arg("grid"), py::arg("values"),
+        "The closed loop's encoder on one grid: argmin |grid - value| (first on ties), NaN -> -1 (tests).");
 
     m.def(
         "lsm_floor",

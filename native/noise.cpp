@@ -1,6 +1,6 @@
 // The kernel's Gaussian noise and reset draws (see the counter-based scheme in lsm.hpp): a 256-layer
 // ziggurat on 32-bit draws, two draws per wyrand word. The AVX-512 version works on 16 draws per
-// wyrand vector (two 16-lane table gathers); the draws that miss the fast test (1.5 %) are collected
+// wyrand vector (two 8-lane gathers of (k, w) pairs); the draws that miss the fast test (1.5 %) are collected
 // branch-free and finished at the end of the row, 8 lanes refilled as they finish. Every path
 // computes the same integers and the same float32 / float64 operations, hence the same bits as the
 // scalar code.
@@ -8,6 +8,8 @@
 // Measured (600 x 1000 draws, one core): 0.45 ms against 0.69 ms for the 64-bit-per-draw ziggurat
 // before it (fast path 0.35, slow path 0.10). A 128-layer table held in 16 zmm registers (permutes
 // instead of gathers) made the fast path no faster (0.365) and doubled the slow draws (2.8 %): 0.53.
+// SplitMix64 words (two 64-bit multiplies, fewer vector operations than wyrand's 128-bit product)
+// made the fast path no faster either and lengthened the slow path's dependency chain.
 #include <immintrin.h>
 
 #include <algorithm>
@@ -35,6 +37,9 @@ Ziggurat::Ziggurat() {
         // the smallest integer m with m * w[i] >= x[i + 1]: magnitudes below it lie inside layer i's
         // rectangle under the curve
         k[i] = (uint32_t)std::ceil(x[i + 1] / (double)w[i]);
+        uint32_t wb;
+        __builtin_memcpy(&wb, &w[i], 4);
+        wk[i] = (uint64_t)k[i] << 32 | wb;
     }
 }
 
@@ -225,6 +230,8 @@ LSM_AVX512_NOISE static void gauss_block_avx512(uint64_t kn, uint64_t kx, uint64
                                                double *out) {
     const uint64_t wb = row * row_words(n), ib = row * (uint64_t)n;
     const __m512i MIDX = _mm512_set1_epi32(ZIG_LAYERS - 1);
+    const __m512i EVEN = _mm512_set_epi32(30, 28, 26, 24, 22, 20, 18, 16, 14, 12, 10, 8, 6, 4, 2, 0);
+    const __m512i ODD = _mm512_set_epi32(31, 29, 27, 25, 23, 21, 19, 17, 15, 13, 11, 9, 7, 5, 3, 1);
     const __m512i SGN = _mm512_set1_epi32((int)0x80000000u);
     const __m512d SIG = _mm512_set1_pd(sigma);
     const __m512i LANE = _mm512_set_epi32(15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0);
@@ -247,8 +254,11 @@ LSM_AVX512_NOISE static void gauss_block_avx512(uint64_t kn, uint64_t kx, uint64
         sv = _mm512_add_epi64(sv, P8);
         const __m512i idx = _mm512_and_si512(u, MIDX);
         const __m512i mag = _mm512_srli_epi32(u, ZIG_SHIFT);
-        const __m512 w = _mm512_i32gather_ps(idx, ZIG.w, 4);
-        const __m512i kk = _mm512_i32gather_epi32(idx, (const int *)ZIG.k, 4);
+        // w and k of 16 layers from two 8-lane gathers of (k, w) pairs, split by two permutes
+        const __m512i g0 = _mm512_i32gather_epi64(_mm512_castsi512_si256(idx), (const long long *)ZIG.wk, 8);
+        const __m512i g1 = _mm512_i32gather_epi64(_mm512_extracti64x4_epi64(idx, 1), (const long long *)ZIG.wk, 8);
+        const __m512 w = _mm512_castsi512_ps(_mm512_permutex2var_epi32(g0, EVEN, g1));
+        const __m512i kk = _mm512_permutex2var_epi32(g0, ODD, g1);
         const __m512 x = _mm512_castsi512_ps(_mm512_xor_si512(
             _mm512_castps_si512(_mm512_mul_ps(_mm512_cvtepi32_ps(mag), w)), _mm512_and_si512(_mm512_slli_epi32(u, 31 - ZIG_BITS), SGN)));
         _mm512_storeu_pd(out + i, _mm512_mul_pd(_mm512_cvtps_pd(_mm512_castps512_ps256(x)), SIG));

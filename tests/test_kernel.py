@@ -218,6 +218,19 @@ def _noise_scalar(seed, steps, n, sigma):
         _kernel.lsm_set_isa("auto")
 
 
+def test_closed_loop_encoder_is_numpy_argmin():
+    rng = np.random.default_rng(3)
+    grids = [np.linspace(-1, 1, 150), np.linspace(0.3, 0.9, 7), np.sort(rng.uniform(-2, 2, 40)),
+             np.array([0.0, 0.0, 1.0, 1.0, 1.0, 2.0]), np.array([5.0]), rng.uniform(-1, 1, 9)]  # last: unsorted
+    for g in grids:
+        mids = (g[:-1] + g[1:]) / 2  # ties between neighbours
+        v = np.concatenate([g, mids, np.nextafter(mids, np.inf), np.nextafter(mids, -np.inf),
+                            rng.uniform(g.min() - 1, g.max() + 1, 2000), [-1e300, 1e300, np.inf, -np.inf]])
+        want = np.array([np.argmin(np.abs(g - np.nan_to_num(x))) for x in v])
+        np.testing.assert_array_equal(_kernel.lsm_encode_index(g, v), want)
+    assert _kernel.lsm_encode_index(grids[0], np.array([np.nan]))[0] == -1
+
+
 def test_noise_draws_are_gaussian_and_seeded():
     z = draw_noise(7, 400, 500, 2.0)
     assert z.shape == (400, 500)

@@ -31,7 +31,7 @@ operations, so they agree bit for bit:
 Randomness: the per-trial constants come from :func:`lsmarm.liquid.trial_constants` with
 ``numpy.random.default_rng(seed)`` (unless given). The noise (``sigma N(0, 1)`` nA per neuron per
 step) and the ``exact`` semantics' reset draws are counter-based: a pure function of (seed, step,
-neuron) (wyrand output function + ziggurat), so a trial is the same on any thread and in any batch;
+neuron) (wyrand words + a 256-layer ziggurat on 32-bit draws), so a trial is the same on any thread and in any batch;
 :func:`draw_noise` and :func:`draw_resets` return the very same numbers as arrays, e.g. to drive
 another backend identically. Supplied arrays (``TrialSetup.noise``, ``TrialSetup.reset_draws``,
 (steps, N); row k used in step k, the last row repeating) replace them.
