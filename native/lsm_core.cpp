@@ -319,10 +319,26 @@ LSM_AVX512_FN static void read_feed_avx512(double *fm, int64_t *fl, const uint8_
                                            int64_t n, double *out) {
     const __m512i S = _mm512_set1_epi64(s);
     const __m512d ONE = _mm512_set1_pd(1.0);
-    const bool stream = n >= 64 && ((uintptr_t)out & 63) == 0;
+    auto one = [&](int64_t i) {
+        const double r = fm[i] * E[s - fl[i]];
+        if (bits[i >> 3] >> (i & 7) & 1) {
+            fm[i] = r + 1.0;
+            fl[i] = s;
+            out[i] = fm[i];
+        } else {
+            out[i] = r;
+        }
+    };
     int64_t i = 0;
+    // a whole trial's states (T x N) do not stay in cache: 64-byte aligned rows go out with streaming
+    // stores (no read for ownership); the lanes before the first aligned address are done one by one
+    const bool stream = n >= 64 && ((uintptr_t)out & 7) == 0;
+    if (stream)
+        for (; ((uintptr_t)(out + i) & 63) != 0; ++i) one(i);
     for (; i + 8 <= n; i += 8) {
-        const __mmask8 sp = _cvtu32_mask8(bits[i >> 3]);
+        uint16_t b2;
+        __builtin_memcpy(&b2, bits + (i >> 3), 2);
+        const __mmask8 sp = _cvtu32_mask8((unsigned)(b2 >> (i & 7)) & 0xff);
         const __m512i l = _mm512_loadu_si512((const void *)(fl + i));
         const __m512d r = _mm512_mul_pd(_mm512_loadu_pd(fm + i), _mm512_i64gather_pd(_mm512_sub_epi64(S, l), E, 8));
         const __m512d rr = _mm512_mask_add_pd(r, sp, r, ONE);
@@ -334,16 +350,7 @@ LSM_AVX512_FN static void read_feed_avx512(double *fm, int64_t *fl, const uint8_
             _mm512_storeu_pd(out + i, rr);
     }
     if (stream) _mm_sfence();
-    for (; i < n; ++i) {
-        const double r = fm[i] * E[s - fl[i]];
-        if (bits[i >> 3] >> (i & 7) & 1) {
-            fm[i] = r + 1.0;
-            fl[i] = s;
-            out[i] = fm[i];
-        } else {
-            out[i] = r;
-        }
-    }
+    for (; i < n; ++i) one(i);
 }
 
 void Trial::read_feed(double *out) {
