@@ -4,8 +4,8 @@ Every row times the public backend call a chapter makes (reset + whole trial, or
 call), one core unless the case says otherwise, ``runs`` repetitions after one warm-up (so Brian2's
 code generation and compilation are not counted; :func:`lsmarm.backends.brian2.compile_report` has
 them). ``floor_ratio`` compares a native row with the measured floor of the same trial: drawing its
-Gaussian noise plus one pass over the neuron arrays per step, in the same binary
-(:func:`lsmarm.backends.native.floor_ms`).
+Gaussian noise plus one pass over the neuron arrays per step (the 8 arrays a ``bee`` step reads, 4
+it writes), in the same binary (:func:`lsmarm.backends.native.floor_ms`).
 
 Cases (see :data:`CASES`); backends register a runner per case with :func:`register`, so another
 backend adds rows by registering functions. Output: a table on stdout and ``<out>/bench.json``, a
@@ -232,7 +232,7 @@ def _run_benchmarks(backends, cases, runs, slow_runs) -> list:
     records = []
     for case in cases:
         floor = _floor(case)
-        records.append(_record(case, "floor", [floor], note="noise draw + one pass per step (same binary)"))
+        records.append(_record(case, "floor", [floor], note="noise + one pass over the neuron arrays per step (same binary)"))
         for be in backends:
             prep = RUNNERS.get((case, be))
             if prep is None:

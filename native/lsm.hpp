@@ -24,6 +24,9 @@ enum Semantics : int { BEE = 0, EXACT = 1, SPINNAKER = 2 };
 enum Mode : int { SINGLE = 0, PARALLEL = 1, SERIAL = 2, MONOLITHIC = 3 };
 
 constexpr int DCHUNK = 8;  // synapses copied per spike by the branch-free delivery
+// internal noise is drawn this many steps at a time: the slow draws of both rows share one pass
+// (measured against 1 row: one liquid -6 %, five liquids +2 %; 4 rows: -4 % and +5 %)
+constexpr int NOISE_ROWS = 2;
 constexpr int VW = 8;  // lanes of the widest per-neuron loop; per-neuron arrays are padded to a multiple
 inline int64_t padded(int64_t n) { return (n + VW - 1) / VW * VW; }
 
@@ -205,7 +208,8 @@ struct Trial {
     int64_t noise_rows = 0;
     double sigma = 0.0;
     uint64_t kn = 0, kx = 0, kr = 0;
-    avec<double> nbuf;
+    avec<double> nbuf;       // NOISE_ROWS rows of padded(n) noise, from step nrow0 on
+    int64_t nrow0 = -1;
     const double *resets = nullptr;
     int64_t reset_rows = 0;
     // membrane filter: value fm after the last spike of neuron i at step fl (fm = 0, fl = 0 before the
@@ -257,9 +261,17 @@ bool set_isa(int level);
 // row `row` of n Gaussians times sigma: out[i] = sigma * N(0, 1) of draw i (see above); vectorised
 // where the CPU allows, the same bits on every ISA
 void gauss_block(uint64_t kn, uint64_t kx, uint64_t row, int64_t n, double sigma, double *out);
+// rows row0 .. row0 + rows - 1 of gauss_block, row r at out + r * stride (stride >= n)
+void gauss_rows(uint64_t kn, uint64_t kx, uint64_t row0, int64_t rows, int64_t n, int64_t stride, double sigma,
+                double *out);
 
-// gauss_block of row `step` with the streams of `seed`
-void fill_noise(uint64_t seed, int64_t step, int64_t n, double sigma, double *out);
+// rows step0 .. step0 + steps - 1 (stride n) with the streams of `seed`
+void fill_noise(uint64_t seed, int64_t step0, int64_t steps, int64_t n, double sigma, double *out);
+// the benchmark floor of a trial of n neurons: its Gaussian noise drawn as a trial draws it, plus
+// per step one branch-free pass over the arrays a bee step reads (v, timer, ie, ii, i_offset,
+// noise, v_reset, tref) and writes (v, timer, ie, ii), on the widest ISA; returns a checksum
+double floor_trial(int64_t n, int64_t steps, uint64_t seed, double sigma);
+
 // reset draws lo + (hi - lo) * U[0,1) for counters step*n + i
 void fill_resets(uint64_t seed, int64_t step, int64_t n, double lo, double hi, double *out);
 

@@ -117,7 +117,8 @@ void Trial::reset(const Model &model, const TrialConfig &cfg) {
     kn = stream_key(cfg.seed, DOMAIN_NOISE);
     kx = stream_key(cfg.seed, DOMAIN_EXTRA);
     kr = stream_key(cfg.seed, DOMAIN_RESET);
-    nbuf.assign(np_, 0.0);
+    nbuf.assign((size_t)NOISE_ROWS * np_, 0.0);
+    nrow0 = -1;
     resets = cfg.resets;
     reset_rows = cfg.reset_rows;
     fm.assign(np_, 0.0);
@@ -135,8 +136,13 @@ void Trial::noise_row(const double *&nz) {
         }
         return;
     }
-    gauss_block(kn, kx, (uint64_t)k, n, sigma, nbuf.data());
-    nz = nbuf.data();
+    // rows are pure functions of (seed, step): drawing a few steps ahead changes no value
+    const int64_t np_ = padded(n);
+    if (nrow0 < 0 || k < nrow0 || k >= nrow0 + NOISE_ROWS) {
+        nrow0 = k;
+        gauss_rows(kn, kx, (uint64_t)k, NOISE_ROWS, n, np_, sigma, nbuf.data());
+    }
+    nz = nbuf.data() + (k - nrow0) * np_;
 }
 
 // t[j] += w[j], j < len (elementwise: the same sums on any ISA)
@@ -801,6 +807,61 @@ void Trial::step_spinnaker(const int64_t *active, const double *nz) {
 }
 
 // ------------------------------------------------------------------------------------------------
+// benchmark floor
+
+template <int W>
+static LSM_INLINE void floor_pass_body(int64_t np, double *__restrict v, double *__restrict t, double *__restrict ie,
+                                       double *__restrict ii, const double *__restrict io, const double *__restrict nz,
+                                       const double *__restrict vr, const double *__restrict tr) {
+    typedef Lane<W> L;
+    typedef typename L::d d;
+    const d DE = L::bc(1.0 / 3.0), DI = L::bc(2.0 / 3.0), KC = L::bc(1.0 / 15.0), KM = L::bc(1.0 / 15.0),
+            H = L::bc(0.5);
+    for (int64_t i = 0; i < np; i += W) {
+        const d e = L::ld(ie + i), h = L::ld(ii + i), v0 = L::ld(v + i);
+        L::st(v + i, v0 + ((e + h + L::ld(io + i) + L::ld(nz + i)) * KC + (L::ld(vr + i) - v0) * KM));
+        L::st(t + i, L::ld(t + i) * H + L::ld(tr + i));
+        L::st(ie + i, e * DE);
+        L::st(ii + i, h * DI);
+    }
+}
+__attribute__((target("avx512f,avx512dq,avx512vl,avx2"), flatten)) static void floor_pass_avx512(
+    int64_t np, double *v, double *t, double *ie, double *ii, const double *io, const double *nz, const double *vr,
+    const double *tr) {
+    floor_pass_body<8>(np, v, t, ie, ii, io, nz, vr, tr);
+}
+__attribute__((target("avx2"), flatten)) static void floor_pass_avx2(int64_t np, double *v, double *t, double *ie,
+                                                                     double *ii, const double *io, const double *nz,
+                                                                     const double *vr, const double *tr) {
+    floor_pass_body<4>(np, v, t, ie, ii, io, nz, vr, tr);
+}
+static void floor_pass_sse2(int64_t np, double *v, double *t, double *ie, double *ii, const double *io,
+                            const double *nz, const double *vr, const double *tr) {
+    floor_pass_body<2>(np, v, t, ie, ii, io, nz, vr, tr);
+}
+
+double floor_trial(int64_t n, int64_t steps, uint64_t seed, double sigma) {
+    const int64_t np_ = padded(n);
+    const uint64_t kn = stream_key(seed, DOMAIN_NOISE), kx = stream_key(seed, DOMAIN_EXTRA);
+    avec<double> v(np_, 14.0), t(np_, 0.0), ie(np_, 0.5), ii(np_, -0.5), io(np_, 14.0), vr(np_, 14.0), tr(np_, 3.0);
+    avec<double> nbuf((size_t)NOISE_ROWS * np_, 0.0);
+    const int isa = isa_level();
+    for (int64_t k = 0; k < steps; ++k) {
+        if (k % NOISE_ROWS == 0) gauss_rows(kn, kx, (uint64_t)k, NOISE_ROWS, n, np_, sigma, nbuf.data());
+        const double *nz = nbuf.data() + (k % NOISE_ROWS) * np_;
+        if (isa == 2)
+            floor_pass_avx512(np_, v.data(), t.data(), ie.data(), ii.data(), io.data(), nz, vr.data(), tr.data());
+        else if (isa == 1)
+            floor_pass_avx2(np_, v.data(), t.data(), ie.data(), ii.data(), io.data(), nz, vr.data(), tr.data());
+        else
+            floor_pass_sse2(np_, v.data(), t.data(), ie.data(), ii.data(), io.data(), nz, vr.data(), tr.data());
+    }
+    double chk = 0.0;
+    for (int64_t i = 0; i < n; ++i) chk += v[i] + t[i];
+    return chk;
+}
+
+// ------------------------------------------------------------------------------------------------
 // closed loop
 
 // numpy's argmin |grid - value| (first on ties) over a group's grid; NaN -> -1; inf as nan_to_num
@@ -1090,24 +1151,25 @@ void parallel_for(int64_t n, int threads, const std::function<void(int64_t)> &fn
     std::atomic<int64_t> next{0};
     std::exception_ptr err;
     std::mutex mu;
-    std::vector<std::thread> pool;
-    pool.reserve(nt);
-    for (int t = 0; t < nt; ++t) {
-        pool.emplace_back([&]() {
-            for (;;) {
-                const int64_t i = next.fetch_add(1);
-                if (i >= n) return;
-                try {
-                    fn(i);
-                } catch (...) {
-                    std::lock_guard<std::mutex> g(mu);
-                    if (!err) err = std::current_exception();
-                    next.store(n);
-                    return;
-                }
+    auto work = [&]() {
+        for (;;) {
+            const int64_t i = next.fetch_add(1);
+            if (i >= n) return;
+            try {
+                fn(i);
+            } catch (...) {
+                std::lock_guard<std::mutex> g(mu);
+                if (!err) err = std::current_exception();
+                next.store(n);
+                return;
             }
-        });
-    }
+        }
+    };
+    // nt - 1 new threads; the calling thread is the last worker
+    std::vector<std::thread> pool;
+    pool.reserve(nt - 1);
+    for (int t = 0; t < nt - 1; ++t) pool.emplace_back(work);
+    work();
     for (auto &th : pool) th.join();
     if (err) std::rethrow_exception(err);
 }

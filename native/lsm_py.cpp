@@ -472,7 +472,7 @@ void register_lsm(py::module_ &m) {
             if (steps < 0 || n < 1 || step0 < 0) throw py::value_error("steps and step0 must be >= 0, n >= 1");
             py::array_t<double> out({(py::ssize_t)steps, (py::ssize_t)n});
             double *p = out.mutable_data();
-            for (int64_t k = 0; k < steps; ++k) lsm::fill_noise(seed, step0 + k, n, sigma, p + k * n);
+            lsm::fill_noise(seed, step0, steps, n, sigma, p);
             return out;
         },
         py::arg("seed"), py::arg("steps"), py::arg("n"), py::arg("sigma"), py::arg("step0") = 0,
@@ -520,18 +520,10 @@ void register_lsm(py::module_ &m) {
     m.def(
         "lsm_floor",
         [](int64_t n, int64_t steps, uint64_t seed, double sigma) {
-            double chk = 0.0;
-            {
-                py::gil_scoped_release rel;
-                std::vector<double> buf(n), v(n, 0.0);
-                for (int64_t k = 0; k < steps; ++k) {
-                    lsm::fill_noise(seed, k, n, sigma, buf.data());
-                    for (int64_t i = 0; i < n; ++i) v[i] = v[i] * 0.9 + buf[i];
-                }
-                for (double x : v) chk += x;
-            }
-            return chk;
+            if (n < 1 || steps < 1) throw py::value_error("n and steps must be >= 1");
+            py::gil_scoped_release rel;
+            return lsm::floor_trial(n, steps, seed, sigma);
         },
         py::arg("n"), py::arg("steps"), py::arg("seed"), py::arg("sigma") = 1.0,
-        "Benchmark floor: draw a trial's Gaussian noise plus one pass over an (n,) array per step.");
+        "Benchmark floor: a trial's Gaussian noise plus one pass over the neuron arrays per step (floor_trial).");
 }

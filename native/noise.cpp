@@ -223,66 +223,83 @@ LSM_AVX512_NOISE static void gauss_slow_list(uint64_t kx, const uint64_t *uu, co
 
 constexpr int64_t SLOW_CHUNK = 256;
 
-// 16 draws (8 words) per iteration: the fast path for every lane, written out; the positions of the
-// lanes that missed the fast test are appended to a list by a register compress (no branch per
-// vector) and finished by gauss_slow_list at the end of the row.
-LSM_AVX512_NOISE static void gauss_block_avx512(uint64_t kn, uint64_t kx, uint64_t row, int64_t n, double sigma,
-                                               double *out) {
-    const uint64_t wb = row * row_words(n), ib = row * (uint64_t)n;
+// Rows row0 .. row0 + R - 1 of n draws, row r at out + r * stride. 16 draws (8 words) per iteration:
+// the fast path for every lane, written out; the positions of the lanes that missed the fast test
+// are appended to a list by a register compress (no branch per vector) and finished by
+// gauss_slow_list after the last row (several rows at a time keep its 8 lanes busy).
+LSM_AVX512_NOISE static void gauss_rows_avx512(uint64_t kn, uint64_t kx, uint64_t row0, int64_t R, int64_t n,
+                                              int64_t stride, double sigma, double *out) {
     const __m512i MIDX = _mm512_set1_epi32(ZIG_LAYERS - 1);
     const __m512i EVEN = _mm512_set_epi32(30, 28, 26, 24, 22, 20, 18, 16, 14, 12, 10, 8, 6, 4, 2, 0);
     const __m512i ODD = _mm512_set_epi32(31, 29, 27, 25, 23, 21, 19, 17, 15, 13, 11, 9, 7, 5, 3, 1);
     const __m512i SGN = _mm512_set1_epi32((int)0x80000000u);
     const __m512d SIG = _mm512_set1_pd(sigma);
     const __m512i LANE = _mm512_set_epi32(15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0);
-    // s of word q = kn + (wb + q + 1) P0 (mod 2^64), advanced by 8 P0 per vector
-    const uint64_t s0 = kn + (wb + 1) * WY_P0;
-    __m512i sv = _mm512_add_epi64(_mm512_set1_epi64((long long)s0),
-                                  _mm512_mullo_epi64(_mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0),
-                                                     _mm512_set1_epi64((long long)WY_P0)));
     const __m512i P1v = _mm512_set1_epi64((long long)WY_P1), P8 = _mm512_set1_epi64((long long)(8 * WY_P0));
-    int32_t slow_stack[1024 + 16];
-    std::vector<int32_t> slow_heap;
-    int32_t *slow = slow_stack;
-    if (n > 1024) {
-        slow_heap.resize((size_t)n + 16);
+    const uint64_t nw = row_words(n);
+    // the slow list holds positions r * stride + i (int64: R * stride may pass 2^31)
+    int64_t slow_stack[2048 + 16];
+    std::vector<int64_t> slow_heap;
+    int64_t *slow = slow_stack;
+    if (R * n > 2048) {
+        slow_heap.resize((size_t)(R * n) + 16);
         slow = slow_heap.data();
     }
-    int64_t ns = 0, i = 0;
-    for (; i + 16 <= n; i += 16) {
-        const __m512i u = mum8(sv, _mm512_xor_si512(sv, P1v));  // 16 draws: dword 2q = low half of word q
-        sv = _mm512_add_epi64(sv, P8);
-        const __m512i idx = _mm512_and_si512(u, MIDX);
-        const __m512i mag = _mm512_srli_epi32(u, ZIG_SHIFT);
-        // w and k of 16 layers from two 8-lane gathers of (k, w) pairs, split by two permutes
-        const __m512i g0 = _mm512_i32gather_epi64(_mm512_castsi512_si256(idx), (const long long *)ZIG.wk, 8);
-        const __m512i g1 = _mm512_i32gather_epi64(_mm512_extracti64x4_epi64(idx, 1), (const long long *)ZIG.wk, 8);
-        const __m512 w = _mm512_castsi512_ps(_mm512_permutex2var_epi32(g0, EVEN, g1));
-        const __m512i kk = _mm512_permutex2var_epi32(g0, ODD, g1);
-        const __m512 x = _mm512_castsi512_ps(_mm512_xor_si512(
-            _mm512_castps_si512(_mm512_mul_ps(_mm512_cvtepi32_ps(mag), w)), _mm512_and_si512(_mm512_slli_epi32(u, 31 - ZIG_BITS), SGN)));
-        _mm512_storeu_pd(out + i, _mm512_mul_pd(_mm512_cvtps_pd(_mm512_castps512_ps256(x)), SIG));
-        _mm512_storeu_pd(out + i + 8, _mm512_mul_pd(_mm512_cvtps_pd(_mm512_extractf32x8_ps(x, 1)), SIG));
-        const __mmask16 bad = _mm512_cmpge_epu32_mask(mag, kk);
-        _mm512_storeu_si512((void *)(slow + ns), _mm512_maskz_compress_epi32(bad, _mm512_add_epi32(LANE, _mm512_set1_epi32((int)i))));
-        ns += __builtin_popcount((unsigned)bad);
+    int64_t ns = 0;
+    for (int64_t r = 0; r < R; ++r) {
+        const uint64_t row = row0 + (uint64_t)r, wb = row * nw, ib = row * (uint64_t)n;
+        double *o = out + r * stride;
+        // state of word q = kn + (wb + q + 1) P0 (mod 2^64), advanced by 8 P0 per vector
+        const uint64_t s0 = kn + (wb + 1) * WY_P0;
+        __m512i sv = _mm512_add_epi64(_mm512_set1_epi64((long long)s0),
+                                      _mm512_mullo_epi64(_mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0),
+                                                         _mm512_set1_epi64((long long)WY_P0)));
+        const __m512i RB = _mm512_set1_epi64(r * stride);
+        int64_t i = 0;
+        for (; i + 16 <= n; i += 16) {
+            const __m512i u = mum8(sv, _mm512_xor_si512(sv, P1v));  // 16 draws: dword 2q = low half of word q
+            sv = _mm512_add_epi64(sv, P8);
+            const __m512i idx = _mm512_and_si512(u, MIDX);
+            const __m512i mag = _mm512_srli_epi32(u, ZIG_SHIFT);
+            // w and k of 16 layers from two 8-lane gathers of (k, w) pairs, split by two permutes
+            const __m512i g0 = _mm512_i32gather_epi64(_mm512_castsi512_si256(idx), (const long long *)ZIG.wk, 8);
+            const __m512i g1 = _mm512_i32gather_epi64(_mm512_extracti64x4_epi64(idx, 1), (const long long *)ZIG.wk, 8);
+            const __m512 w = _mm512_castsi512_ps(_mm512_permutex2var_epi32(g0, EVEN, g1));
+            const __m512i kk = _mm512_permutex2var_epi32(g0, ODD, g1);
+            const __m512 x = _mm512_castsi512_ps(_mm512_xor_si512(
+                _mm512_castps_si512(_mm512_mul_ps(_mm512_cvtepi32_ps(mag), w)),
+                _mm512_and_si512(_mm512_slli_epi32(u, 31 - ZIG_BITS), SGN)));
+            _mm512_storeu_pd(o + i, _mm512_mul_pd(_mm512_cvtps_pd(_mm512_castps512_ps256(x)), SIG));
+            _mm512_storeu_pd(o + i + 8, _mm512_mul_pd(_mm512_cvtps_pd(_mm512_extractf32x8_ps(x, 1)), SIG));
+            const __mmask16 bad = _mm512_cmpge_epu32_mask(mag, kk);
+            // positions r * stride + i + lane (two 8-lane compresses of 64-bit positions)
+            const __m512i pos = _mm512_add_epi32(LANE, _mm512_set1_epi32((int)i));
+            const __m512i plo = _mm512_add_epi64(RB, _mm512_cvtepu32_epi64(_mm512_castsi512_si256(pos)));
+            const __m512i phi = _mm512_add_epi64(RB, _mm512_cvtepu32_epi64(_mm512_extracti64x4_epi64(pos, 1)));
+            const __mmask8 blo = (__mmask8)bad, bhi = (__mmask8)(bad >> 8);
+            _mm512_storeu_si512((void *)(slow + ns), _mm512_maskz_compress_epi64(blo, plo));
+            ns += __builtin_popcount((unsigned)blo);
+            _mm512_storeu_si512((void *)(slow + ns), _mm512_maskz_compress_epi64(bhi, phi));
+            ns += __builtin_popcount((unsigned)bhi);
+        }
+        // the rest of the row (fewer than 16 draws; i is even, so its words line up)
+        for (; i < n; i += 2) {
+            const uint64_t w2 = wy_at(kn, wb + (uint64_t)(i / 2));
+            o[i] = sigma * gauss_u32(kx, ib + (uint64_t)i, (uint32_t)w2);
+            if (i + 1 < n) o[i + 1] = sigma * gauss_u32(kx, ib + (uint64_t)i + 1, (uint32_t)(w2 >> 32));
+        }
     }
-    // the rest of the row (fewer than 16 draws; i is even, so its words line up)
-    for (; i < n; i += 2) {
-        const uint64_t r = wy_at(kn, wb + (uint64_t)(i / 2));
-        out[i] = sigma * gauss_u32(kx, ib + (uint64_t)i, (uint32_t)r);
-        if (i + 1 < n) out[i + 1] = sigma * gauss_u32(kx, ib + (uint64_t)i + 1, (uint32_t)(r >> 32));
-    }
-    // the slow draws of the vector part: their 32-bit draws and extra-stream states, then all at once
+    // the slow draws of the vector parts: their 32-bit draws and extra-stream states, then all at once
     for (int64_t q0 = 0; q0 < ns; q0 += SLOW_CHUNK) {
         const int64_t cnt = std::min<int64_t>(SLOW_CHUNK, ns - q0);
         alignas(64) uint64_t uu[SLOW_CHUNK], ss[SLOW_CHUNK], bb[SLOW_CHUNK];
         alignas(64) int64_t pp[SLOW_CHUNK];
         for (int64_t q = 0; q < cnt; ++q) {
-            const int32_t p = slow[q0 + q];
-            const uint64_t r = wy_at(kn, wb + (uint64_t)(p / 2));
-            uu[q] = (p & 1) ? (r >> 32) : (r & 0xffffffffULL);
-            bb[q] = (ib + (uint64_t)p) * 64;
+            const int64_t p = slow[q0 + q], r = p / stride, i = p - r * stride;
+            const uint64_t row = row0 + (uint64_t)r;
+            const uint64_t w2 = wy_at(kn, row * nw + (uint64_t)(i / 2));
+            uu[q] = (i & 1) ? (w2 >> 32) : (w2 & 0xffffffffULL);
+            bb[q] = (row * (uint64_t)n + (uint64_t)i) * 64;
             ss[q] = kx + (bb[q] + 1) * WY_P0;
             pp[q] = p;
         }
@@ -290,19 +307,24 @@ LSM_AVX512_NOISE static void gauss_block_avx512(uint64_t kn, uint64_t kx, uint64
     }
 }
 
-void gauss_block(uint64_t kn, uint64_t kx, uint64_t row, int64_t n, double sigma, double *out) {
-    switch (isa_level()) {
-        case 2:
-            gauss_block_avx512(kn, kx, row, n, sigma, out);
-            break;
-        default:  // AVX2 has no 16-lane permutes or compress: the scalar code (the same bits)
-            gauss_block_scalar(kn, kx, row, n, sigma, out);
+void gauss_rows(uint64_t kn, uint64_t kx, uint64_t row0, int64_t rows, int64_t n, int64_t stride, double sigma,
+                double *out) {
+    if (isa_level() == 2) {
+        gauss_rows_avx512(kn, kx, row0, rows, n, stride, sigma, out);
+        return;
     }
+    // AVX2 has no 16-lane permutes or compress: the scalar code (the same bits)
+    for (int64_t r = 0; r < rows; ++r) gauss_block_scalar(kn, kx, row0 + (uint64_t)r, n, sigma, out + r * stride);
 }
 
-void fill_noise(uint64_t seed, int64_t step, int64_t n, double sigma, double *out) {
+void gauss_block(uint64_t kn, uint64_t kx, uint64_t row, int64_t n, double sigma, double *out) {
+    gauss_rows(kn, kx, row, 1, n, n, sigma, out);
+}
+
+void fill_noise(uint64_t seed, int64_t step0, int64_t steps, int64_t n, double sigma, double *out) {
     const uint64_t kn = stream_key(seed, DOMAIN_NOISE), kx = stream_key(seed, DOMAIN_EXTRA);
-    gauss_block(kn, kx, (uint64_t)step, n, sigma, out);
+    for (int64_t k = 0; k < steps; k += NOISE_ROWS)  // in blocks, as a trial draws them (same values)
+        gauss_rows(kn, kx, (uint64_t)(step0 + k), std::min<int64_t>(NOISE_ROWS, steps - k), n, n, sigma, out + k * n);
 }
 
 void fill_resets(uint64_t seed, int64_t step, int64_t n, double lo, double hi, double *out) {

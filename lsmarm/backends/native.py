@@ -172,7 +172,10 @@ def draw_resets(seed: int, steps: int, n: int, v_reset: tuple) -> np.ndarray:
 
 
 def floor_ms(n: int = 600, steps: int = 1000, seed: int = 0, repeats: int = 1) -> float:
-    """Milliseconds of the benchmark floor: drawing a trial's noise plus one pass over (n,) per step."""
+    """Milliseconds of the benchmark floor of an n-neuron trial: its Gaussian noise, drawn as a trial
+    draws it, plus per step one branch-free pass over the neuron arrays a ``bee`` step reads (v,
+    timer, ie, ii, i_offset, noise, v_reset, tref) and writes (v, timer, ie, ii), on the widest
+    instruction set; no spikes, delivery, input or readout."""
     import time
 
     t0 = time.perf_counter()
