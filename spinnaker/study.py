@@ -184,11 +184,13 @@ def analyse(result: dict) -> dict:
 
 
 def write_report(result: dict, folder: str | Path) -> tuple[Path, Path]:
-    """report.md, report.json and squares.png into ``folder``."""
+    """report.md, report.json and squares.png (and .pdf) into ``folder``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from lsmarm.plotting import save_figure
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -207,8 +209,7 @@ def write_report(result: dict, folder: str | Path) -> tuple[Path, Path]:
         ax.set_xlabel("x (m)")
     axs[0].set_ylabel("y (m)")
     fig.tight_layout()
-    fig.savefig(folder / "squares.png", dpi=120)
-    plt.close(fig)
+    save_figure(fig, folder, "squares", dpi=120)
     js = {"analysis": an, "membrane_error_c_vs_b": result["membrane"],
           "dtw": {r: v["dtw"].tolist() for r, v in rows.items()},
           "counters": {r: (None if v["counters"] is None else {k: np.asarray(x).tolist() for k, x in v["counters"].items()})
