@@ -6,8 +6,11 @@ Layout::
     <root>/<experiment>/<condition>/batch_<first>_<last>.npz   one entry per trial and field
 
 A store opened again with a different configuration is refused (the message says which keys
-differ), so a resumed run can never mix results of two configurations. Batches are written to a
-temporary file and renamed, so an interrupted run leaves only whole batches behind.
+differ), so a resumed run can never mix results of two configurations; so is a store written by
+code of another :data:`NUMERICS_VERSION` (simulators that give other numbers for the same
+configuration and seed). :func:`experiment_name` puts both in the folder name, so a changed
+parameter or a new numerics version starts a new folder and an unchanged one resumes. Batches are
+written to a temporary file and renamed, so an interrupted run leaves only whole batches behind.
 """
 
 from __future__ import annotations
@@ -25,8 +28,19 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 MANIFEST_VERSION = 1
+NUMERICS_VERSION = 2
+"""Raised whenever a change to the code changes the numbers a trial gives for the same configuration
+and seed (1: the first kernel; 2: its noise drawn as 32-bit ziggurat draws, two per random word)."""
 _BATCH_RE = re.compile(r"^batch_(\d+)_(\d+)\.npz$")
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.\-]+$")
+
+
+def experiment_name(prefix: str, config: Mapping) -> str:
+    """A result folder name: ``prefix`` plus a hash of the configuration and :data:`NUMERICS_VERSION`."""
+    import hashlib
+
+    key = json.dumps({"config": _jsonable(config), "numerics": NUMERICS_VERSION}, sort_keys=True)
+    return f"{prefix}-{hashlib.sha256(key.encode()).hexdigest()[:8]}"
 
 
 def git_revision(path: str | Path | None = None) -> str:
@@ -103,6 +117,11 @@ class ResultStore:
                 stored = json.loads(self.manifest_path.read_text())
             except json.JSONDecodeError as e:
                 raise ValueError(f"{self.manifest_path} is corrupted: {e}") from e
+            if stored.get("numerics", 1) != NUMERICS_VERSION:
+                raise ValueError(
+                    f"{self.folder} holds results of numerics version {stored.get('numerics', 1)}; this code "
+                    f"computes version {NUMERICS_VERSION} (other numbers for the same seeds): remove the folder "
+                    "or use another output folder")
             if stored.get("config") != self.config:
                 diff = _diff_keys(stored.get("config", {}), self.config)
                 raise ValueError(
@@ -112,7 +131,8 @@ class ResultStore:
         else:
             self.folder.mkdir(parents=True, exist_ok=True)
             self.manifest = {
-                "version": MANIFEST_VERSION, "experiment": experiment, "config": self.config,
+                "version": MANIFEST_VERSION, "numerics": NUMERICS_VERSION, "experiment": experiment,
+                "config": self.config,
                 "git_revision": git_revision(), "packages": package_versions(),
                 "command": " ".join(sys.argv), "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
                 "seeds": {},

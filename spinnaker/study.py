@@ -82,14 +82,21 @@ def study_trial(context: dict, condition: dict, trial: int, seed: int) -> dict:
     return out
 
 
+def _store(out: Path, row: str, quick: bool, cfg):
+    """The result store of one row (its folder name carries a hash of the configuration)."""
+    from lsmarm.results import ResultStore, experiment_name
+
+    config = {**cfg.to_dict(), "row": row}
+    return ResultStore(out, experiment_name(f"spinnaker-study-{row}{'-quick' if quick else ''}", config), config)
+
+
 def _train(row: str, quick: bool, seed: int, out: Path, workers, progress: bool):
     from chapters.ch5.experiment import train_trial
-    from lsmarm.results import ResultStore
     from lsmarm.runner import run_trials
 
     cfg = _config(row, quick, seed)
     shapes = _shapes(cfg, ROWS[row]["semantics"])
-    store = ResultStore(out, f"spinnaker-study-{row}{'-quick' if quick else ''}", {**cfg.to_dict(), "row": row})
+    store = _store(out, row, quick, cfg)
     conds = {f"train-square-L{k}": {"shape": "square", "liquid": k} for k in range(cfg.n_liquids)}
     tr = run_trials(train_trial, store, {"config": cfg, "shapes": shapes}, conds, 1, workers=workers, batch_size=1,
                     progress=progress, root_seed=seed, desc=f"study ({row}) training")
@@ -102,7 +109,6 @@ def run(quick: bool = False, seed: int = 0, out: str | Path = "results", workers
         progress: bool = True) -> dict:
     """Train and test rows (a)-(d); return {row: {dtw, tips, counters, fits}, shapes, membrane, seconds}."""
     from lsmarm.metrics import dtw
-    from lsmarm.results import ResultStore
     from lsmarm.robots.baxter import pen_tip
     from lsmarm.runner import run_trials
 
@@ -118,7 +124,7 @@ def run(quick: bool = False, seed: int = 0, out: str | Path = "results", workers
         else:
             cfg = _config(row, quick, seed)
             shapes = _shapes(cfg, r["semantics"])
-            store = ResultStore(out, f"spinnaker-study-{row}{'-quick' if quick else ''}", {**cfg.to_dict(), "row": row})
+            store = _store(out, row, quick, cfg)
             ros, fits = trained[r["readouts_of"]]
         ctx = {"config": cfg, "shapes": shapes, "readouts": ros}
         tests = run_trials(study_trial, store, ctx, {"square-parallel": {"shape": "square", "mode": "parallel"}},

@@ -43,6 +43,23 @@ def test_manifest_mismatch_is_refused(tmp_path):
         ResultStore(tmp_path, "exp", {"k": 1, "n": {"a": 2}})
 
 
+def test_results_of_other_numerics_are_refused(tmp_path):
+    import json
+
+    from lsmarm import results
+
+    store = ResultStore(tmp_path, "exp", {"k": 1})
+    m = json.loads(store.manifest_path.read_text())
+    assert m["numerics"] == results.NUMERICS_VERSION
+    m["numerics"] = results.NUMERICS_VERSION - 1  # written by an older kernel
+    store.manifest_path.write_text(json.dumps(m))
+    with pytest.raises(ValueError, match="numerics version"):
+        ResultStore(tmp_path, "exp", {"k": 1})
+    a = results.experiment_name("exp", {"k": 1})
+    assert a == results.experiment_name("exp", {"k": 1}) != results.experiment_name("exp", {"k": 2})
+    assert a.startswith("exp-")
+
+
 def test_resume_after_killed_run_skips_finished_trials(tmp_path):
     marker = tmp_path / "ran.txt"
     script = textwrap.dedent(f"""

@@ -148,13 +148,12 @@ def closed_loop_trial(context: dict, condition: dict, trial: int, seed: int) -> 
 
 def experiment_name(config: Ch5Config) -> str:
     """The result folder's name for a configuration: readable parts plus a hash of the whole
-    configuration, so a changed parameter gets its own folder and the same one resumes."""
-    import hashlib
-    import json
+    configuration (and the numerics version), so a changed parameter gets its own folder and the
+    same one resumes."""
+    from lsmarm.results import experiment_name as named
 
-    digest = hashlib.sha256(json.dumps(config.to_dict(), sort_keys=True).encode()).hexdigest()[:8]
     shapes = "-".join(config.shapes)
-    return f"ch5-{shapes}-{config.backend}-{config.liquids}-{config.readouts}-{digest}"
+    return named(f"ch5-{shapes}-{config.backend}-{config.liquids}-{config.readouts}", config.to_dict())
 
 
 def run(config: Ch5Config, out: str | Path = "results", workers: int | None = None, progress: bool = True,

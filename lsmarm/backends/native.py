@@ -31,9 +31,9 @@ operations, so they agree bit for bit:
 Randomness: the per-trial constants come from :func:`lsmarm.liquid.trial_constants` with
 ``numpy.random.default_rng(seed)`` (unless given). The noise (``sigma N(0, 1)`` nA per neuron per
 step) and the ``exact`` semantics' reset draws are counter-based: a pure function of (seed, step,
-neuron) (wyrand words + a 256-layer ziggurat on 32-bit draws), so a trial is the same on any thread and in any batch;
-:func:`draw_noise` and :func:`draw_resets` return the very same numbers as arrays, e.g. to drive
-another backend identically. Supplied arrays (``TrialSetup.noise``, ``TrialSetup.reset_draws``,
+neuron) (wyrand words, two 32-bit draws each, through a 256-layer ziggurat; ``native/noise.cpp``),
+so a trial is the same on any thread and in any batch; :func:`draw_noise` and :func:`draw_resets`
+return the very same numbers as arrays, e.g. to drive another backend identically. Supplied arrays (``TrialSetup.noise``, ``TrialSetup.reset_draws``,
 (steps, N); row k used in step k, the last row repeating) replace them.
 
 Membrane filter: the formula of :func:`lsmarm.readout.filter_states` with ``exp`` taken from a table
@@ -47,7 +47,10 @@ Speed: the per-neuron loops, the noise generator, the filter reads and the reado
 widest instruction set the CPU has (AVX-512 F/DQ/VL, else AVX2, else SSE2; ``_kernel.lsm_set_isa``
 forces one), each computing the same IEEE operations in the same order, so results do not depend on
 it (tests/test_kernel.py checks every available set). Spike delivery is a branch-free two-pass copy
-and add in the order above; the AVX-512 ``bee`` loop adds contiguous input projections itself.
+and add in the order above; contiguous input projections are added as dense vectors; the noise is
+drawn two steps at a time; the filter feed is fused into the pass that reads it (open-loop states,
+closed-loop readout). ``make bench`` measures it against a floor (the trial's noise plus one pass
+over the neuron arrays per step).
 
 Damage: ``Damage.synapse_alive`` zeroes weights, ``Damage.neuron_alive`` freezes neurons (never
 updated, never spike, filter 0; their recorded ``v`` stays the initial value),
