@@ -144,12 +144,18 @@ def _native_batch(ctx):
     return {"threads": {1: make(1), 2: make(2)}, "per_call_trials": B}
 
 
-def _floor(case: str) -> float | None:
+FLOOR_SHAPES = {"open_loop_1000": (600, 1000), "closed_single_1000": (600, 1000),
+                "closed_parallel5_2000": (3000, 2000), "batch_single_1000": (600, 1000)}
+"""(neurons, steps) of each case's floor."""
+
+
+def _floor_fn(case: str) -> Callable:
+    """One floor run of the case's shape per call (a new seed each time)."""
     from .backends.native import floor_ms
 
-    n, steps = {"open_loop_1000": (600, 1000), "closed_single_1000": (600, 1000),
-                "closed_parallel5_2000": (3000, 2000), "batch_single_1000": (600, 1000)}[case]
-    return min(floor_ms(n, steps, seed=r) for r in range(7))
+    n, steps = FLOOR_SHAPES[case]
+    seeds = iter(range(10 ** 9))
+    return lambda: floor_ms(n, steps, seed=next(seeds))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -227,12 +233,19 @@ def run_benchmarks(backends=("native", "brian2"), cases=tuple(CASES), runs: int 
         return _run_benchmarks(backends, cases, runs, slow_runs)
 
 
+FLOOR_NOTE = "noise + one pass over the neuron arrays per step (same binary), timed interleaved with the native rows"
+
+
 def _run_benchmarks(backends, cases, runs, slow_runs) -> list:
     ctx = Context()
     records = []
     for case in cases:
-        floor = _floor(case)
-        records.append(_record(case, "floor", [floor], note="noise + one pass over the neuron arrays per step (same binary)"))
+        floor_fn = _floor_fn(case)
+        # the native rows are timed interleaved with the floor (trial, floor, trial, floor, ...): the
+        # machine's speed drifts between blocks of runs, and floor_ratio is a ratio
+        floor_at = len(records)
+        records.append(None)
+        floor_ms_ = None
         for be in backends:
             prep = RUNNERS.get((case, be))
             if prep is None:
@@ -243,25 +256,37 @@ def _run_benchmarks(backends, cases, runs, slow_runs) -> list:
                 records.append({"case": case, "backend": be, "ms_per_trial": None, "min": None, "max": None,
                                 "runs": 0, "floor_ratio": None, "note": f"unavailable: {e}"})
                 continue
-            n_runs = runs if be == "native" else slow_runs
+            native = be == "native"
+            n_runs = runs if native else slow_runs
             if isinstance(fn, dict):
                 B = fn["per_call_trials"]
+                fns = dict(fn["threads"])
+                if native:
+                    fns["floor"] = floor_fn
+                timed = _time_interleaved(fns, n_runs)
+                if native:
+                    floor_ms_ = timed.pop("floor")
+                floor = statistics.median(floor_ms_) if native else None
                 per = {}
-                # the thread counts are timed interleaved (call 1 thread, 2 threads, 1, 2, ...): the
-                # speedup is a ratio, and the machine's speed drifts between blocks of runs
-                timed = _time_interleaved(fn["threads"], n_runs)
                 for th, ms in timed.items():
                     ms = [m / B for m in ms]
                     per[th] = statistics.median(ms)
                     records.append(_record(case, f"{be}-{th}thread", ms, floor, threads=th))
                 records[-1]["speedup"] = per[1] / per[max(per)]
                 continue
-            ms = _time(fn, n_runs)
-            rec = _record(case, be, ms, floor if be == "native" else None)
+            if native:
+                timed = _time_interleaved({"trial": fn, "floor": floor_fn}, n_runs)
+                ms, floor_ms_ = timed["trial"], timed["floor"]
+                rec = _record(case, be, ms, statistics.median(floor_ms_))
+            else:
+                rec = _record(case, be, _time(fn, n_runs))
             if case in TARGETS_MS:
                 rec["target_ms"] = TARGETS_MS[case]
             records.append(rec)
             print(f"  {case:24s} {be:16s} {rec['ms_per_trial']:10.3f} ms", file=sys.stderr, flush=True)
+        if floor_ms_ is None:  # no native row: the floor on its own
+            floor_ms_ = [floor_fn() for _ in range(7)]
+        records[floor_at] = _record(case, "floor", floor_ms_, note=FLOOR_NOTE)
     if "brian2" in backends and "closed_single_1000" in cases:
         try:  # Brian2's first-run cost (code generation / compilation), measured in fresh processes
             from .backends.brian2 import brian2_bench_rows
