@@ -616,8 +616,59 @@ inline int64_t spinnaker_body(const LoopArgs &a) {
 
 // flatten: the loop bodies and the sink are inlined here, where the target allows the intrinsics
 #define LSM_AVX512 __attribute__((target("avx512f,avx512dq,avx512vl,avx2"), flatten))
+// the bee loop written with AVX-512 masks directly (bee_body's operations, in its order, on the same
+// values): the generic lane code turns masks into vectors and back, 4-5 more vector operations per 8
+// neurons in a loop that the vector ports bound
+template <bool ALL>
+LSM_AVX512 static int64_t bee_avx512_body(const LoopArgs &a) {
+    double *const __restrict v_ = a.v, *const __restrict t_ = a.t, *const __restrict ie_ = a.ie, *const __restrict ii_ = a.ii;
+    const double *const io_ = a.io, *const nz_ = a.nz, *const vr_ = a.vr, *const tr_ = a.tr;
+    const int64_t *const am_ = a.am;
+    int32_t *const out = a.spk_out;
+    uint8_t *const bits = a.smask;
+    const int64_t np = a.np;
+    const __m512d VTH = _mm512_set1_pd(a.vth), LO = _mm512_set1_pd(-a.vth), VREST = _mm512_set1_pd(a.vrest),
+                  DT = _mm512_set1_pd(a.dt), NDT = _mm512_set1_pd(0.0 - a.dt), KC = _mm512_set1_pd(a.c[2]),
+                  KM = _mm512_set1_pd(a.c[3]), DE = _mm512_set1_pd(a.c[0]), DI = _mm512_set1_pd(a.c[1]),
+                  ZERO = _mm512_setzero_pd();
+    __m256i lane = _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0);
+    const __m256i EIGHT = _mm256_set1_epi32(8);
+    int64_t cnt = 0;
+    for (int64_t i = 0; i < np; i += 8) {
+        const __mmask8 al = ALL ? (__mmask8)0xff : _mm512_movepi64_mask(_mm512_loadu_si512((const void *)(am_ + i)));
+        const __m512d v0 = _mm512_loadu_pd(v_ + i), r = _mm512_loadu_pd(vr_ + i), t0 = _mm512_loadu_pd(t_ + i);
+        const __mmask8 spk = _mm512_mask_cmp_pd_mask(al, v0, VTH, _CMP_GE_OQ);
+        const __m512d vi = _mm512_mask_mov_pd(v0, spk, r);
+        const __m512d t = _mm512_mask_loadu_pd(t0, spk, tr_ + i);
+        const __m512d e = _mm512_loadu_pd(ie_ + i), h = _mm512_loadu_pd(ii_ + i);
+        const __m512d sum = _mm512_add_pd(_mm512_add_pd(_mm512_add_pd(e, h), _mm512_loadu_pd(io_ + i)), _mm512_loadu_pd(nz_ + i));
+        const __m512d vn =
+            _mm512_add_pd(vi, _mm512_add_pd(_mm512_mul_pd(sum, KC), _mm512_mul_pd(_mm512_sub_pd(VREST, vi), KM)));
+        _mm512_storeu_pd(ie_ + i, _mm512_mul_pd(e, DE));
+        _mm512_storeu_pd(ii_ + i, _mm512_mul_pd(h, DI));
+        const __mmask8 held = _mm512_cmp_pd_mask(t, ZERO, _CMP_GT_OQ);
+        // clamp [-v_thresh, v_thresh]: vv < LO ? LO : vv, then vv > VTH ? VTH : vv
+        __m512d vv = _mm512_mask_mov_pd(vn, held, r);
+        vv = _mm512_mask_mov_pd(vv, _mm512_cmp_pd_mask(vv, LO, _CMP_LT_OQ), LO);
+        vv = _mm512_mask_mov_pd(vv, _mm512_cmp_pd_mask(vv, VTH, _CMP_GT_OQ), VTH);
+        // timer: (held ? t : 0) - dt
+        const __m512d tn = _mm512_mask_sub_pd(NDT, held, t, DT);
+        if (ALL) {
+            _mm512_storeu_pd(v_ + i, vv);
+            _mm512_storeu_pd(t_ + i, tn);
+        } else {
+            _mm512_storeu_pd(v_ + i, _mm512_mask_mov_pd(v0, al, vv));
+            _mm512_storeu_pd(t_ + i, _mm512_mask_mov_pd(t0, al, tn));
+        }
+        bits[i >> 3] = (uint8_t)spk;
+        _mm256_storeu_si256((__m256i *)(out + cnt), _mm256_maskz_compress_epi32(spk, lane));
+        cnt += __builtin_popcount((unsigned)spk);
+        lane = _mm256_add_epi32(lane, EIGHT);
+    }
+    return cnt;
+}
 LSM_AVX512 static int64_t bee_avx512(const LoopArgs &a) {
-    return a.all_alive ? bee_body<8, ListSink8, true>(a) : bee_body<8, ListSink8, false>(a);
+    return a.all_alive ? bee_avx512_body<true>(a) : bee_avx512_body<false>(a);
 }
 LSM_AVX512 static int64_t exact_avx512(const LoopArgs &a) {
     return a.all_alive ? exact_body<8, ListSink8, true>(a) : exact_body<8, ListSink8, false>(a);
