@@ -10,7 +10,9 @@ it writes), in the same binary (:func:`lsmarm.backends.native.floor_ms`).
 Cases (see :data:`CASES`); backends register a runner per case with :func:`register`, so another
 backend adds rows by registering functions. Output: a table on stdout and ``<out>/bench.json``, a
 list of records ``{case, backend, ms_per_trial (median), min, max, runs, floor_ratio}`` plus
-``threads``, ``speedup`` (batch case) and ``note`` where they apply.
+``threads``, ``speedup`` and ``machine_speedup`` (batch case: the floor's own speedup on 2 threads,
+timed alongside, i.e. what the machine's two cores give independent work at the time) and ``note``
+where they apply.
 """
 
 from __future__ import annotations
@@ -149,13 +151,13 @@ FLOOR_SHAPES = {"open_loop_1000": (600, 1000), "closed_single_1000": (600, 1000)
 """(neurons, steps) of each case's floor."""
 
 
-def _floor_fn(case: str) -> Callable:
-    """One floor run of the case's shape per call (a new seed each time)."""
+def _floor_fn(case: str, trials: int = 1, threads: int = 1) -> Callable:
+    """``trials`` floor runs of the case's shape per call on ``threads`` workers (new seeds each time)."""
     from .backends.native import floor_ms
 
     n, steps = FLOOR_SHAPES[case]
-    seeds = iter(range(10 ** 9))
-    return lambda: floor_ms(n, steps, seed=next(seeds))
+    seeds = iter(range(0, 10 ** 9, trials))
+    return lambda: floor_ms(n, steps, seed=next(seeds), repeats=trials, threads=threads)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -262,10 +264,14 @@ def _run_benchmarks(backends, cases, runs, slow_runs) -> list:
                 B = fn["per_call_trials"]
                 fns = dict(fn["threads"])
                 if native:
-                    fns["floor"] = floor_fn
+                    # the floor as the same batch on 1 and 2 threads: what two cores give independent
+                    # work on this machine at the time (a shared or busy second core shows here)
+                    fns["floor"] = _floor_fn(case, B, 1)
+                    fns["floor2"] = _floor_fn(case, B, 2)
                 timed = _time_interleaved(fns, n_runs)
                 if native:
-                    floor_ms_ = timed.pop("floor")
+                    floor_ms_ = [m / B for m in timed.pop("floor")]
+                    floor2 = [m / B for m in timed.pop("floor2")]
                 floor = statistics.median(floor_ms_) if native else None
                 per = {}
                 for th, ms in timed.items():
@@ -273,6 +279,10 @@ def _run_benchmarks(backends, cases, runs, slow_runs) -> list:
                     per[th] = statistics.median(ms)
                     records.append(_record(case, f"{be}-{th}thread", ms, floor, threads=th))
                 records[-1]["speedup"] = per[1] / per[max(per)]
+                if native:
+                    machine = floor / statistics.median(floor2)
+                    records[-1]["machine_speedup"] = machine
+                    records[-1]["note"] = f"the floor's own 2-thread speedup at the time: {machine:.2f}x"
                 continue
             if native:
                 timed = _time_interleaved({"trial": fn, "floor": floor_fn}, n_runs)

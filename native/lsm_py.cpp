@@ -519,11 +519,19 @@ void register_lsm(py::module_ &m) {
 
     m.def(
         "lsm_floor",
-        [](int64_t n, int64_t steps, uint64_t seed, double sigma) {
+        [](int64_t n, int64_t steps, uint64_t seed, double sigma, int64_t trials, int threads) {
             if (n < 1 || steps < 1) throw py::value_error("n and steps must be >= 1");
+            if (trials < 1) throw py::value_error("trials must be >= 1");
+            if (threads < 1) throw py::value_error("threads must be >= 1");
             py::gil_scoped_release rel;
-            return lsm::floor_trial(n, steps, seed, sigma);
+            std::vector<double> chk((size_t)trials);
+            lsm::parallel_for(trials, threads, [&](int64_t b) { chk[b] = lsm::floor_trial(n, steps, seed + (uint64_t)b, sigma); });
+            double s = 0.0;
+            for (double c : chk) s += c;
+            return s;
         },
-        py::arg("n"), py::arg("steps"), py::arg("seed"), py::arg("sigma") = 1.0,
-        "Benchmark floor: a trial's Gaussian noise plus one pass over the neuron arrays per step (floor_trial).");
+        py::arg("n"), py::arg("steps"), py::arg("seed"), py::arg("sigma") = 1.0, py::arg("trials") = 1,
+        py::arg("threads") = 1,
+        "Benchmark floor: `trials` floor trials (a trial's Gaussian noise plus one pass over the neuron arrays "
+        "per step, floor_trial; seeds seed, seed + 1, ...) on `threads` workers.");
 }

@@ -18,3 +18,4 @@ def test_bench_writes_records(tmp_path):
     assert by["open_loop_1000", "native"]["floor_ratio"] > 0
     assert by["open_loop_1000", "native"]["target_ms"] == 1.5
     assert by["batch_single_1000", "native-2thread"]["speedup"] > 0
+    assert by["batch_single_1000", "native-2thread"]["machine_speedup"] > 0

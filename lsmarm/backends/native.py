@@ -174,16 +174,17 @@ def draw_resets(seed: int, steps: int, n: int, v_reset: tuple) -> np.ndarray:
     return _kernel.lsm_draw_resets(check_seed(seed), int(steps), int(n), lo, hi)
 
 
-def floor_ms(n: int = 600, steps: int = 1000, seed: int = 0, repeats: int = 1) -> float:
-    """Milliseconds of the benchmark floor of an n-neuron trial: its Gaussian noise, drawn as a trial
-    draws it, plus per step one branch-free pass over the neuron arrays a ``bee`` step reads (v,
-    timer, ie, ii, i_offset, noise, v_reset, tref) and writes (v, timer, ie, ii), on the widest
-    instruction set; no spikes, delivery, input or readout."""
+def floor_ms(n: int = 600, steps: int = 1000, seed: int = 0, repeats: int = 1, threads: int = 1) -> float:
+    """Milliseconds per trial of the benchmark floor of an n-neuron trial: its Gaussian noise, drawn as
+    a trial draws it, plus per step one branch-free pass over the neuron arrays a ``bee`` step reads
+    (v, timer, ie, ii, i_offset, noise, v_reset, tref) and writes (v, timer, ie, ii), on the widest
+    instruction set; no spikes, delivery, input or readout. ``repeats`` trials run on ``threads``
+    workers (so ``threads=2`` measures what two cores give this work on the machine at the time)."""
     import time
 
+    th = _threads(threads)
     t0 = time.perf_counter()
-    for _ in range(repeats):
-        _kernel.lsm_floor(int(n), int(steps), check_seed(seed), 1.0)
+    _kernel.lsm_floor(int(n), int(steps), check_seed(seed), 1.0, int(repeats), th)
     return (time.perf_counter() - t0) * 1e3 / repeats
 
 
