@@ -252,6 +252,9 @@ def test_noise_draws_are_gaussian_and_seeded():
     assert abs(np.corrcoef(np.abs(pairs[:, 0::2]).ravel(), np.abs(pairs[:, 1::2]).ravel())[0, 1]) < 5e-3
     for n in (1, 2, 15, 16, 17, 33, 1025, 2001):  # every row length: vector body, scalar rest, slow list
         np.testing.assert_array_equal(draw_noise(5, 7, n, 1.3), _noise_scalar(5, 7, n, 1.3))
+    # rows are drawn in blocks; a block starting anywhere gives the same rows
+    whole = draw_noise(5, 9, 600, 1.3)
+    np.testing.assert_array_equal(_kernel.lsm_draw_noise(5, 5, 600, 1.3, 3), whole[3:8])
     np.testing.assert_array_equal(z, draw_noise(7, 400, 500, 2.0))
     assert not np.array_equal(z, draw_noise(8, 400, 500, 2.0))
     u = draw_resets(7, 100, 500, (13.8, 14.5))
