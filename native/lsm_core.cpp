@@ -704,7 +704,7 @@ static int best_isa() {
     __builtin_cpu_init();
     if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx2"))
         return 2;
-    return __builtin_cpu_supports("avx2") ? 1 : 0;
+    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") ? 1 : 0;
 }
 
 int isa_level() {
@@ -962,23 +962,24 @@ int64_t encode_index(const double *grid, int64_t M, bool sorted, double value) {
 }
 
 // The readout dot products of one liquid, fused with the filter read r_i = fm_i E[k - fl_i]:
-// acc[8 j + l] += r_i C[j ldc + off + i] for the neurons with (off + i) % 8 == l, in ascending i (8
-// interleaved partial sums per output, combined ((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7)) by
-// dot_combine). Every ISA adds the same products in the same order per partial sum. Neurons that
-// never spiked have fm = 0 and add exact zeros (a sum that starts at +0 is unchanged by +-0).
+// acc[8 j + l] = fma(r_i, C[j ldc + off + i], acc[8 j + l]) for the neurons with (off + i) % 8 == l, in
+// ascending i (8 interleaved partial sums per output, combined ((a0 + a1) + (a2 + a3)) + ((a4 + a5) +
+// (a6 + a7)) by dot_combine). Fused multiply-adds are rounded once, exactly as IEEE says, so every ISA
+// gives the same sums (the SSE2 fallback through libm's fma). Neurons that never spiked have fm = 0
+// and add exact zeros (a sum that starts at +0 is unchanged by +-0).
 constexpr int DOTW = 8;
 
 static inline double dot_combine(const double *a) {
     return ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
 }
 
-static void dot_scalar(const double *fm, const int64_t *fl, const double *E, int64_t k, const double *C, int64_t ldc,
+static LSM_INLINE void dot_scalar(const double *fm, const int64_t *fl, const double *E, int64_t k, const double *C, int64_t ldc,
                        int J, int64_t i0, int64_t i1, int64_t off, double *acc) {
     for (int64_t i = i0; i < i1; ++i) {
         const double r = fm[i] * E[k - fl[i]];
         const int64_t gi = off + i;
         double *a = acc + (gi & (DOTW - 1));
-        for (int j = 0; j < J; ++j) a[DOTW * j] += r * C[(size_t)j * ldc + gi];
+        for (int j = 0; j < J; ++j) a[DOTW * j] = __builtin_fma(r, C[(size_t)j * ldc + gi], a[DOTW * j]);
     }
 }
 
@@ -987,7 +988,7 @@ static inline int64_t dot_head(int64_t off, int64_t n) { return std::min<int64_t
 
 // partial sums 0-3 and 4-7 in two 4-lane registers per output
 template <int J>
-__attribute__((target("avx2"))) static void dot_avx2(const double *fm, const int64_t *fl, const double *E, int64_t k,
+__attribute__((target("avx2,fma"))) static void dot_avx2(const double *fm, const int64_t *fl, const double *E, int64_t k,
                                                      const double *C, int64_t ldc, int64_t n, int64_t off, double *acc) {
     const int64_t i0 = dot_head(off, n);
     dot_scalar(fm, fl, E, k, C, ldc, J, 0, i0, off, acc);
@@ -1005,8 +1006,8 @@ __attribute__((target("avx2"))) static void dot_avx2(const double *fm, const int
         const __m256d ra = _mm256_mul_pd(_mm256_loadu_pd(fm + i), _mm256_i64gather_pd(E, ia, 8));
         const __m256d rb = _mm256_mul_pd(_mm256_loadu_pd(fm + i + 4), _mm256_i64gather_pd(E, ib, 8));
         for (int j = 0; j < J; ++j) {
-            A[j] = _mm256_add_pd(A[j], _mm256_mul_pd(ra, _mm256_loadu_pd(Cg + (size_t)j * ldc + i)));
-            B[j] = _mm256_add_pd(B[j], _mm256_mul_pd(rb, _mm256_loadu_pd(Cg + (size_t)j * ldc + i + 4)));
+            A[j] = _mm256_fmadd_pd(ra, _mm256_loadu_pd(Cg + (size_t)j * ldc + i), A[j]);
+            B[j] = _mm256_fmadd_pd(rb, _mm256_loadu_pd(Cg + (size_t)j * ldc + i + 4), B[j]);
         }
     }
     for (int j = 0; j < J; ++j) {
@@ -1017,7 +1018,7 @@ __attribute__((target("avx2"))) static void dot_avx2(const double *fm, const int
 }
 
 // dot_scalar that first feeds this step's spikes (bits) to the filter, as Trial::feed_filter would
-static void dot_scalar_feed(double *fm, int64_t *fl, const uint8_t *bits, const double *E, int64_t k, const double *C,
+static LSM_INLINE void dot_scalar_feed(double *fm, int64_t *fl, const uint8_t *bits, const double *E, int64_t k, const double *C,
                             int64_t ldc, int J, int64_t i0, int64_t i1, int64_t off, double *acc) {
     for (int64_t i = i0; i < i1; ++i) {
         double r = fm[i] * E[k - fl[i]];
@@ -1028,7 +1029,7 @@ static void dot_scalar_feed(double *fm, int64_t *fl, const uint8_t *bits, const 
         }
         const int64_t gi = off + i;
         double *a = acc + (gi & (DOTW - 1));
-        for (int j = 0; j < J; ++j) a[DOTW * j] += r * C[(size_t)j * ldc + gi];
+        for (int j = 0; j < J; ++j) a[DOTW * j] = __builtin_fma(r, C[(size_t)j * ldc + gi], a[DOTW * j]);
     }
 }
 
@@ -1056,7 +1057,7 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx2"))) static void dot_avx512
         r = _mm512_mask_add_pd(r, sp, r, ONE);
         _mm512_mask_storeu_pd(fm + i, sp, r);
         _mm512_mask_storeu_epi64(fl + i, sp, K);
-        for (int j = 0; j < J; ++j) A[j] = _mm512_add_pd(A[j], _mm512_mul_pd(r, _mm512_loadu_pd(Cg + (size_t)j * ldc + i)));
+        for (int j = 0; j < J; ++j) A[j] = _mm512_fmadd_pd(r, _mm512_loadu_pd(Cg + (size_t)j * ldc + i), A[j]);
     }
     for (int j = 0; j < J; ++j) _mm512_storeu_pd(acc + DOTW * j, A[j]);
     dot_scalar_feed(fm, fl, bits, E, k, C, ldc, J, i1, n, off, acc);

@@ -38,13 +38,13 @@ return the very same numbers as arrays, e.g. to drive another backend identicall
 
 Membrane filter: the formula of :func:`lsmarm.readout.filter_states` with ``exp`` taken from a table
 ``numpy.exp(-(n dt)/tau)``; for a ``dt`` with an exact binary expansion (2 ms) the states equal
-``filter_states`` bit for bit. The closed loop's readout dot product sums in 8 interleaved partial sums
-(lane ``i % 8`` of the global neuron index, combined ``((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7))``,
-the same on every instruction set), so it differs from ``numpy``'s ``@`` in the
-last bits only.
+``filter_states`` bit for bit. The closed loop's readout dot product sums with fused multiply-adds in 8
+interleaved partial sums (lane ``i % 8`` of the global neuron index, combined
+``((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7))``, the same on every instruction set), so it
+differs from ``numpy``'s ``@`` in the last bits only.
 
 Speed: the per-neuron loops, the noise generator, the filter reads and the readout dot run on the
-widest instruction set the CPU has (AVX-512 F/DQ/VL, else AVX2, else SSE2; ``_kernel.lsm_set_isa``
+widest instruction set the CPU has (AVX-512 F/DQ/VL, else AVX2 with FMA, else SSE2; ``_kernel.lsm_set_isa``
 forces one), each computing the same IEEE operations in the same order, so results do not depend on
 it (tests/test_kernel.py checks every available set). Spike delivery is a branch-free two-pass copy
 and add in the order above; contiguous input projections are added as dense vectors; the noise is
