@@ -258,10 +258,9 @@ struct Trial {
 int isa_level();
 bool set_isa(int level);
 
-// row `row` of n Gaussians times sigma: out[i] = sigma * N(0, 1) of draw i (see above); vectorised
-// where the CPU allows, the same bits on every ISA
-void gauss_block(uint64_t kn, uint64_t kx, uint64_t row, int64_t n, double sigma, double *out);
-// rows row0 .. row0 + rows - 1 of gauss_block, row r at out + r * stride (stride >= n)
+// rows row0 .. row0 + rows - 1 of n Gaussians times sigma, row r at out + r * stride (stride >= n):
+// out[i] = sigma * N(0, 1) of draw i of its row (see above); vectorised where the CPU allows, the
+// same bits on every ISA
 void gauss_rows(uint64_t kn, uint64_t kx, uint64_t row0, int64_t rows, int64_t n, int64_t stride, double sigma,
                 double *out);
 

@@ -317,10 +317,6 @@ void gauss_rows(uint64_t kn, uint64_t kx, uint64_t row0, int64_t rows, int64_t n
     for (int64_t r = 0; r < rows; ++r) gauss_block_scalar(kn, kx, row0 + (uint64_t)r, n, sigma, out + r * stride);
 }
 
-void gauss_block(uint64_t kn, uint64_t kx, uint64_t row, int64_t n, double sigma, double *out) {
-    gauss_rows(kn, kx, row, 1, n, n, sigma, out);
-}
-
 void fill_noise(uint64_t seed, int64_t step0, int64_t steps, int64_t n, double sigma, double *out) {
     const uint64_t kn = stream_key(seed, DOMAIN_NOISE), kx = stream_key(seed, DOMAIN_EXTRA);
     for (int64_t k = 0; k < steps; k += NOISE_ROWS)  // in blocks, as a trial draws them (same values)
