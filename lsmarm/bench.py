@@ -29,6 +29,7 @@ import numpy as np
 
 CASES = {
     "open_loop_1000": "1000-step open-loop trial of one 600-neuron bee liquid (spikes + filtered states)",
+    "open_loop_1000_spikes": "the same trial returning the spike raster only (no filtered states)",
     "closed_single_1000": "1000-step closed-loop 'single' trial with readout",
     "closed_parallel5_2000": "2000-step closed-loop 'parallel' trial of five liquids",
     "batch_single_1000": "batch of 8 closed-loop 'single' 1000-step trials: ms per trial on 1 and 2 threads",
@@ -100,7 +101,7 @@ def _native():
     return NativeBackend
 
 
-def _open(ctx, backend_cls):
+def _open(ctx, backend_cls, filtered: bool = True):
     from .backends.protocol import TrialSetup
 
     b = backend_cls(ctx.specs(1)[0], ctx.code)
@@ -109,7 +110,7 @@ def _open(ctx, backend_cls):
 
     def run():
         b.reset(TrialSetup(seed=next(seeds)))
-        b.run(act, filtered=True)
+        b.run(act, filtered=filtered)
 
     return run
 
@@ -146,8 +147,9 @@ def _native_batch(ctx):
     return {"threads": {1: make(1), 2: make(2)}, "per_call_trials": B}
 
 
-FLOOR_SHAPES = {"open_loop_1000": (600, 1000), "closed_single_1000": (600, 1000),
-                "closed_parallel5_2000": (3000, 2000), "batch_single_1000": (600, 1000)}
+FLOOR_SHAPES = {"open_loop_1000": (600, 1000), "open_loop_1000_spikes": (600, 1000),
+                "closed_single_1000": (600, 1000), "closed_parallel5_2000": (3000, 2000),
+                "batch_single_1000": (600, 1000)}
 """(neurons, steps) of each case's floor."""
 
 
@@ -173,6 +175,7 @@ def _brian2():
 def _register_backend(name: str, get_cls: Callable) -> None:
     """The same trials on every backend: 1000-step open loop, closed single, closed parallel of five."""
     register("open_loop_1000", name)(lambda ctx: _open(ctx, get_cls()))
+    register("open_loop_1000_spikes", name)(lambda ctx: _open(ctx, get_cls(), filtered=False))
     register("closed_single_1000", name)(lambda ctx: _closed(ctx, 1, "single", 1000, get_cls()))
     register("closed_parallel5_2000", name)(lambda ctx: _closed(ctx, 5, "parallel", 2000, get_cls()))
 
