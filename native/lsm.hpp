@@ -25,7 +25,8 @@ enum Mode : int { SINGLE = 0, PARALLEL = 1, SERIAL = 2, MONOLITHIC = 3 };
 
 constexpr int DCHUNK = 8;  // synapses copied per spike by the branch-free delivery
 // internal noise is drawn this many steps at a time: the slow draws of both rows share one pass
-// (measured against 1 row: one liquid -6 %, five liquids +2 %; 4 rows: -4 % and +5 %)
+// (against 1 row: -6 % per trial in a first A/B, within +-5 % in an order-balanced one; 4 rows were
+// slower for five liquids, whose buffers then crowd the cache)
 constexpr int NOISE_ROWS = 2;
 constexpr int VW = 8;  // lanes of the widest per-neuron loop; per-neuron arrays are padded to a multiple
 inline int64_t padded(int64_t n) { return (n + VW - 1) / VW * VW; }
