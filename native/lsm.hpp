@@ -218,8 +218,11 @@ struct Trial {
     avec<double> fm;
     avec<int64_t> fl;
 
-    // AVX-512 loops: this step's spikes also as bits (neuron i = bit i % 8 of byte i / 8; 8 spare bytes)
+    // AVX-512 loops: this step's spikes also as bits (neuron i = bit i % 8 of byte i / 8; 8 spare bytes);
+    // bits_ok: this step's loop wrote them (the other loops leave only the list, and the passes that
+    // read the spikes use whichever this step has)
     avec<uint8_t> smask;
+    bool bits_ok = false;
 
     void reset(const Model &model, const TrialConfig &cfg);
     // one step with G active input indices (validated by the caller); fills `spikes`, feeds the filter

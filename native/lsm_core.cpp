@@ -11,6 +11,7 @@
 
 namespace lsm {
 
+#define LSM_INLINE inline __attribute__((always_inline))
 #define LSM_AVX512_FN __attribute__((target("avx512f,avx512dq,bmi2")))
 #define LSM_AVX512_BW __attribute__((target("avx512f,avx512dq,avx512bw,bmi2")))
 
@@ -124,6 +125,7 @@ void Trial::reset(const Model &model, const TrialConfig &cfg) {
     fm.assign(np_, 0.0);
     fl.assign(np_, 0);
     smask.assign(np_ / 8 + 8, 0);
+    bits_ok = false;
 }
 
 void Trial::noise_row(const double *&nz) {
@@ -281,25 +283,54 @@ __attribute__((target("avx2"))) static void read_avx2(const double *fm, const in
     for (; i < n; ++i) out[i] = fm[i] * E[s - fl[i]];
 }
 
-LSM_AVX512_FN static void read_avx512(const double *fm, const int64_t *fl, const double *E, int64_t s, int64_t n,
-                                        double *out) {
+// the filter read of neuron i at step s, after feeding this step's spike (bit i of bits) when it has
+// one: a spiking neuron reads its new fm (fm E[s - fl] + 1, read at E[0] = 1)
+static LSM_INLINE double feed_read_one(double *fm, int64_t *fl, const uint8_t *bits, const double *E, int64_t s,
+                                       int64_t i) {
+    const double r = fm[i] * E[s - fl[i]];
+    if (!(bits[i >> 3] >> (i & 7) & 1)) return r;
+    fm[i] = r + 1.0;
+    fl[i] = s;
+    return fm[i];
+}
+
+// the spike bits of neurons i .. i + 7 (any i; the bit array has spare bytes)
+static LSM_INLINE unsigned bits8(const uint8_t *bits, int64_t i) {
+    uint16_t b2;
+    __builtin_memcpy(&b2, bits + (i >> 3), 2);
+    return (unsigned)(b2 >> (i & 7)) & 0xff;
+}
+
+// The filter read of every neuron at step s into out; FEED: this step's spikes (bits) are fed first,
+// in the same pass (both need E[s - fl], one gather). FEED = false never writes fm or fl. A whole
+// trial's states (T x N) do not stay in cache: 64-byte aligned rows go out with streaming stores (no
+// read for ownership); the lanes before the first aligned address are done one by one.
+template <bool FEED>
+LSM_AVX512_FN static void read_pass_avx512(double *fm, int64_t *fl, const uint8_t *bits, const double *E, int64_t s,
+                                           int64_t n, double *out) {
     const __m512i S = _mm512_set1_epi64(s);
+    const __m512d ONE = _mm512_set1_pd(1.0);
+    auto one = [&](int64_t i) { out[i] = FEED ? feed_read_one(fm, fl, bits, E, s, i) : fm[i] * E[s - fl[i]]; };
     int64_t i = 0;
-    // a whole trial's states (T x N) do not stay in cache: aligned rows go out with streaming stores
-    // (no read for ownership)
-    if (n >= 64) {
-        for (; ((uintptr_t)(out + i) & 63) != 0; ++i) out[i] = fm[i] * E[s - fl[i]];
-        for (; i + 8 <= n; i += 8) {
-            const __m512i idx = _mm512_sub_epi64(S, _mm512_loadu_si512((const void *)(fl + i)));
-            _mm512_stream_pd(out + i, _mm512_mul_pd(_mm512_loadu_pd(fm + i), _mm512_i64gather_pd(idx, E, 8)));
-        }
-        _mm_sfence();
-    }
+    const bool stream = n >= 64 && ((uintptr_t)out & 7) == 0;
+    if (stream)
+        for (; ((uintptr_t)(out + i) & 63) != 0; ++i) one(i);
     for (; i + 8 <= n; i += 8) {
-        const __m512i idx = _mm512_sub_epi64(S, _mm512_loadu_si512((const void *)(fl + i)));
-        _mm512_storeu_pd(out + i, _mm512_mul_pd(_mm512_loadu_pd(fm + i), _mm512_i64gather_pd(idx, E, 8)));
+        const __m512i l = _mm512_loadu_si512((const void *)(fl + i));
+        __m512d r = _mm512_mul_pd(_mm512_loadu_pd(fm + i), _mm512_i64gather_pd(_mm512_sub_epi64(S, l), E, 8));
+        if (FEED) {
+            const __mmask8 sp = _cvtu32_mask8(bits8(bits, i));
+            r = _mm512_mask_add_pd(r, sp, r, ONE);
+            _mm512_mask_storeu_pd(fm + i, sp, r);
+            _mm512_mask_storeu_epi64(fl + i, sp, S);
+        }
+        if (stream)
+            _mm512_stream_pd(out + i, r);
+        else
+            _mm512_storeu_pd(out + i, r);
     }
-    for (; i < n; ++i) out[i] = fm[i] * E[s - fl[i]];
+    if (stream) _mm_sfence();
+    for (; i < n; ++i) one(i);
 }
 
 void Trial::read_all(double *out) const {
@@ -307,7 +338,9 @@ void Trial::read_all(double *out) const {
     const int64_t n = M->n;
     const double *E = M->ftab.data();
     if (isa_level() == 2) {
-        read_avx512(fm.data(), fl.data(), E, s, n, out);
+        // FEED = false: fm and fl are only read
+        read_pass_avx512<false>(const_cast<double *>(fm.data()), const_cast<int64_t *>(fl.data()), nullptr, E, s, n,
+                                out);
         return;
     }
     if (isa_level() >= 1) {
@@ -317,51 +350,9 @@ void Trial::read_all(double *out) const {
     for (int64_t i = 0; i < n; ++i) out[i] = fm[i] * E[s - fl[i]];
 }
 
-
-// feed + read in one pass: for a spiking neuron the read at this step is its new fm (E[0] = 1), for
-// the others fm E[s - fl]; both need E[s - fl] (one gather). Out goes with streaming stores as in
-// read_avx512.
-LSM_AVX512_FN static void read_feed_avx512(double *fm, int64_t *fl, const uint8_t *bits, const double *E, int64_t s,
-                                           int64_t n, double *out) {
-    const __m512i S = _mm512_set1_epi64(s);
-    const __m512d ONE = _mm512_set1_pd(1.0);
-    auto one = [&](int64_t i) {
-        const double r = fm[i] * E[s - fl[i]];
-        if (bits[i >> 3] >> (i & 7) & 1) {
-            fm[i] = r + 1.0;
-            fl[i] = s;
-            out[i] = fm[i];
-        } else {
-            out[i] = r;
-        }
-    };
-    int64_t i = 0;
-    // a whole trial's states (T x N) do not stay in cache: 64-byte aligned rows go out with streaming
-    // stores (no read for ownership); the lanes before the first aligned address are done one by one
-    const bool stream = n >= 64 && ((uintptr_t)out & 7) == 0;
-    if (stream)
-        for (; ((uintptr_t)(out + i) & 63) != 0; ++i) one(i);
-    for (; i + 8 <= n; i += 8) {
-        uint16_t b2;
-        __builtin_memcpy(&b2, bits + (i >> 3), 2);
-        const __mmask8 sp = _cvtu32_mask8((unsigned)(b2 >> (i & 7)) & 0xff);
-        const __m512i l = _mm512_loadu_si512((const void *)(fl + i));
-        const __m512d r = _mm512_mul_pd(_mm512_loadu_pd(fm + i), _mm512_i64gather_pd(_mm512_sub_epi64(S, l), E, 8));
-        const __m512d rr = _mm512_mask_add_pd(r, sp, r, ONE);
-        _mm512_mask_storeu_pd(fm + i, sp, rr);
-        _mm512_mask_storeu_epi64(fl + i, sp, S);
-        if (stream)
-            _mm512_stream_pd(out + i, rr);
-        else
-            _mm512_storeu_pd(out + i, rr);
-    }
-    if (stream) _mm_sfence();
-    for (; i < n; ++i) one(i);
-}
-
 void Trial::read_feed(double *out) {
-    if (isa_level() == 2) {
-        read_feed_avx512(fm.data(), fl.data(), smask.data(), M->ftab.data(), k - 1, M->n, out);
+    if (bits_ok) {
+        read_pass_avx512<true>(fm.data(), fl.data(), smask.data(), M->ftab.data(), k - 1, M->n, out);
         return;
     }
     feed_filter();
@@ -381,7 +372,7 @@ LSM_AVX512_BW static void spike_row_avx512(const uint8_t *bits, int64_t n, bool 
 }
 
 void Trial::spike_row(bool *row) const {
-    if (isa_level() == 2) {
+    if (bits_ok) {
         spike_row_avx512(smask.data(), M->n, row);
         return;
     }
@@ -420,8 +411,6 @@ void Trial::advance(const int64_t *active) {
 // per input group and block, +4-7 %), the filter feed and read (+2-5 %), the noise draw (+15-25 %); so
 // did a pull delivery (incoming synapses as 8-lane slots tested against a spike bitset: ~300 slot
 // vectors per step cost more than the ~250 scalar adds of the push delivery at these rates, +5-10 %).
-
-#define LSM_INLINE inline __attribute__((always_inline))
 
 typedef double vd2 __attribute__((vector_size(16)));
 typedef int64_t vm2 __attribute__((vector_size(16)));
@@ -687,6 +676,7 @@ __attribute__((flatten)) static void spinnaker_sse2(const LoopArgs &a) { spinnak
 template <class F8, class F4, class F2>
 static LSM_INLINE void run_loop(const LoopArgs &a, SpikeList &spikes, F8 f8, F4 f4, F2 f2, Trial &tr) {
     const int isa = isa_level();
+    tr.bits_ok = isa == 2;
     if (isa == 2) {
         spikes.cnt = f8(a);
         return;
@@ -760,11 +750,6 @@ void Trial::collect_spikes() {
         cnt += f[i] & 1;
     }
     spikes.cnt = cnt;
-    for (int64_t b = 0; b < np_ / 8; ++b) {  // the spike bits too (as the AVX-512 loops write them)
-        unsigned x = 0;
-        for (int q = 0; q < 8; ++q) x |= (unsigned)(f[8 * b + q] & 1) << q;
-        smask[b] = (uint8_t)x;
-    }
 }
 
 // "bee" (FACTS section 1), with the constants de = 1 - dt/tau_syn_E, di = 1 - dt/tau_syn_I,
@@ -1021,12 +1006,7 @@ __attribute__((target("avx2,fma"))) static void dot_avx2(const double *fm, const
 static LSM_INLINE void dot_scalar_feed(double *fm, int64_t *fl, const uint8_t *bits, const double *E, int64_t k, const double *C,
                             int64_t ldc, int J, int64_t i0, int64_t i1, int64_t off, double *acc) {
     for (int64_t i = i0; i < i1; ++i) {
-        double r = fm[i] * E[k - fl[i]];
-        if (bits[i >> 3] >> (i & 7) & 1) {
-            r = r + 1.0;
-            fm[i] = r;
-            fl[i] = k;
-        }
+        const double r = feed_read_one(fm, fl, bits, E, k, i);
         const int64_t gi = off + i;
         double *a = acc + (gi & (DOTW - 1));
         for (int j = 0; j < J; ++j) a[DOTW * j] = __builtin_fma(r, C[(size_t)j * ldc + gi], a[DOTW * j]);
@@ -1051,9 +1031,7 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx2"))) static void dot_avx512
     for (int64_t i = i0; i < i1; i += 8) {
         const __m512i idx = _mm512_sub_epi64(K, _mm512_loadu_si512((const void *)(fl + i)));
         __m512d r = _mm512_mul_pd(_mm512_loadu_pd(fm + i), _mm512_i64gather_pd(idx, E, 8));
-        uint16_t b2;
-        __builtin_memcpy(&b2, bits + (i >> 3), 2);
-        const __mmask8 sp = _cvtu32_mask8((unsigned)(b2 >> (i & 7)) & 0xff);
+        const __mmask8 sp = _cvtu32_mask8(bits8(bits, i));
         r = _mm512_mask_add_pd(r, sp, r, ONE);
         _mm512_mask_storeu_pd(fm + i, sp, r);
         _mm512_mask_storeu_epi64(fl + i, sp, K);
@@ -1094,7 +1072,7 @@ static void readout_dot(const double *fm, const int64_t *fl, const double *E, in
 static void readout_dot_feed(Trial &T, const double *C, int64_t ldc, int J, int64_t off, double *acc) {
     const int64_t k = T.k - 1, n = T.M->n;
     const double *E = T.M->ftab.data();
-    if (isa_level() == 2 && J >= 1 && J <= 8) {
+    if (T.bits_ok && J >= 1 && J <= 8) {
         double *fm = T.fm.data();
         int64_t *fl = T.fl.data();
         const uint8_t *b = T.smask.data();

@@ -77,9 +77,17 @@ double gauss_slow(uint64_t kx, uint64_t id, uint32_t u) {
 
 static inline uint64_t row_words(int64_t n) { return (uint64_t)((n + 1) / 2); }
 
-static void gauss_block_scalar(uint64_t kn, uint64_t kx, uint64_t row, int64_t n, double sigma, double *out) {
+// the 32-bit draw i of the row whose words start at wb: a half of word wb + i / 2
+static inline uint32_t draw_u32(uint64_t kn, uint64_t wb, int64_t i) {
+    const uint64_t w = wy_at(kn, wb + (uint64_t)(i / 2));
+    return (i & 1) ? (uint32_t)(w >> 32) : (uint32_t)w;
+}
+
+// draws i0 .. n - 1 of row `row` (i0 even: one word per pair of draws), in scalar code
+static void gauss_row_scalar(uint64_t kn, uint64_t kx, uint64_t row, int64_t n, int64_t i0, double sigma,
+                             double *out) {
     const uint64_t wb = row * row_words(n), ib = row * (uint64_t)n;
-    for (int64_t i = 0; i < n; i += 2) {
+    for (int64_t i = i0; i < n; i += 2) {
         const uint64_t r = wy_at(kn, wb + (uint64_t)(i / 2));
         out[i] = sigma * gauss_u32(kx, ib + (uint64_t)i, (uint32_t)r);
         if (i + 1 < n) out[i + 1] = sigma * gauss_u32(kx, ib + (uint64_t)i + 1, (uint32_t)(r >> 32));
@@ -247,7 +255,7 @@ LSM_AVX512_NOISE static void gauss_rows_avx512(uint64_t kn, uint64_t kx, uint64_
     }
     int64_t ns = 0;
     for (int64_t r = 0; r < R; ++r) {
-        const uint64_t row = row0 + (uint64_t)r, wb = row * nw, ib = row * (uint64_t)n;
+        const uint64_t row = row0 + (uint64_t)r, wb = row * nw;
         double *o = out + r * stride;
         // state of word q = kn + (wb + q + 1) P0 (mod 2^64), advanced by 8 P0 per vector
         const uint64_t s0 = kn + (wb + 1) * WY_P0;
@@ -283,11 +291,7 @@ LSM_AVX512_NOISE static void gauss_rows_avx512(uint64_t kn, uint64_t kx, uint64_
             ns += __builtin_popcount((unsigned)bhi);
         }
         // the rest of the row (fewer than 16 draws; i is even, so its words line up)
-        for (; i < n; i += 2) {
-            const uint64_t w2 = wy_at(kn, wb + (uint64_t)(i / 2));
-            o[i] = sigma * gauss_u32(kx, ib + (uint64_t)i, (uint32_t)w2);
-            if (i + 1 < n) o[i + 1] = sigma * gauss_u32(kx, ib + (uint64_t)i + 1, (uint32_t)(w2 >> 32));
-        }
+        gauss_row_scalar(kn, kx, row, n, i, sigma, o);
     }
     // the slow draws of the vector parts: their 32-bit draws and extra-stream states, then all at once
     for (int64_t q0 = 0; q0 < ns; q0 += SLOW_CHUNK) {
@@ -297,8 +301,7 @@ LSM_AVX512_NOISE static void gauss_rows_avx512(uint64_t kn, uint64_t kx, uint64_
         for (int64_t q = 0; q < cnt; ++q) {
             const int64_t p = slow[q0 + q], r = p / stride, i = p - r * stride;
             const uint64_t row = row0 + (uint64_t)r;
-            const uint64_t w2 = wy_at(kn, row * nw + (uint64_t)(i / 2));
-            uu[q] = (i & 1) ? (w2 >> 32) : (w2 & 0xffffffffULL);
+            uu[q] = draw_u32(kn, row * nw, i);
             bb[q] = (row * (uint64_t)n + (uint64_t)i) * 64;
             ss[q] = kx + (bb[q] + 1) * WY_P0;
             pp[q] = p;
@@ -314,7 +317,7 @@ void gauss_rows(uint64_t kn, uint64_t kx, uint64_t row0, int64_t rows, int64_t n
         return;
     }
     // AVX2 has no 16-lane permutes or compress: the scalar code (the same bits)
-    for (int64_t r = 0; r < rows; ++r) gauss_block_scalar(kn, kx, row0 + (uint64_t)r, n, sigma, out + r * stride);
+    for (int64_t r = 0; r < rows; ++r) gauss_row_scalar(kn, kx, row0 + (uint64_t)r, n, 0, sigma, out + r * stride);
 }
 
 void fill_noise(uint64_t seed, int64_t step0, int64_t steps, int64_t n, double sigma, double *out) {

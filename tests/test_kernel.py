@@ -209,6 +209,36 @@ def test_instruction_sets_identical(bee_spec, brian_era_spec, code, code3):
     np.testing.assert_array_equal(draw_noise(3, 50, 613, 1.5), _noise_scalar(3, 50, 613, 1.5))
 
 
+def test_instruction_set_switched_within_a_trial(bee_spec, code):
+    """Each step's spike-reading passes use what that step's loop left (bits or list)."""
+    best = _kernel.lsm_set_isa("auto")
+    if best == "sse2":
+        pytest.skip("no AVX2 on this CPU")
+    act = teacher_inputs(code, 60)
+    b = NativeBackend(bee_spec, code)
+    b.reset(TrialSetup(seed=5))
+    whole = b.run(act)
+    b.reset(TrialSetup(seed=5))
+    spikes, filt = [], []
+    try:
+        for t in range(60):
+            _kernel.lsm_set_isa("sse2" if t % 2 else best)
+            spikes.append(b.step(act[t]))
+            _kernel.lsm_set_isa(best if t % 2 else "sse2")
+            filt.append(b.read_filter())
+        _kernel.lsm_set_isa(best)
+        b.reset(TrialSetup(seed=5))
+        part = b.run(act[:30])
+        _kernel.lsm_set_isa("sse2")
+        rest = b.run(act[30:])
+    finally:
+        _kernel.lsm_set_isa("auto")
+    np.testing.assert_array_equal(np.array(spikes), whole.spikes)
+    np.testing.assert_array_equal(np.array(filt), whole.filtered)
+    np.testing.assert_array_equal(np.concatenate([part.spikes, rest.spikes]), whole.spikes)
+    np.testing.assert_array_equal(np.concatenate([part.filtered, rest.filtered]), whole.filtered)
+
+
 def _noise_scalar(seed, steps, n, sigma):
     """draw_noise on the scalar (SSE2) path, for comparing the vectorised generators with it."""
     try:
