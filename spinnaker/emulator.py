@@ -440,16 +440,11 @@ class SpinnakerBackend(Backend):
         super().__init__(spec, code, **_check_options(options))
         self._liq = _Liquid(spec, code, options)
         self.description = self._liq.desc
-        self._ready = False
 
     def reset(self, setup: TrialSetup) -> None:
         """Start a trial: constants (s16.15), noise source, damage."""
         self._liq.reset(setup)
         self._ready = True
-
-    def _check_ready(self):
-        if not self._ready:
-            raise ValueError("call reset(setup) before step/run")
 
     def step(self, active: np.ndarray) -> np.ndarray:
         """One tick with (G,) active input indices (sent now, acting next tick); (N,) bool spikes."""

@@ -7,7 +7,7 @@ ours beside them; nothing of ours is ever taken from here.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from lsmarm.tasks import SHAPES
 

@@ -212,7 +212,7 @@ class _BrianNetwork:
                                                  for s in self.specs])
         self.n_total = n_tot
         cls = _codeobj_class(target)
-        ms, mV, nA, nF, second = b2.ms, b2.mV, b2.nA, b2.nF, b2.second
+        ms, mV, nA, nF = b2.ms, b2.mV, b2.nA, b2.nF
         dt = p.dt * ms
         self.dt = dt
         self.per_spike = bool(s0.v_reset_per_spike) and s0.semantics == "exact"
@@ -377,12 +377,11 @@ class _BrianNetwork:
     # ----- trial set-up
     def reset(self, setups: Sequence[TrialSetup]) -> None:
         """Restore the built state, then write every liquid's constants, noise source and damage."""
-        b2 = _b2()
         if len(setups) != len(self.specs):
             raise ValueError(f"setups must have one TrialSetup per liquid ({len(self.specs)}), got {len(setups)}")
         self.net.restore("built")
         p = self.spec0.params
-        L, off = len(self.specs), self.layout.offset
+        off = self.layout.offset
         v = np.empty(self.n_total)
         i_off = np.empty(self.n_total)
         v_res = np.empty(self.n_total)
@@ -608,7 +607,6 @@ class Brian2Backend(Backend):
         _check_options(options)
         self.target = resolve_target(options.get("target", "auto"))
         self._net = _network([spec], code, self.target, bool(options.get("reuse", True)))
-        self._ready = False
 
     @property
     def timings(self) -> dict:
@@ -624,8 +622,7 @@ class Brian2Backend(Backend):
         self._ready = True
 
     def _check_ready(self):
-        if not self._ready:
-            raise ValueError("call reset(setup) before step/run")
+        super()._check_ready()
         if getattr(self._net, "owner", None) is not self:
             raise ValueError("another trial (e.g. closed_loop) has reset this shared Brian2 network since this "
                              "backend's reset; call reset(setup) again")

@@ -376,7 +376,6 @@ class NativeBackend(Backend):
         self.threads = _threads(options.get("threads"))
         self._model = _model(spec, code, self.semantics, self.delay_rule, self.filter_tau)
         self._trial = _kernel.LsmTrial(self._model)
-        self._ready = False
 
     @property
     def n_groups(self) -> int:
@@ -397,10 +396,6 @@ class NativeBackend(Backend):
         """Start a trial: constants, state, noise source and damage from ``setup``."""
         self._trial.reset(_config(self._model, self.spec, setup, self.semantics))
         self._ready = True
-
-    def _check_ready(self):
-        if not self._ready:
-            raise ValueError("call reset(setup) before step/run")
 
     def step(self, active: np.ndarray) -> np.ndarray:
         """Advance one step with the (G,) active input indices (-1 = silent); return (N,) bool spikes."""

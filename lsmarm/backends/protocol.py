@@ -126,6 +126,11 @@ class Backend(abc.ABC):
         self.spec = spec
         self.code = code
         self.options = options
+        self._ready = False  # set by reset: step and run need a trial started
+
+    def _check_ready(self) -> None:
+        if not self._ready:
+            raise ValueError("call reset(setup) before step/run")
 
     @abc.abstractmethod
     def reset(self, setup: TrialSetup) -> None:
