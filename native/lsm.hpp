@@ -121,6 +121,22 @@ inline double gauss_u32(uint64_t key_extra, uint64_t id, uint32_t u) {
 }
 
 // ------------------------------------------------------------------------------------------------
+// One static synapse as the delivery reads it: the offset of its target in Trial::syn and its weight.
+// The weight is the same double either way (a float32 widens exactly); the 8-byte form halves the
+// bytes a spike's synapses take (measured: delivery -20 %, whole open-loop trial -3 to -4 %).
+
+struct SynRec32 {
+    uint32_t code;
+    float w;
+    double weight() const { return (double)w; }
+};
+struct SynRec64 {
+    uint32_t code, pad;
+    double w;
+    double weight() const { return w; }
+};
+
+// ------------------------------------------------------------------------------------------------
 // A liquid with its input projection, ready to simulate (read-only while trials run).
 
 struct Model {
@@ -139,8 +155,12 @@ struct Model {
     std::vector<int32_t> post;
     std::vector<double> w, U, D, F;
     std::vector<int64_t> orig;  // original synapse index of each CSR slot
-    std::vector<int32_t> tcode;  // per CSR slot (+ DCHUNK padding): post, + padded(n) when pre is inhibitory
-                                 // (the offset of the target in Trial::syn)
+    // the static synapses as delivery reads them, per CSR slot (+ DCHUNK padding): target code (post,
+    // + padded(n) when pre is inhibitory: the offset of the target in Trial::syn) and weight. When
+    // every weight is a float32 value widened (Bee's liquids), 8-byte records (rec32), else 16 (rec64).
+    bool w32 = false;
+    std::vector<SynRec32> rec32;
+    std::vector<SynRec64> rec64;
     bool stp = false;
     bool reset_redraw = false;  // exact: reset voltage redrawn from U[vr_lo, vr_hi) at every spike
     double vr_lo = 0.0, vr_hi = 0.0;
@@ -197,9 +217,13 @@ struct Trial {
     bool all_alive = true;       // every lane alive (n a multiple of VW, no neuron killed)
     avec<int64_t> sflag;  // spike mask of this step
     std::vector<double> w_eff;  // damaged weights (CSR order, + DCHUNK padding) or empty
-    std::vector<int32_t> dcode;  // deliver_list's per-step list of (target code, weight)
-    std::vector<double> dw;
+    std::vector<SynRec32> rec32_eff;  // damaged delivery records (the model's type) or empty
+    std::vector<SynRec64> rec64_eff;
+    std::vector<SynRec32> drec32;  // deliver_list's per-step list of this step's synapses
+    std::vector<SynRec64> drec64;
     const double *w = nullptr;
+    const SynRec32 *rec32 = nullptr;  // the model's records or the damaged ones
+    const SynRec64 *rec64 = nullptr;
     std::vector<double> su, sx, slast;  // STP state per CSR synapse
     std::vector<std::vector<int32_t>> hist;  // exact: spike lists of the last d1 steps
     SpikeList spikes;                        // this step's spikes (ascending); the previous step's for bee

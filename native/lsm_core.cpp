@@ -44,12 +44,24 @@ void Model::build(const int64_t *pre, const int64_t *post_, const double *w_, co
         F[pos] = F_[s];
         orig[pos] = s;
     }
-    // delivery codes: (post << 1) | inhibitory(pre), and DCHUNK readable slots past the end of the
-    // synapse arrays (deliver_list copies whole chunks)
-    tcode.assign(S + DCHUNK, 0);
+    // delivery records, with DCHUNK readable slots past the end (deliver_list copies whole chunks)
+    w32 = true;
+    for (int64_t q = 0; q < S; ++q) w32 = w32 && (double)(float)w[q] == w[q];
+    rec32.clear();
+    rec64.clear();
+    if (w32)
+        rec32.assign(S + DCHUNK, SynRec32{0, 0.0f});
+    else
+        rec64.assign(S + DCHUNK, SynRec64{0, 0, 0.0});
     for (int64_t p = 0; p < n; ++p)
         for (int64_t b = p * d1; b < (p + 1) * d1; ++b)
-            for (int64_t q = start[b]; q < start[b + 1]; ++q) tcode[q] = post[q] + (inh[p] ? (int32_t)padded(n) : 0);
+            for (int64_t q = start[b]; q < start[b + 1]; ++q) {
+                const uint32_t code = (uint32_t)(post[q] + (inh[p] ? padded(n) : 0));
+                if (w32)
+                    rec32[q] = SynRec32{code, (float)w[q]};
+                else
+                    rec64[q] = SynRec64{code, 0, w[q]};
+            }
     w.resize(S + DCHUNK, 0.0);
 }
 
@@ -89,13 +101,26 @@ void Trial::reset(const Model &model, const TrialConfig &cfg) {
     }
     all_alive = all_alive && n == np_;  // padding lanes are dead lanes
     sflag.assign(np_, 0);
+    rec32 = model.rec32.data();
+    rec64 = model.rec64.data();
     if (cfg.synapse_alive.empty()) {
         w_eff.clear();
         w = model.w.data();
-    } else {
+    } else {  // a cut synapse delivers weight 0
         w_eff.assign(model.n_syn + DCHUNK, 0.0);
-        for (int64_t p = 0; p < model.n_syn; ++p) w_eff[p] = cfg.synapse_alive[model.orig[p]] ? model.w[p] : 0.0;
+        rec32_eff = model.rec32;
+        rec64_eff = model.rec64;
+        for (int64_t p = 0; p < model.n_syn; ++p) {
+            if (cfg.synapse_alive[model.orig[p]]) {
+                w_eff[p] = model.w[p];
+                continue;
+            }
+            if (model.w32) rec32_eff[p].w = 0.0f;
+            else rec64_eff[p].w = 0.0;
+        }
         w = w_eff.data();
+        rec32 = rec32_eff.data();
+        rec64 = rec64_eff.data();
     }
     if (model.stp) {
         su = model.U;
@@ -103,8 +128,8 @@ void Trial::reset(const Model &model, const TrialConfig &cfg) {
         slast.assign(model.n_syn, -std::numeric_limits<double>::infinity());
     }
     spikes.buf.assign(np_ + VW, 0);
-    dcode.assign(model.n_syn + DCHUNK, 0);
-    dw.assign(model.n_syn + DCHUNK, 0.0);
+    drec32.resize(model.w32 ? model.n_syn + DCHUNK : 0);
+    drec64.resize(model.w32 ? 0 : model.n_syn + DCHUNK);
     spikes.cnt = 0;
     if (model.sem == EXACT) hist.assign(model.d1, {});
     if (model.sem == SPINNAKER) {
@@ -190,58 +215,58 @@ inline void Trial::deliver(int32_t pre, int d, double tnow) {
 
 // The static synapses of every spike in `list` with delay d: the same additions in the same order as
 // deliver() spike by spike, in two passes without unpredictable branches (out-degrees vary around 2,
-// the target array with the pre's type): copy each pre's synapses (target code, weight) as a fixed
-// chunk into one list, then add them in list order.
-template <int D1>  // D1 = 1: no delays (bee), 0: any d1
+// the target array with the pre's type): copy each pre's synapse records as a fixed chunk into one
+// list, then add them in list order. R: SynRec32 or SynRec64 (the model's record type).
+template <int D1, class R>  // D1 = 1: no delays (bee), 0: any d1
 static inline __attribute__((always_inline)) void deliver_body(const int32_t *list, int64_t cnt, int d, int d1,
-                                                               const int64_t *st, const int32_t *tc, const double *ww,
-                                                               int32_t *__restrict oc, double *__restrict ow,
+                                                               const int64_t *st, const R *rc, R *__restrict out,
                                                                double *__restrict sy) {
     int64_t c = 0;
     for (int64_t q = 0; q < cnt; ++q) {
         const int64_t b = D1 == 1 ? (int64_t)list[q] : (int64_t)list[q] * d1 + d;
         const int64_t s0 = st[b], len = st[b + 1] - s0;
-        __builtin_memcpy(oc + c, tc + s0, DCHUNK * sizeof(int32_t));
-        __builtin_memcpy(ow + c, ww + s0, DCHUNK * sizeof(double));
-        if (__builtin_expect(len > DCHUNK, 0)) {
-            std::copy(tc + s0 + DCHUNK, tc + s0 + len, oc + c + DCHUNK);
-            std::copy(ww + s0 + DCHUNK, ww + s0 + len, ow + c + DCHUNK);
-        }
+        __builtin_memcpy(out + c, rc + s0, DCHUNK * sizeof(R));
+        if (__builtin_expect(len > DCHUNK, 0)) std::copy(rc + s0 + DCHUNK, rc + s0 + len, out + c + DCHUNK);
         c += len;
     }
-    for (int64_t q = 0; q < c; ++q) sy[oc[q]] += ow[q];
+    for (int64_t q = 0; q < c; ++q) sy[out[q].code] += out[q].weight();
 }
 
-// the same copies and additions; the wider targets copy a chunk in one or two vector moves
-typedef void (*DeliverFn)(const int32_t *, int64_t, int, int, const int64_t *, const int32_t *, const double *,
-                          int32_t *, double *, double *);
-template <int D1>
-__attribute__((target("avx512f,avx512dq,avx512vl,avx2"))) static void deliver_avx512(
-    const int32_t *list, int64_t cnt, int d, int d1, const int64_t *st, const int32_t *tc, const double *ww, int32_t *oc,
-    double *ow, double *sy) {
-    deliver_body<D1>(list, cnt, d, d1, st, tc, ww, oc, ow, sy);
+// the same copies and additions; the wider targets copy a chunk in fewer vector moves
+template <int D1, class R>
+__attribute__((target("avx512f,avx512dq,avx512vl,avx2"))) static void deliver_avx512(const int32_t *list, int64_t cnt,
+                                                                                    int d, int d1, const int64_t *st,
+                                                                                    const R *rc, R *out, double *sy) {
+    deliver_body<D1>(list, cnt, d, d1, st, rc, out, sy);
 }
-template <int D1>
+template <int D1, class R>
 __attribute__((target("avx2"))) static void deliver_avx2(const int32_t *list, int64_t cnt, int d, int d1,
-                                                         const int64_t *st, const int32_t *tc, const double *ww,
-                                                         int32_t *oc, double *ow, double *sy) {
-    deliver_body<D1>(list, cnt, d, d1, st, tc, ww, oc, ow, sy);
+                                                         const int64_t *st, const R *rc, R *out, double *sy) {
+    deliver_body<D1>(list, cnt, d, d1, st, rc, out, sy);
 }
-template <int D1>
-static void deliver_sse2(const int32_t *list, int64_t cnt, int d, int d1, const int64_t *st, const int32_t *tc,
-                         const double *ww, int32_t *oc, double *ow, double *sy) {
-    deliver_body<D1>(list, cnt, d, d1, st, tc, ww, oc, ow, sy);
+template <int D1, class R>
+static void deliver_sse2(const int32_t *list, int64_t cnt, int d, int d1, const int64_t *st, const R *rc, R *out,
+                         double *sy) {
+    deliver_body<D1>(list, cnt, d, d1, st, rc, out, sy);
+}
+
+template <class R>
+static void deliver_records(const Model &m, const int32_t *list, int64_t cnt, int d, const R *rc, R *out, double *sy) {
+    typedef void (*Fn)(const int32_t *, int64_t, int, int, const int64_t *, const R *, R *, double *);
+    const int isa = isa_level();
+    const bool one = m.d1 == 1;
+    const Fn f = isa == 2 ? (one ? deliver_avx512<1, R> : deliver_avx512<0, R>)
+                 : isa == 1 ? (one ? deliver_avx2<1, R> : deliver_avx2<0, R>)
+                            : (one ? deliver_sse2<1, R> : deliver_sse2<0, R>);
+    f(list, cnt, d, m.d1, m.start.data(), rc, out, sy);
 }
 
 void Trial::deliver_list(const int32_t *list, int64_t cnt, int d) {
-    const Model &m = *M;
-    const int isa = isa_level();
-    const bool one = m.d1 == 1;
-    const DeliverFn f = isa == 2 ? (one ? deliver_avx512<1> : deliver_avx512<0>)
-                        : isa == 1 ? (one ? deliver_avx2<1> : deliver_avx2<0>)
-                                   : (one ? deliver_sse2<1> : deliver_sse2<0>);
     // ie and ii in one array (syn): the target code is the offset
-    f(list, cnt, d, m.d1, m.start.data(), m.tcode.data(), w, dcode.data(), dw.data(), syn.data());
+    if (M->w32)
+        deliver_records(*M, list, cnt, d, rec32, drec32.data(), syn.data());
+    else
+        deliver_records(*M, list, cnt, d, rec64, drec64.data(), syn.data());
 }
 
 void Trial::deliver_stp(int64_t s0, int64_t s1, double *tgt, double tnow) {

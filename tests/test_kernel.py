@@ -322,6 +322,25 @@ def test_damage_neurons_and_synapses(bee_spec, code):
     assert b.run(act).spikes[:, dead].any()
 
 
+@pytest.mark.parametrize("float32_weights", [True, False])
+def test_delivery_record_widths(bee_spec, code, float32_weights):
+    """Weights that are float32 values (Bee's) go through 8-byte delivery records, others through
+    16-byte ones: both match the reference, intact and with synapses cut."""
+    from lsmarm.backends.native import _model
+
+    spec = bee_spec if float32_weights else bee_spec.replace(weight=bee_spec.weight * (1 + 2.0 ** -40))
+    assert _model(spec, code, "bee", "truncate", 30.0).float32_weights is float32_weights
+    T = 300
+    act = teacher_inputs(code, T, 5)
+    c, noise = constants_and_noise(spec, 8, T)
+    syn = drop_synapses(spec, 0.3, np.random.default_rng(8))
+    b = NativeBackend(spec, code)
+    for dmg in (None, Damage(synapse_alive=syn)):
+        b.reset(TrialSetup(seed=8, constants=c, noise=noise, damage=dmg))
+        ref_spk, _ = step_trial(spec, code, act, c, noise, damage=dmg)
+        np.testing.assert_array_equal(b.run(act).spikes, ref_spk)
+
+
 def test_damage_exact(brian_era_spec, code3):
     T = 200
     act = arm_inputs(code3, T, 2)
