@@ -341,6 +341,27 @@ def test_delivery_record_widths(bee_spec, code, float32_weights):
         np.testing.assert_array_equal(b.run(act).spikes, ref_spk)
 
 
+def test_model_cache_follows_the_spec(bee_spec, code):
+    """The native model cache reuses a model while the spec holds the same read-only arrays, and
+    rebuilds it when an array is swapped, or made writeable and changed."""
+    from lsmarm.backends.native import _model
+
+    spec = bee_spec.replace()
+    m = _model(spec, code, "bee", "truncate", 30.0)
+    assert _model(spec, code, "bee", "truncate", 30.0) is m
+    spec.weight = np.where(np.arange(spec.n_synapses) == 0, 0.0, spec.weight)  # swapped (writeable) array
+    m2 = _model(spec, code, "bee", "truncate", 30.0)
+    assert m2 is not m and m2.float32_weights
+    w = spec.weight.copy()
+    w.flags.writeable = False
+    spec.weight = w  # a new object with the same values: the fingerprint keeps the model
+    assert _model(spec, code, "bee", "truncate", 30.0) is m2
+    w.flags.writeable = True
+    w[1] = 0.5 + 2.0 ** -40  # changed in place: rebuilt (and no longer float32 weights)
+    m3 = _model(spec, code, "bee", "truncate", 30.0)
+    assert m3 is not m2 and not m3.float32_weights
+
+
 def test_damage_exact(brian_era_spec, code3):
     T = 200
     act = arm_inputs(code3, T, 2)

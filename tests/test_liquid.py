@@ -97,3 +97,13 @@ def test_damage(bee_spec, rng):
         drop_synapses(bee_spec, 1.5, rng)
     with pytest.raises(ValueError, match="neuron_alive must be shaped"):
         Damage(neuron_alive=np.ones(3, bool)).validate(bee_spec)
+
+
+def test_spec_arrays_are_private_and_read_only(bee_spec):
+    w = bee_spec.weight.copy()
+    spec = bee_spec.replace(weight=w)
+    assert spec.weight is not w and w.flags.writeable  # the caller's array is copied, not frozen
+    with pytest.raises(ValueError):
+        spec.weight[0] = 1.0
+    w[0] += 1.0  # changing the caller's array does not change the spec
+    assert spec.weight[0] == bee_spec.weight[0]

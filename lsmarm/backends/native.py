@@ -195,9 +195,23 @@ _MODELS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 _PROJECTIONS: dict = {}
 
 
+_SPEC_ARRAYS = ("inhibitory", "pre", "post", "weight", "delay", "U", "D", "F")
+
+
 def _fingerprint(spec: LiquidSpec) -> int:
-    parts = [getattr(spec, k).tobytes() for k in ("inhibitory", "pre", "post", "weight", "delay", "U", "D", "F")]
+    parts = [getattr(spec, k).tobytes() for k in _SPEC_ARRAYS]
     return hash((tuple(parts), spec.params, spec.semantics, spec.stp, spec.delay_rule, spec.v_reset_per_spike))
+
+
+def _unchanged(spec: LiquidSpec, arrays: tuple, settings: tuple) -> bool:
+    """``spec`` still holds the read-only array objects and the settings a model was built from (a
+    LiquidSpec makes its arrays read-only; a spec whose arrays were swapped or made writeable gets
+    the full fingerprint test instead)."""
+    for name, a in zip(_SPEC_ARRAYS, arrays):
+        b = getattr(spec, name)
+        if b is not a or b.flags.writeable:
+            return False
+    return settings == (spec.params, spec.semantics, spec.stp, spec.delay_rule, spec.v_reset_per_spike)
 
 
 def _projection(spec: LiquidSpec, code: PopulationCode | None):
@@ -234,11 +248,16 @@ def _model(spec: LiquidSpec, code: PopulationCode | None, sem: str, rule: str, t
         raise ValueError(f"spec must be a LiquidSpec, got {type(spec).__name__}")
     if code is not None and not isinstance(code, PopulationCode):
         raise ValueError(f"code must be a PopulationCode or None, got {type(code).__name__}")
-    fp = _fingerprint(spec)
     per_spec = _MODELS.setdefault(spec, {})
     key = (id(code), sem, rule, tau)
     hit = per_spec.get(key)
+    if hit is not None and hit[1] is code and _unchanged(spec, hit[3], hit[4]):
+        return hit[2]
+    fp = _fingerprint(spec)
+    arrays = tuple(getattr(spec, k) for k in _SPEC_ARRAYS)
+    settings = (spec.params, spec.semantics, spec.stp, spec.delay_rule, spec.v_reset_per_spike)
     if hit is not None and hit[0] == fp and hit[1] is code:
+        per_spec[key] = (fp, code, hit[2], arrays, settings)
         return hit[2]
     p = spec.params
     in_start, in_post, in_w, G = _projection(spec, code)
@@ -250,7 +269,7 @@ def _model(spec: LiquidSpec, code: PopulationCode | None, sem: str, rule: str, t
         stp=bool(spec.stp), reset_redraw=redraw, vr_lo=float(p.v_reset[0]), vr_hi=float(p.v_reset[1]),
         in_start=in_start, in_post=in_post, in_weight=in_w, G=int(G), filter_table=filter_table(_TABLE_MIN, p.dt, tau))
     m._lsm_dt, m._lsm_tau = float(p.dt), tau  # noqa: SLF001 (python-side attributes)
-    per_spec[key] = (fp, code, m)
+    per_spec[key] = (fp, code, m, arrays, settings)
     return m
 
 
