@@ -661,10 +661,9 @@ LSM_AVX512 static int64_t bee_avx512_body(const LoopArgs &a) {
         _mm512_storeu_pd(ie_ + i, _mm512_mul_pd(e, DE));
         _mm512_storeu_pd(ii_ + i, _mm512_mul_pd(h, DI));
         const __mmask8 held = _mm512_cmp_pd_mask(t, ZERO, _CMP_GT_OQ);
-        // clamp [-v_thresh, v_thresh]: vv < LO ? LO : vv, then vv > VTH ? VTH : vv
-        __m512d vv = _mm512_mask_mov_pd(vn, held, r);
-        vv = _mm512_mask_mov_pd(vv, _mm512_cmp_pd_mask(vv, LO, _CMP_LT_OQ), LO);
-        vv = _mm512_mask_mov_pd(vv, _mm512_cmp_pd_mask(vv, VTH, _CMP_GT_OQ), VTH);
+        // clamp [-v_thresh, v_thresh]: vv < LO ? LO : vv, then vv > VTH ? VTH : vv, as max and min (one
+        // operation each instead of a compare and a blend; the same values for every finite vv)
+        const __m512d vv = _mm512_min_pd(_mm512_max_pd(_mm512_mask_mov_pd(vn, held, r), LO), VTH);
         // timer: (held ? t : 0) - dt
         const __m512d tn = _mm512_mask_sub_pd(NDT, held, t, DT);
         if (ALL) {

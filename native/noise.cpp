@@ -229,6 +229,52 @@ LSM_AVX512_NOISE static void gauss_slow_list(uint64_t kx, const uint64_t *uu, co
     }
 }
 
+// 16 draws (8 words of state sv, advanced) from lane i of row o on, r * stride in RB; a row's last
+// vector stores only its first `live` lanes (the words past the row are computed and dropped). The
+// positions of the lanes that miss the fast test are appended to slow[ns ...].
+LSM_AVX512_NOISE static inline __attribute__((always_inline)) void draw16(__m512i &sv, int64_t i, __mmask16 live,
+                                                                       __m512i RB, __m512d SIG, double *o,
+                                                                       int64_t *slow, int64_t &ns) {
+    const __m512i MIDX = _mm512_set1_epi32(ZIG_LAYERS - 1);
+    const __m512i EVEN = _mm512_set_epi32(30, 28, 26, 24, 22, 20, 18, 16, 14, 12, 10, 8, 6, 4, 2, 0);
+    const __m512i ODD = _mm512_set_epi32(31, 29, 27, 25, 23, 21, 19, 17, 15, 13, 11, 9, 7, 5, 3, 1);
+    const __m512i SGN = _mm512_set1_epi32((int)0x80000000u);
+    const __m512i LANE = _mm512_set_epi32(15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0);
+    const __m512i P1v = _mm512_set1_epi64((long long)WY_P1), P8 = _mm512_set1_epi64((long long)(8 * WY_P0));
+    const __m512i u = mum8(sv, _mm512_xor_si512(sv, P1v));  // 16 draws: dword 2q = low half of word q
+    sv = _mm512_add_epi64(sv, P8);
+    const __m512i idx = _mm512_and_si512(u, MIDX);
+    const __m512i mag = _mm512_srli_epi32(u, ZIG_SHIFT);
+    // w and k of 16 layers from two 8-lane gathers of (k, w) pairs, split by two permutes
+    const __m512i g0 = _mm512_i32gather_epi64(_mm512_castsi512_si256(idx), (const long long *)ZIG.wk, 8);
+    const __m512i g1 = _mm512_i32gather_epi64(_mm512_extracti64x4_epi64(idx, 1), (const long long *)ZIG.wk, 8);
+    const __m512 w = _mm512_castsi512_ps(_mm512_permutex2var_epi32(g0, EVEN, g1));
+    const __m512i kk = _mm512_permutex2var_epi32(g0, ODD, g1);
+    const __m512 x = _mm512_castsi512_ps(_mm512_xor_si512(
+        _mm512_castps_si512(_mm512_mul_ps(_mm512_cvtepi32_ps(mag), w)),
+        _mm512_and_si512(_mm512_slli_epi32(u, 31 - ZIG_BITS), SGN)));
+    const __m512d x0 = _mm512_mul_pd(_mm512_cvtps_pd(_mm512_castps512_ps256(x)), SIG);
+    const __m512d x1 = _mm512_mul_pd(_mm512_cvtps_pd(_mm512_extractf32x8_ps(x, 1)), SIG);
+    const __mmask8 llo = (__mmask8)live, lhi = (__mmask8)(live >> 8);
+    if (live == 0xffff) {
+        _mm512_storeu_pd(o + i, x0);
+        _mm512_storeu_pd(o + i + 8, x1);
+    } else {
+        _mm512_mask_storeu_pd(o + i, llo, x0);
+        _mm512_mask_storeu_pd(o + i + 8, lhi, x1);
+    }
+    const __mmask16 bad = _mm512_mask_cmpge_epu32_mask(live, mag, kk);
+    // positions r * stride + i + lane (two 8-lane compresses of 64-bit positions)
+    const __m512i pos = _mm512_add_epi32(LANE, _mm512_set1_epi32((int)i));
+    const __m512i plo = _mm512_add_epi64(RB, _mm512_cvtepu32_epi64(_mm512_castsi512_si256(pos)));
+    const __m512i phi = _mm512_add_epi64(RB, _mm512_cvtepu32_epi64(_mm512_extracti64x4_epi64(pos, 1)));
+    const __mmask8 blo = (__mmask8)bad, bhi = (__mmask8)(bad >> 8);
+    _mm512_storeu_si512((void *)(slow + ns), _mm512_maskz_compress_epi64(blo, plo));
+    ns += __builtin_popcount((unsigned)blo);
+    _mm512_storeu_si512((void *)(slow + ns), _mm512_maskz_compress_epi64(bhi, phi));
+    ns += __builtin_popcount((unsigned)bhi);
+}
+
 constexpr int64_t SLOW_CHUNK = 256;
 
 // Rows row0 .. row0 + R - 1 of n draws, row r at out + r * stride. 16 draws (8 words) per iteration:
@@ -237,13 +283,7 @@ constexpr int64_t SLOW_CHUNK = 256;
 // gauss_slow_list after the last row (several rows at a time keep its 8 lanes busy).
 LSM_AVX512_NOISE static void gauss_rows_avx512(uint64_t kn, uint64_t kx, uint64_t row0, int64_t R, int64_t n,
                                               int64_t stride, double sigma, double *out) {
-    const __m512i MIDX = _mm512_set1_epi32(ZIG_LAYERS - 1);
-    const __m512i EVEN = _mm512_set_epi32(30, 28, 26, 24, 22, 20, 18, 16, 14, 12, 10, 8, 6, 4, 2, 0);
-    const __m512i ODD = _mm512_set_epi32(31, 29, 27, 25, 23, 21, 19, 17, 15, 13, 11, 9, 7, 5, 3, 1);
-    const __m512i SGN = _mm512_set1_epi32((int)0x80000000u);
     const __m512d SIG = _mm512_set1_pd(sigma);
-    const __m512i LANE = _mm512_set_epi32(15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0);
-    const __m512i P1v = _mm512_set1_epi64((long long)WY_P1), P8 = _mm512_set1_epi64((long long)(8 * WY_P0));
     const uint64_t nw = row_words(n);
     // the slow list holds positions r * stride + i (int64: R * stride may pass 2^31)
     int64_t slow_stack[2048 + 16];
@@ -264,34 +304,8 @@ LSM_AVX512_NOISE static void gauss_rows_avx512(uint64_t kn, uint64_t kx, uint64_
                                                          _mm512_set1_epi64((long long)WY_P0)));
         const __m512i RB = _mm512_set1_epi64(r * stride);
         int64_t i = 0;
-        for (; i + 16 <= n; i += 16) {
-            const __m512i u = mum8(sv, _mm512_xor_si512(sv, P1v));  // 16 draws: dword 2q = low half of word q
-            sv = _mm512_add_epi64(sv, P8);
-            const __m512i idx = _mm512_and_si512(u, MIDX);
-            const __m512i mag = _mm512_srli_epi32(u, ZIG_SHIFT);
-            // w and k of 16 layers from two 8-lane gathers of (k, w) pairs, split by two permutes
-            const __m512i g0 = _mm512_i32gather_epi64(_mm512_castsi512_si256(idx), (const long long *)ZIG.wk, 8);
-            const __m512i g1 = _mm512_i32gather_epi64(_mm512_extracti64x4_epi64(idx, 1), (const long long *)ZIG.wk, 8);
-            const __m512 w = _mm512_castsi512_ps(_mm512_permutex2var_epi32(g0, EVEN, g1));
-            const __m512i kk = _mm512_permutex2var_epi32(g0, ODD, g1);
-            const __m512 x = _mm512_castsi512_ps(_mm512_xor_si512(
-                _mm512_castps_si512(_mm512_mul_ps(_mm512_cvtepi32_ps(mag), w)),
-                _mm512_and_si512(_mm512_slli_epi32(u, 31 - ZIG_BITS), SGN)));
-            _mm512_storeu_pd(o + i, _mm512_mul_pd(_mm512_cvtps_pd(_mm512_castps512_ps256(x)), SIG));
-            _mm512_storeu_pd(o + i + 8, _mm512_mul_pd(_mm512_cvtps_pd(_mm512_extractf32x8_ps(x, 1)), SIG));
-            const __mmask16 bad = _mm512_cmpge_epu32_mask(mag, kk);
-            // positions r * stride + i + lane (two 8-lane compresses of 64-bit positions)
-            const __m512i pos = _mm512_add_epi32(LANE, _mm512_set1_epi32((int)i));
-            const __m512i plo = _mm512_add_epi64(RB, _mm512_cvtepu32_epi64(_mm512_castsi512_si256(pos)));
-            const __m512i phi = _mm512_add_epi64(RB, _mm512_cvtepu32_epi64(_mm512_extracti64x4_epi64(pos, 1)));
-            const __mmask8 blo = (__mmask8)bad, bhi = (__mmask8)(bad >> 8);
-            _mm512_storeu_si512((void *)(slow + ns), _mm512_maskz_compress_epi64(blo, plo));
-            ns += __builtin_popcount((unsigned)blo);
-            _mm512_storeu_si512((void *)(slow + ns), _mm512_maskz_compress_epi64(bhi, phi));
-            ns += __builtin_popcount((unsigned)bhi);
-        }
-        // the rest of the row (fewer than 16 draws; i is even, so its words line up)
-        gauss_row_scalar(kn, kx, row, n, i, sigma, o);
+        for (; i + 16 <= n; i += 16) draw16(sv, i, (__mmask16)0xffff, RB, SIG, o, slow, ns);
+        if (i < n) draw16(sv, i, (__mmask16)((1u << (n - i)) - 1), RB, SIG, o, slow, ns);
     }
     // the slow draws of the vector parts: their 32-bit draws and extra-stream states, then all at once
     for (int64_t q0 = 0; q0 < ns; q0 += SLOW_CHUNK) {
