@@ -171,6 +171,12 @@ struct Model {
     std::vector<int32_t> in_post;
     std::vector<double> in_w;
     std::vector<int64_t> in_base;  // first target of input u when its targets are contiguous, else -1
+    // the weights of the contiguous inputs as windows of one pool: input u adds in_pool[in_off[u] + j]
+    // to target in_base[u] + j. Population codes repeat one tuning curve shifted (every row of the
+    // Baxter code is a window of one 299-value profile), so the pool stays in L1 where the rows took
+    // 720 KB.
+    std::vector<double> in_pool;
+    std::vector<int64_t> in_off;
     void index_inputs();
     // filter table: ftab[n] = exp(-(n dt)/tau) as numpy computes it
     std::vector<double> ftab;

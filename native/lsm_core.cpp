@@ -7,7 +7,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
+#include <unordered_map>
 
 namespace lsm {
 
@@ -74,6 +76,39 @@ void Model::index_inputs() {
         for (int64_t s = s0 + 1; s < e; ++s)
             if (in_post[s] != in_post[s0] + (s - s0)) contiguous = false;
         if (contiguous) in_base[u] = in_post[s0];
+    }
+    // the pool: inputs in reverse order (a code's tuning curves shift by one target per input, so
+    // each new row then either lies inside the pool or overlaps its tail); rows compared bit for bit
+    in_pool.clear();
+    in_off.assign(n_inputs, -1);
+    std::unordered_map<uint64_t, std::vector<int64_t>> where;  // bits of a pool value -> its positions
+    auto bits = [](double x) {
+        uint64_t b;
+        __builtin_memcpy(&b, &x, 8);
+        return b;
+    };
+    for (int64_t u = n_inputs - 1; u >= 0; --u) {
+        if (in_base[u] < 0) continue;
+        const double *row = in_w.data() + in_start[u];
+        const int64_t len = in_start[u + 1] - in_start[u], P = (int64_t)in_pool.size();
+        int64_t at = P;  // default: append the whole row
+        auto it = where.find(bits(row[0]));
+        if (it != where.end()) {
+            int tried = 0;
+            for (int64_t c : it->second) {  // ascending positions: the first fit is inside or the longest overlap
+                if (++tried > 64) break;
+                const int64_t m = std::min(len, P - c);
+                if (std::memcmp(in_pool.data() + c, row, (size_t)m * sizeof(double)) == 0) {
+                    at = c;
+                    break;
+                }
+            }
+        }
+        in_off[u] = at;
+        for (int64_t j = P - at; j < len; ++j) {
+            where[bits(row[j])].push_back((int64_t)in_pool.size());
+            in_pool.push_back(row[j]);
+        }
     }
 }
 
@@ -189,10 +224,10 @@ void Trial::add_input(const int64_t *active, double *target) {
         const int64_t s0 = m.in_start[a], e = m.in_start[a + 1];
         const int64_t base = m.in_base[a];
         if (base >= 0 && wide) {
-            add_dense_avx512(target + base, m.in_w.data() + s0, e - s0);
+            add_dense_avx512(target + base, m.in_pool.data() + m.in_off[a], e - s0);
         } else if (base >= 0) {  // targets base, base + 1, ...: a dense, vectorisable add (same sums)
             double *__restrict t = target + base;
-            const double *__restrict w = m.in_w.data() + s0;
+            const double *__restrict w = m.in_pool.data() + m.in_off[a];
             const int64_t len = e - s0;
             for (int64_t j = 0; j < len; ++j) t[j] += w[j];
         } else {

@@ -341,6 +341,32 @@ def test_delivery_record_widths(bee_spec, code, float32_weights):
         np.testing.assert_array_equal(b.run(act).spikes, ref_spk)
 
 
+@pytest.mark.parametrize("center_scale", [1.0, 0.37])
+def test_input_weight_pool(bee_spec, code, center_scale):
+    """The contiguous input rows are stored as windows of one pool: the Baxter code's 600 rows of 150
+    weights are one 299-value profile; a code whose rows do not shift by whole neurons shares
+    (almost) nothing. Either way the trial matches the reference stepper."""
+    import dataclasses
+
+    from lsmarm.backends.native import _model
+
+    cd = dataclasses.replace(code, center_scale=center_scale)
+    pool = _model(bee_spec, cd, "bee", "truncate", 30.0).input_pool_size
+    if center_scale == 1.0:
+        assert pool == 2 * 150 - 1
+    else:
+        assert pool > 100 * 150
+    T = 200
+    act = teacher_inputs(cd, T, 4)
+    c, noise = constants_and_noise(bee_spec, 6, T)
+    b = NativeBackend(bee_spec, cd)
+    b.reset(TrialSetup(seed=6, constants=c, noise=noise))
+    ref_spk, ref_v = step_trial(bee_spec, cd, act, c, noise)
+    r = b.run(act, record_v=True)
+    np.testing.assert_array_equal(r.spikes, ref_spk)
+    np.testing.assert_array_equal(r.v, ref_v)
+
+
 def test_model_cache_follows_the_spec(bee_spec, code):
     """The native model cache reuses a model while the spec holds the same read-only arrays, and
     rebuilds it when an array is swapped, or made writeable and changed."""
