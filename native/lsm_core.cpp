@@ -5,8 +5,11 @@
 
 #include <immintrin.h>
 
+#include <pthread.h>
+
 #include <algorithm>
 #include <cmath>
+#include <condition_variable>
 #include <cstring>
 #include <limits>
 #include <unordered_map>
@@ -1231,6 +1234,71 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
 
 // ------------------------------------------------------------------------------------------------
 
+// Workers that stay between calls (starting threads cost 70-180 us per batch call, 1-2 % of an
+// 8-trial batch). The pool is created on first use and never destroyed (its threads sleep on a
+// condition variable until the process ends). A forked child has none of the parent's threads: it
+// drops the pool (pthread_atfork) and makes its own. A call made while the pool is busy (another
+// Python thread, or a nested call) starts its own threads as before.
+namespace {
+struct Pool {
+    std::mutex mu;
+    std::condition_variable wake, done;
+    std::vector<std::thread> threads;
+    const std::function<void()> *job = nullptr;
+    uint64_t gen = 0;  // job number
+    int want = 0;      // workers 0 .. want - 1 take part in job `gen`
+    int running = 0;   // of them, still working
+    std::atomic<bool> busy{false};
+
+    void worker(int id) {
+        uint64_t seen = 0;
+        std::unique_lock<std::mutex> lk(mu);
+        for (;;) {
+            wake.wait(lk, [&] { return gen != seen; });
+            seen = gen;
+            if (id >= want) continue;
+            const std::function<void()> *f = job;
+            lk.unlock();
+            (*f)();
+            lk.lock();
+            if (--running == 0) done.notify_all();
+        }
+    }
+    void run(int helpers, const std::function<void()> &work) {
+        {
+            std::lock_guard<std::mutex> g(mu);
+            while ((int)threads.size() < helpers) {
+                const int id = (int)threads.size();
+                threads.emplace_back([this, id] { worker(id); });
+            }
+            job = &work;
+            want = helpers;
+            running = helpers;
+            ++gen;
+        }
+        wake.notify_all();
+        work();  // the calling thread is a worker too
+        std::unique_lock<std::mutex> lk(mu);
+        done.wait(lk, [&] { return running == 0; });
+        job = nullptr;
+    }
+};
+std::atomic<Pool *> g_pool{nullptr};
+void drop_pool_in_child() { g_pool.store(nullptr); }  // the parent's threads are not in the child
+Pool *pool() {
+    Pool *p = g_pool.load();
+    if (p) return p;
+    static std::once_flag atfork;
+    std::call_once(atfork, [] { pthread_atfork(nullptr, nullptr, drop_pool_in_child); });
+    Pool *fresh = new Pool();
+    if (!g_pool.compare_exchange_strong(p, fresh)) {
+        delete fresh;
+        return p;
+    }
+    return fresh;
+}
+}  // namespace
+
 void parallel_for(int64_t n, int threads, const std::function<void(int64_t)> &fn) {
     if (threads <= 1 || n <= 1) {
         for (int64_t i = 0; i < n; ++i) fn(i);
@@ -1240,7 +1308,7 @@ void parallel_for(int64_t n, int threads, const std::function<void(int64_t)> &fn
     std::atomic<int64_t> next{0};
     std::exception_ptr err;
     std::mutex mu;
-    auto work = [&]() {
+    const std::function<void()> work = [&]() {
         for (;;) {
             const int64_t i = next.fetch_add(1);
             if (i >= n) return;
@@ -1254,12 +1322,17 @@ void parallel_for(int64_t n, int threads, const std::function<void(int64_t)> &fn
             }
         }
     };
-    // nt - 1 new threads; the calling thread is the last worker
-    std::vector<std::thread> pool;
-    pool.reserve(nt - 1);
-    for (int t = 0; t < nt - 1; ++t) pool.emplace_back(work);
-    work();
-    for (auto &th : pool) th.join();
+    Pool *p = pool();
+    if (!p->busy.exchange(true)) {
+        p->run(nt - 1, work);
+        p->busy.store(false);
+    } else {  // nt - 1 threads of its own; the calling thread is the last worker
+        std::vector<std::thread> own;
+        own.reserve(nt - 1);
+        for (int t = 0; t < nt - 1; ++t) own.emplace_back(work);
+        work();
+        for (auto &th : own) th.join();
+    }
     if (err) std::rethrow_exception(err);
 }
 

@@ -457,6 +457,39 @@ def test_batch_closed_loop_threads_identical(bee_spec, code):
     np.testing.assert_array_equal(one.command, r1[3].command)
 
 
+def _batch_commands(spec, code, threads):
+    task = closed_task([spec], code, "single", 60)
+    res = NativeBackend.batch_closed_loop([spec], task, [[TrialSetup(seed=s)] for s in range(6)], threads=threads)
+    return np.stack([r.command for r in res])
+
+
+def test_batch_pool_survives_fork_and_concurrent_calls(bee_spec, code):
+    """The batch's worker threads persist between calls: a forked child (multiprocessing's default
+    on Linux) makes its own, and calls from two Python threads at once both finish with the same
+    results as one thread."""
+    import multiprocessing
+    import threading
+
+    want = _batch_commands(bee_spec, code, 1)
+    np.testing.assert_array_equal(_batch_commands(bee_spec, code, 2), want)  # the pool now exists
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(1) as p:
+        got = p.apply_async(_batch_commands, (bee_spec, code, 2)).get(timeout=120)
+    np.testing.assert_array_equal(got, want)
+    out = [None, None]
+
+    def call(i):
+        out[i] = _batch_commands(bee_spec, code, 2)
+
+    ts = [threading.Thread(target=call, args=(i,)) for i in range(2)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join(timeout=120)
+    for o in out:
+        np.testing.assert_array_equal(o, want)
+
+
 # --------------------------------------------------------------------------------------------------
 # errors
 
