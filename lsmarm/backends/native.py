@@ -47,10 +47,17 @@ Speed: the per-neuron loops, the noise generator, the filter reads and the reado
 widest instruction set the CPU has (AVX-512 F/DQ/VL, else AVX2 with FMA, else SSE2; ``_kernel.lsm_set_isa``
 forces one), each computing the same IEEE operations in the same order, so results do not depend on
 it (tests/test_kernel.py checks every available set). Spike delivery is a branch-free two-pass copy
-and add in the order above; contiguous input projections are added as dense vectors; the noise is
+and add in the order above, over one record per synapse (target and weight; 8 bytes when every weight
+is a float32 value, as in Bee's liquids); contiguous input projections are added as dense vectors
+read from one pool of weights (a population code's shifted tuning curves share it); the noise is
 drawn two steps at a time; the filter feed is fused into the pass that reads it (open-loop states,
-closed-loop readout). ``make bench`` measures it against a floor (the trial's noise plus one pass
-over the neuron arrays per step).
+closed-loop readout). Batches run on worker threads that persist between calls (a forked child
+makes its own). ``make bench`` measures it against a floor (the trial's noise plus one pass over the
+neuron arrays per step).
+
+Models are cached per spec, code and options; a :class:`~lsmarm.liquid.LiquidSpec` holds read-only
+arrays, so the cache checks that the spec still holds the same array objects (and hashes the arrays
+only when they were swapped or made writeable).
 
 Damage: ``Damage.synapse_alive`` zeroes weights, ``Damage.neuron_alive`` freezes neurons (never
 updated, never spike, filter 0; their recorded ``v`` stays the initial value),
