@@ -94,14 +94,24 @@ class LiquidSpec:
                 setattr(self, name, arr)
         check_semantics(self.semantics)
         check_delay_rule(self.delay_rule)
-        # a spec is a value: its arrays are private read-only copies (the caller's stay writeable), so
-        # simulators may cache what they build from them (lsmarm.backends.native checks identity)
-        for name in ("positions", "inhibitory", "pre", "post", "weight", "delay", "U", "D", "F", "i_offset", "v_reset"):
+        self._freeze()
+
+    _ARRAYS = ("positions", "inhibitory", "pre", "post", "weight", "delay", "U", "D", "F", "i_offset", "v_reset")
+
+    def _freeze(self) -> None:
+        """A spec is a value: its arrays are private read-only copies (the caller's stay writeable),
+        so simulators may cache what they build from them (lsmarm.backends.native checks identity)."""
+        for name in self._ARRAYS:
             arr = getattr(self, name)
             if arr is not None and (arr.flags.writeable or arr.base is not None):
                 arr = arr.copy()
                 arr.flags.writeable = False
                 setattr(self, name, arr)
+
+    def __setstate__(self, state: dict) -> None:
+        # unpickled arrays (e.g. in a worker process) come back writeable
+        self.__dict__.update(state)
+        self._freeze()
 
     @property
     def n(self) -> int:

@@ -107,3 +107,7 @@ def test_spec_arrays_are_private_and_read_only(bee_spec):
         spec.weight[0] = 1.0
     w[0] += 1.0  # changing the caller's array does not change the spec
     assert spec.weight[0] == bee_spec.weight[0]
+    import pickle
+
+    back = pickle.loads(pickle.dumps(spec))  # as worker processes get it
+    assert not back.weight.flags.writeable and np.array_equal(back.weight, spec.weight)
