@@ -5,7 +5,9 @@
 
 #include <immintrin.h>
 
+#ifndef _WIN32
 #include <pthread.h>
+#endif
 
 #include <algorithm>
 #include <cmath>
@@ -1289,7 +1291,9 @@ Pool *pool() {
     Pool *p = g_pool.load();
     if (p) return p;
     static std::once_flag atfork;
+#ifndef _WIN32
     std::call_once(atfork, [] { pthread_atfork(nullptr, nullptr, drop_pool_in_child); });
+#endif
     Pool *fresh = new Pool();
     if (!g_pool.compare_exchange_strong(p, fresh)) {
         delete fresh;
