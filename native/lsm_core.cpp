@@ -752,11 +752,13 @@ static LSM_INLINE void run_loop(const LoopArgs &a, SpikeList &spikes, F8 f8, F4 
     tr.collect_spikes_public();
 }
 
-static std::atomic<int> g_isa{-1};  // -1 not chosen yet, 0 sse2, 1 avx2, 2 avx512 (avx2 + AVX-512 F/DQ)
+static std::atomic<int> g_isa{-1};  // -1 not chosen yet, 0 sse2, 1 avx2, 2 avx512 (avx2 + AVX-512 F/DQ/VL/BW)
 
 static int best_isa() {
     __builtin_cpu_init();
-    if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx2"))
+    // level 2 code also uses AVX-512 VL/BW and BMI2 (every CPU with AVX-512 DQ has them; checked anyway)
+    if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512vl") &&
+        __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("bmi2") && __builtin_cpu_supports("avx2"))
         return 2;
     return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") ? 1 : 0;
 }

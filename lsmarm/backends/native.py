@@ -44,7 +44,7 @@ interleaved partial sums (lane ``i % 8`` of the global neuron index, combined
 differs from ``numpy``'s ``@`` in the last bits only.
 
 Speed: the per-neuron loops, the noise generator, the filter reads and the readout dot run on the
-widest instruction set the CPU has (AVX-512 F/DQ/VL, else AVX2 with FMA, else SSE2; ``_kernel.lsm_set_isa``
+widest instruction set the CPU has (AVX-512 F/DQ/VL/BW, else AVX2 with FMA, else SSE2; ``_kernel.lsm_set_isa``
 forces one), each computing the same IEEE operations in the same order, so results do not depend on
 it (tests/test_kernel.py checks every available set). Spike delivery is a branch-free two-pass copy
 and add in the order above, over one record per synapse (target and weight; 8 bytes when every weight
