@@ -9,7 +9,10 @@
 // before it (fast path 0.35, slow path 0.10). A 128-layer table held in 16 zmm registers (permutes
 // instead of gathers) made the fast path no faster (0.365) and doubled the slow draws (2.8 %): 0.53.
 // SplitMix64 words (two 64-bit multiplies, fewer vector operations than wyrand's 128-bit product)
-// made the fast path no faster either and lengthened the slow path's dependency chain.
+// made the fast path no faster either and lengthened the slow path's dependency chain. The fast
+// path is bound by the vector ports (about 40 port-0/5 operations per 16 draws, half of them
+// wyrand's product); collecting the slow draws' positions as 32-bit lanes (one compress per 16 draws
+// instead of two 64-bit ones and their widening) took 10 % off the noise and 3-4 % off whole trials.
 #include <immintrin.h>
 
 #include <algorithm>
@@ -234,7 +237,7 @@ LSM_AVX512_NOISE static void gauss_slow_list(uint64_t kx, const uint64_t *uu, co
 // positions of the lanes that miss the fast test are appended to slow[ns ...].
 LSM_AVX512_NOISE static inline __attribute__((always_inline)) void draw16(__m512i &sv, int64_t i, __mmask16 live,
                                                                        __m512i RB, __m512d SIG, double *o,
-                                                                       int64_t *slow, int64_t &ns) {
+                                                                       int32_t *slow, int64_t &ns) {
     const __m512i MIDX = _mm512_set1_epi32(ZIG_LAYERS - 1);
     const __m512i EVEN = _mm512_set_epi32(30, 28, 26, 24, 22, 20, 18, 16, 14, 12, 10, 8, 6, 4, 2, 0);
     const __m512i ODD = _mm512_set_epi32(31, 29, 27, 25, 23, 21, 19, 17, 15, 13, 11, 9, 7, 5, 3, 1);
@@ -264,15 +267,10 @@ LSM_AVX512_NOISE static inline __attribute__((always_inline)) void draw16(__m512
         _mm512_mask_storeu_pd(o + i + 8, lhi, x1);
     }
     const __mmask16 bad = _mm512_mask_cmpge_epu32_mask(live, mag, kk);
-    // positions r * stride + i + lane (two 8-lane compresses of 64-bit positions)
-    const __m512i pos = _mm512_add_epi32(LANE, _mm512_set1_epi32((int)i));
-    const __m512i plo = _mm512_add_epi64(RB, _mm512_cvtepu32_epi64(_mm512_castsi512_si256(pos)));
-    const __m512i phi = _mm512_add_epi64(RB, _mm512_cvtepu32_epi64(_mm512_extracti64x4_epi64(pos, 1)));
-    const __mmask8 blo = (__mmask8)bad, bhi = (__mmask8)(bad >> 8);
-    _mm512_storeu_si512((void *)(slow + ns), _mm512_maskz_compress_epi64(blo, plo));
-    ns += __builtin_popcount((unsigned)blo);
-    _mm512_storeu_si512((void *)(slow + ns), _mm512_maskz_compress_epi64(bhi, phi));
-    ns += __builtin_popcount((unsigned)bhi);
+    // positions r * stride + i + lane (32-bit: the caller keeps R * stride below 2^31), one compress
+    _mm512_storeu_si512((void *)(slow + ns),
+                        _mm512_maskz_compress_epi32(bad, _mm512_add_epi32(LANE, _mm512_add_epi32(RB, _mm512_set1_epi32((int)i)))));
+    ns += __builtin_popcount((unsigned)bad);
 }
 
 constexpr int64_t SLOW_CHUNK = 256;
@@ -283,12 +281,16 @@ constexpr int64_t SLOW_CHUNK = 256;
 // gauss_slow_list after the last row (several rows at a time keep its 8 lanes busy).
 LSM_AVX512_NOISE static void gauss_rows_avx512(uint64_t kn, uint64_t kx, uint64_t row0, int64_t R, int64_t n,
                                               int64_t stride, double sigma, double *out) {
+    if (R > 1 && R * stride > (int64_t)INT32_MAX) {  // the slow list's positions are int32: row by row
+        for (int64_t r = 0; r < R; ++r) gauss_rows_avx512(kn, kx, row0 + (uint64_t)r, 1, n, stride, sigma, out + r * stride);
+        return;
+    }
     const __m512d SIG = _mm512_set1_pd(sigma);
     const uint64_t nw = row_words(n);
-    // the slow list holds positions r * stride + i (int64: R * stride may pass 2^31)
-    int64_t slow_stack[2048 + 16];
-    std::vector<int64_t> slow_heap;
-    int64_t *slow = slow_stack;
+    // the slow list holds positions r * stride + i
+    int32_t slow_stack[2048 + 16];
+    std::vector<int32_t> slow_heap;
+    int32_t *slow = slow_stack;
     if (R * n > 2048) {
         slow_heap.resize((size_t)(R * n) + 16);
         slow = slow_heap.data();
@@ -302,7 +304,7 @@ LSM_AVX512_NOISE static void gauss_rows_avx512(uint64_t kn, uint64_t kx, uint64_
         __m512i sv = _mm512_add_epi64(_mm512_set1_epi64((long long)s0),
                                       _mm512_mullo_epi64(_mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0),
                                                          _mm512_set1_epi64((long long)WY_P0)));
-        const __m512i RB = _mm512_set1_epi64(r * stride);
+        const __m512i RB = _mm512_set1_epi32((int)(r * stride));
         int64_t i = 0;
         for (; i + 16 <= n; i += 16) draw16(sv, i, (__mmask16)0xffff, RB, SIG, o, slow, ns);
         if (i < n) draw16(sv, i, (__mmask16)((1u << (n - i)) - 1), RB, SIG, o, slow, ns);
