@@ -10,7 +10,7 @@
 // instead of gathers) made the fast path no faster (0.365) and doubled the slow draws (2.8 %): 0.53.
 // SplitMix64 words (two 64-bit multiplies, fewer vector operations than wyrand's 128-bit product)
 // made the fast path no faster either and lengthened the slow path's dependency chain. The fast
-// path is bound by the vector ports (about 40 port-0/5 operations per 16 draws, half of them
+// path is bound by the vector ports (about 45 port-0/5 operations per 16 draws, half of them
 // wyrand's product); collecting the slow draws' positions as 32-bit lanes (one compress per 16 draws
 // instead of two 64-bit ones and their widening) took 10 % off the noise and 3-4 % off whole trials.
 #include <immintrin.h>
