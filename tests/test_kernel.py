@@ -13,7 +13,7 @@ from lsmarm.encoding import arm2dof_code, baxter_code, baxter_index_noise
 from lsmarm.liquid import Damage, kill_neurons, drop_synapses, trial_constants
 from lsmarm.readout import filter_states
 
-from .reference_steppers import ReferenceStepper, closed_loop_reference, step_trial
+from .reference_steppers import closed_loop_reference, step_trial
 
 
 @pytest.fixture(scope="module")

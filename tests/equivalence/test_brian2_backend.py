@@ -9,7 +9,7 @@ from lsmarm import equivalence as eq
 from lsmarm.backends.protocol import TrialSetup
 from lsmarm.liquid import Damage
 
-from .conftest import cached, require
+from .conftest import require
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,5 @@
 """Top-level trial functions for the runner tests (picklable for the process pool)."""
 
-import os
 import time
 
 import numpy as np
