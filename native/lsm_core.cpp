@@ -603,8 +603,9 @@ template <int W, class Sink = FlagSink, bool ALL = false>
 inline int64_t exact_body(const LoopArgs &a) {
     int64_t cnt = 0;
     // local copies: the lane stores (memcpy) may alias anything, so members of `a` would be reloaded
+    // (no v_reset or tref here: exact resets and holds after delivery, in step_exact)
     double *const __restrict v_ = a.v, *const __restrict t_ = a.t, *const __restrict ie_ = a.ie, *const __restrict ii_ = a.ii;
-    const double *const io_ = a.io, *const nz_ = a.nz, *const vr_ = a.vr, *const tr_ = a.tr;
+    const double *const io_ = a.io, *const nz_ = a.nz;
     const int64_t *const am_ = a.am;
     const int64_t np = a.np;
     typedef Lane<W> L;
