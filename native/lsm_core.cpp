@@ -1025,10 +1025,15 @@ static inline double dot_combine(const double *a) {
     return ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
 }
 
-static LSM_INLINE void dot_scalar(const double *fm, const int64_t *fl, const double *E, int64_t k, const double *C, int64_t ldc,
-                       int J, int64_t i0, int64_t i1, int64_t off, double *acc) {
+// FEED: this step's spikes (bits) are fed to the filter first, as Trial::feed_filter would (fm and fl
+// are written only then)
+template <bool FEED = false>
+static LSM_INLINE void dot_scalar(const double *fm, const int64_t *fl, const double *E, int64_t k, const double *C,
+                                  int64_t ldc, int J, int64_t i0, int64_t i1, int64_t off, double *acc,
+                                  const uint8_t *bits = nullptr) {
     for (int64_t i = i0; i < i1; ++i) {
-        const double r = fm[i] * E[k - fl[i]];
+        const double r = FEED ? feed_read_one(const_cast<double *>(fm), const_cast<int64_t *>(fl), bits, E, k, i)
+                              : fm[i] * E[k - fl[i]];
         const int64_t gi = off + i;
         double *a = acc + (gi & (DOTW - 1));
         for (int j = 0; j < J; ++j) a[DOTW * j] = __builtin_fma(r, C[(size_t)j * ldc + gi], a[DOTW * j]);
@@ -1069,17 +1074,6 @@ __attribute__((target("avx2,fma"))) static void dot_avx2(const double *fm, const
     dot_scalar(fm, fl, E, k, C, ldc, J, i1, n, off, acc);
 }
 
-// dot_scalar that first feeds this step's spikes (bits) to the filter, as Trial::feed_filter would
-static LSM_INLINE void dot_scalar_feed(double *fm, int64_t *fl, const uint8_t *bits, const double *E, int64_t k, const double *C,
-                            int64_t ldc, int J, int64_t i0, int64_t i1, int64_t off, double *acc) {
-    for (int64_t i = i0; i < i1; ++i) {
-        const double r = feed_read_one(fm, fl, bits, E, k, i);
-        const int64_t gi = off + i;
-        double *a = acc + (gi & (DOTW - 1));
-        for (int j = 0; j < J; ++j) a[DOTW * j] = __builtin_fma(r, C[(size_t)j * ldc + gi], a[DOTW * j]);
-    }
-}
-
 // one 8-lane register per output: one dependent add per 8 neurons; this step's spikes (bits) are fed
 // to the filter in the same pass (the read of a spiking neuron is its new fm, E[0] = 1)
 template <int J>
@@ -1088,7 +1082,7 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx2"))) static void dot_avx512
                                                                                 int64_t k, const double *C, int64_t ldc,
                                                                                 int64_t n, int64_t off, double *acc) {
     const int64_t i0 = dot_head(off, n);
-    dot_scalar_feed(fm, fl, bits, E, k, C, ldc, J, 0, i0, off, acc);
+    dot_scalar<true>(fm, fl, E, k, C, ldc, J, 0, i0, off, acc, bits);
     const int64_t i1 = i0 + (n - i0) / 8 * 8;
     __m512d A[J];
     for (int j = 0; j < J; ++j) A[j] = _mm512_loadu_pd(acc + DOTW * j);
@@ -1105,7 +1099,7 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx2"))) static void dot_avx512
         for (int j = 0; j < J; ++j) A[j] = _mm512_fmadd_pd(r, _mm512_loadu_pd(Cg + (size_t)j * ldc + i), A[j]);
     }
     for (int j = 0; j < J; ++j) _mm512_storeu_pd(acc + DOTW * j, A[j]);
-    dot_scalar_feed(fm, fl, bits, E, k, C, ldc, J, i1, n, off, acc);
+    dot_scalar<true>(fm, fl, E, k, C, ldc, J, i1, n, off, acc, bits);
 }
 
 // the filter read of trial T at its last step fused with the readout dot product; feeds the step's

@@ -205,9 +205,14 @@ _PROJECTIONS: dict = {}
 _SPEC_ARRAYS = ("inhibitory", "pre", "post", "weight", "delay", "U", "D", "F")
 
 
+def _settings(spec: LiquidSpec) -> tuple:
+    """The spec's non-array fields a model is built from."""
+    return spec.params, spec.semantics, spec.stp, spec.delay_rule, spec.v_reset_per_spike
+
+
 def _fingerprint(spec: LiquidSpec) -> int:
     parts = [getattr(spec, k).tobytes() for k in _SPEC_ARRAYS]
-    return hash((tuple(parts), spec.params, spec.semantics, spec.stp, spec.delay_rule, spec.v_reset_per_spike))
+    return hash((tuple(parts), _settings(spec)))
 
 
 def _unchanged(spec: LiquidSpec, arrays: tuple, settings: tuple) -> bool:
@@ -218,7 +223,7 @@ def _unchanged(spec: LiquidSpec, arrays: tuple, settings: tuple) -> bool:
         b = getattr(spec, name)
         if b is not a or b.flags.writeable:
             return False
-    return settings == (spec.params, spec.semantics, spec.stp, spec.delay_rule, spec.v_reset_per_spike)
+    return settings == _settings(spec)
 
 
 def _projection(spec: LiquidSpec, code: PopulationCode | None):
@@ -262,7 +267,7 @@ def _model(spec: LiquidSpec, code: PopulationCode | None, sem: str, rule: str, t
         return hit[2]
     fp = _fingerprint(spec)
     arrays = tuple(getattr(spec, k) for k in _SPEC_ARRAYS)
-    settings = (spec.params, spec.semantics, spec.stp, spec.delay_rule, spec.v_reset_per_spike)
+    settings = _settings(spec)
     if hit is not None and hit[0] == fp and hit[1] is code:
         per_spec[key] = (fp, code, hit[2], arrays, settings)
         return hit[2]
