@@ -3,6 +3,12 @@
 Filter (FACTS section 1; tau 30 ms): per neuron a value ``m`` and the time ``t_last`` of its last
 spike; on a spike at time t: ``m = m exp(-(t - t_last)/tau) + 1; t_last = t``; read at time t:
 ``m exp(-(t - t_last)/tau)``. Step k is at time ``t = k dt`` (ms). A neuron that never spiked reads 0.
+We evaluate it recursively, as one multiply per neuron and step: ``x_k = x_(k-1) e + s_k`` with
+``e = exp(-dt/tau)`` (:func:`filter_decay`) and ``s_k`` = 1 where the neuron spiked in step k, else 0.
+In exact arithmetic this is the formula above; in float64 the two differ by a few units in the last
+place (about 1e-13 relative after 1000 steps, tested). Every simulator here (numpy, Brian2, the
+native kernel, the SpiNNaker emulator) computes this recursion with the same ``e``, so their states
+agree bit for bit when their spikes do.
 
 Readouts follow scikit-learn: hyper-parameters in ``__init__``, learned ``coef_`` (n_out, n_in) and
 ``intercept_`` (n_out,) as plain arrays, ``fit``/``predict``. The robot command is
@@ -18,49 +24,49 @@ import numpy as np
 FILTER_TAU_MS = 30.0
 
 
-def filter_states(spikes: np.ndarray, dt: float = 2.0, tau: float = FILTER_TAU_MS,
-                  t0_step: int = 0) -> np.ndarray:
-    """Filtered states (T, N) of a (T, N) spike raster, read after each step's spikes (closed form).
+def filter_decay(dt: float, tau: float = FILTER_TAU_MS) -> float:
+    """``exp(-dt/tau)``: the filter's decay over one step of ``dt`` ms (the one double every simulator
+    here multiplies by)."""
+    dt, tau = float(dt), float(tau)
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt={dt} is out of range; allowed (0, inf) ms")
+    if not (np.isfinite(tau) and tau > 0):
+        raise ValueError(f"tau={tau} is out of range; allowed (0, inf) ms")
+    return float(np.exp(-dt / tau))
 
-    Row k is the filter read at t = (k + t0_step) dt having fed the spikes of steps <= k."""
+
+def filter_states(spikes: np.ndarray, dt: float = 2.0, tau: float = FILTER_TAU_MS) -> np.ndarray:
+    """Filtered states (T, N) of a (T, N) spike raster: row k is the read after feeding the spikes of
+    steps <= k (``x_k = x_(k-1) e + s_k``, see the module's docstring)."""
     spikes = np.asarray(spikes, dtype=bool)
+    if spikes.ndim != 2:
+        raise ValueError(f"spikes must be a (steps, neurons) raster, got shape {spikes.shape}")
+    e = filter_decay(dt, tau)
     T, N = spikes.shape
-    m = np.zeros(N)
-    t_last = np.full(N, -np.inf)
+    x = np.zeros(N)
     out = np.empty((T, N))
     for k in range(T):
-        t = (k + t0_step) * dt
-        s = spikes[k]
-        if s.any():
-            m[s] = m[s] * np.exp(-(t - t_last[s]) / tau) + 1.0
-            t_last[s] = t
-        out[k] = np.where(np.isfinite(t_last), m * np.exp(-(t - t_last) / tau), 0.0)
+        x = x * e + spikes[k]
+        out[k] = x
     return out
 
 
 class MembraneFilter:
-    """The same filter, stepwise: ``update(spikes, t)`` feeds one step's spikes and returns the read."""
+    """The same filter, stepwise: ``update(spikes)`` feeds one step's spikes and returns the read."""
 
-    def __init__(self, n: int, tau: float = FILTER_TAU_MS):
-        if tau <= 0:
-            raise ValueError(f"tau={tau} is out of range; allowed (0, inf) ms")
-        self.tau = float(tau)
-        self.m = np.zeros(n)
-        self.t_last = np.full(n, -np.inf)
+    def __init__(self, n: int, dt: float, tau: float = FILTER_TAU_MS):
+        self.e = filter_decay(dt, tau)
+        self.dt, self.tau = float(dt), float(tau)
+        self.x = np.zeros(n)
 
-    def update(self, spikes: np.ndarray, t: float) -> np.ndarray:
-        """Feed the (N,) bool spikes of the step at time t (ms); return the (N,) read at t."""
-        s = np.asarray(spikes, dtype=bool)
-        self.m[s] = self.m[s] * np.exp(-(t - self.t_last[s]) / self.tau) + 1.0
-        self.t_last[s] = t
-        return self.read(t)
+    def update(self, spikes: np.ndarray) -> np.ndarray:
+        """Feed the (N,) bool spikes of the next step; return the (N,) read after it (a copy)."""
+        self.x = self.x * self.e + np.asarray(spikes, dtype=bool)
+        return self.x.copy()
 
-    def read(self, t: float) -> np.ndarray:
-        """(N,) filter value at time t (ms)."""
-        live = np.isfinite(self.t_last)
-        out = np.zeros_like(self.m)
-        out[live] = self.m[live] * np.exp(-(t - self.t_last[live]) / self.tau)
-        return out
+    def read(self) -> np.ndarray:
+        """(N,) filter value after the last step fed (a copy)."""
+        return self.x.copy()
 
 
 # --------------------------------------------------------------------------------------------------

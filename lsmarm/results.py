@@ -28,10 +28,11 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 MANIFEST_VERSION = 1
-NUMERICS_VERSION = 3
+NUMERICS_VERSION = 4
 """Raised whenever a change to the code changes the numbers a trial gives for the same configuration
 and seed (1: the first kernel; 2: its noise drawn as 32-bit ziggurat draws, two per random word;
-3: the closed-loop readout summed with fused multiply-adds)."""
+3: the closed-loop readout summed with fused multiply-adds; 4: the membrane filter evaluated
+recursively, ``x = x exp(-dt/tau) + spike``, instead of from the age of the last spike)."""
 _BATCH_RE = re.compile(r"^batch_(\d+)_(\d+)\.npz$")
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.\-]+$")
 

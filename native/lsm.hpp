@@ -178,8 +178,9 @@ struct Model {
     std::vector<double> in_pool;
     std::vector<int64_t> in_off;
     void index_inputs();
-    // filter table: ftab[n] = exp(-(n dt)/tau) as numpy computes it
-    std::vector<double> ftab;
+    // the membrane filter's decay over one step, exp(-dt/tau) as numpy computes it
+    // (lsmarm.readout.filter_decay): the filter is x = x * fdecay + spike
+    double fdecay = 0.0;
 
     void build(const int64_t *pre, const int64_t *post_, const double *w_, const int64_t *dsteps, const double *U_,
                const double *D_, const double *F_, int64_t S);
@@ -243,10 +244,9 @@ struct Trial {
     int64_t nrow0 = -1;
     const double *resets = nullptr;
     int64_t reset_rows = 0;
-    // membrane filter: value fm after the last spike of neuron i at step fl (fm = 0, fl = 0 before the
-    // first spike, which reads 0 * E[s] = 0, as filter_states's 0)
-    avec<double> fm;
-    avec<int64_t> fl;
+    // membrane filter (lsmarm.readout.filter_states): the read after the last step, x = x * fdecay +
+    // spike per step (0 before the first spike; a dead neuron stays 0)
+    avec<double> fx;
 
     // AVX-512 loops: this step's spikes also as bits (neuron i = bit i % 8 of byte i / 8; 8 spare bytes);
     // bits_ok: this step's loop wrote them (the other loops leave only the list, and the passes that
@@ -255,28 +255,21 @@ struct Trial {
     bool bits_ok = false;
 
     void reset(const Model &model, const TrialConfig &cfg);
-    // one step with G active input indices (validated by the caller); fills `spikes`, feeds the filter
-    void step(const int64_t *active) {
-        advance(active);
-        feed_filter();
-    }
-    // the step without the filter feed: follow it by feed_filter() or by a call that feeds and reads
-    // in one pass (read_feed, the closed loop's readout)
-    void advance(const int64_t *active);
-    // feed this step's spikes to the filter and write its read at this step to out (n,): the values
-    // of feed_filter() + read_all(out), one pass over the neurons on AVX-512
-    void read_feed(double *out);
+    // one step with G active input indices (validated by the caller): fills `spikes`, feeds the
+    // filter and, when frow is given, writes the filter's read after the step to frow (n,). The bee
+    // loop on AVX-512 feeds the filter in its own pass over the neurons; the other loops in a pass
+    // after it (the same values).
+    void advance(const int64_t *active, double *frow = nullptr);
+    void step(const int64_t *active) { advance(active); }
     // this step's spikes as a bool row (n,): every entry written
     void spike_row(bool *row) const;
-    void feed_filter();
-    // filter read at step s (the step whose spikes were fed last: s = k - 1)
-    inline double read(int64_t i, int64_t s) const { return fm[i] * M->ftab[s - fl[i]]; }
+    // the filter's read after the last step (n,)
     void read_all(double *out) const;
     void collect_spikes_public() { collect_spikes(); }
 
    private:
     void noise_row(const double *&nz);
-    void step_bee(const int64_t *active, const double *nz);
+    bool step_bee(const int64_t *active, const double *nz, double *frow);
     void step_exact(const int64_t *active, const double *nz);
     void step_spinnaker(const int64_t *active, const double *nz);
     void deliver(int32_t pre, int d, double tnow);
@@ -284,7 +277,8 @@ struct Trial {
     void deliver_stp(int64_t s0, int64_t s1, double *tgt, double tnow);
     void add_input(const int64_t *active, double *target);
     void collect_spikes();
-    struct LoopArgs loop_args(const double *nz);
+    void feed_pass(double *frow);
+    struct LoopArgs loop_args(const double *nz, double *frow);
 };
 
 // ISA of the vector loops: 2 = AVX-512 (F, DQ; with AVX2), 1 = AVX2, 0 = SSE2 (same results);

@@ -187,8 +187,7 @@ void Trial::reset(const Model &model, const TrialConfig &cfg) {
     nrow0 = -1;
     resets = cfg.resets;
     reset_rows = cfg.reset_rows;
-    fm.assign(np_, 0.0);
-    fl.assign(np_, 0);
+    fx.assign(np_, 0.0);
     smask.assign(np_ / 8 + 8, 0);
     bits_ok = false;
 }
@@ -326,103 +325,18 @@ void Trial::deliver_stp(int64_t s0, int64_t s1, double *tgt, double tnow) {
     }
 }
 
-void Trial::feed_filter() {
-    const int64_t s = k - 1;  // the step just done
-    const double *E = M->ftab.data();
-    double *__restrict pm = fm.data();
-    int64_t *__restrict pl = fl.data();
-    for (int32_t i : spikes) {
-        pm[i] = pm[i] * E[s - pl[i]] + 1.0;
-        pl[i] = s;
-    }
+// the filter feed of the loops that do not feed it themselves: x = x * fdecay, then + 1 for this
+// step's spikes (the values of the AVX-512 bee loop's x * fdecay, + 1 where it spiked)
+void Trial::feed_pass(double *frow) {
+    const int64_t np_ = padded(M->n);
+    const double e = M->fdecay;
+    double *__restrict x = fx.data();
+    for (int64_t i = 0; i < np_; ++i) x[i] = x[i] * e;
+    for (int32_t i : spikes) x[i] = x[i] + 1.0;
+    if (frow) std::copy(x, x + M->n, frow);
 }
 
-__attribute__((target("avx2"))) static void read_avx2(const double *fm, const int64_t *fl, const double *E, int64_t s,
-                                                      int64_t n, double *out) {
-    const __m256i S = _mm256_set1_epi64x(s);
-    int64_t i = 0;
-    for (; i + 4 <= n; i += 4) {
-        const __m256i idx = _mm256_sub_epi64(S, _mm256_loadu_si256((const __m256i *)(fl + i)));
-        _mm256_storeu_pd(out + i, _mm256_mul_pd(_mm256_loadu_pd(fm + i), _mm256_i64gather_pd(E, idx, 8)));
-    }
-    for (; i < n; ++i) out[i] = fm[i] * E[s - fl[i]];
-}
-
-// the filter read of neuron i at step s, after feeding this step's spike (bit i of bits) when it has
-// one: a spiking neuron reads its new fm (fm E[s - fl] + 1, read at E[0] = 1)
-static LSM_INLINE double feed_read_one(double *fm, int64_t *fl, const uint8_t *bits, const double *E, int64_t s,
-                                       int64_t i) {
-    const double r = fm[i] * E[s - fl[i]];
-    if (!(bits[i >> 3] >> (i & 7) & 1)) return r;
-    fm[i] = r + 1.0;
-    fl[i] = s;
-    return fm[i];
-}
-
-// the spike bits of neurons i .. i + 7 (any i; the bit array has spare bytes)
-static LSM_INLINE unsigned bits8(const uint8_t *bits, int64_t i) {
-    uint16_t b2;
-    __builtin_memcpy(&b2, bits + (i >> 3), 2);
-    return (unsigned)(b2 >> (i & 7)) & 0xff;
-}
-
-// The filter read of every neuron at step s into out; FEED: this step's spikes (bits) are fed first,
-// in the same pass (both need E[s - fl], one gather). FEED = false never writes fm or fl. A whole
-// trial's states (T x N) do not stay in cache: 64-byte aligned rows go out with streaming stores (no
-// read for ownership); the lanes before the first aligned address are done one by one.
-template <bool FEED>
-LSM_AVX512_FN static void read_pass_avx512(double *fm, int64_t *fl, const uint8_t *bits, const double *E, int64_t s,
-                                           int64_t n, double *out) {
-    const __m512i S = _mm512_set1_epi64(s);
-    const __m512d ONE = _mm512_set1_pd(1.0);
-    auto one = [&](int64_t i) { out[i] = FEED ? feed_read_one(fm, fl, bits, E, s, i) : fm[i] * E[s - fl[i]]; };
-    int64_t i = 0;
-    const bool stream = n >= 64 && ((uintptr_t)out & 7) == 0;
-    if (stream)
-        for (; ((uintptr_t)(out + i) & 63) != 0; ++i) one(i);
-    for (; i + 8 <= n; i += 8) {
-        const __m512i l = _mm512_loadu_si512((const void *)(fl + i));
-        __m512d r = _mm512_mul_pd(_mm512_loadu_pd(fm + i), _mm512_i64gather_pd(_mm512_sub_epi64(S, l), E, 8));
-        if (FEED) {
-            const __mmask8 sp = _cvtu32_mask8(bits8(bits, i));
-            r = _mm512_mask_add_pd(r, sp, r, ONE);
-            _mm512_mask_storeu_pd(fm + i, sp, r);
-            _mm512_mask_storeu_epi64(fl + i, sp, S);
-        }
-        if (stream)
-            _mm512_stream_pd(out + i, r);
-        else
-            _mm512_storeu_pd(out + i, r);
-    }
-    if (stream) _mm_sfence();
-    for (; i < n; ++i) one(i);
-}
-
-void Trial::read_all(double *out) const {
-    const int64_t s = k - 1;
-    const int64_t n = M->n;
-    const double *E = M->ftab.data();
-    if (isa_level() == 2) {
-        // FEED = false: fm and fl are only read
-        read_pass_avx512<false>(const_cast<double *>(fm.data()), const_cast<int64_t *>(fl.data()), nullptr, E, s, n,
-                                out);
-        return;
-    }
-    if (isa_level() >= 1) {
-        read_avx2(fm.data(), fl.data(), E, s, n, out);
-        return;
-    }
-    for (int64_t i = 0; i < n; ++i) out[i] = fm[i] * E[s - fl[i]];
-}
-
-void Trial::read_feed(double *out) {
-    if (bits_ok) {
-        read_pass_avx512<true>(fm.data(), fl.data(), smask.data(), M->ftab.data(), k - 1, M->n, out);
-        return;
-    }
-    feed_filter();
-    read_all(out);
-}
+void Trial::read_all(double *out) const { std::copy(fx.begin(), fx.begin() + M->n, out); }
 
 // AVX-512: the spike bits widened to bytes, 64 at a time
 LSM_AVX512_BW static void spike_row_avx512(const uint8_t *bits, int64_t n, bool *row) {
@@ -445,23 +359,23 @@ void Trial::spike_row(bool *row) const {
     for (int32_t i : spikes) row[i] = true;
 }
 
-void Trial::advance(const int64_t *active) {
+void Trial::advance(const int64_t *active, double *frow) {
     const double *nz = nullptr;
+    // noise is drawn for every neuron each step; drawing it first changes no value
+    noise_row(nz);
+    bool fed = false;  // the loop fed the filter
     switch (M->sem) {
         case BEE:
-            // noise is drawn for every neuron each step; drawing it first changes no value
-            noise_row(nz);
-            step_bee(active, nz);
+            fed = step_bee(active, nz, frow);
             break;
         case EXACT:
-            noise_row(nz);
             step_exact(active, nz);
             break;
         default:
-            noise_row(nz);
             step_spinnaker(active, nz);
             break;
     }
+    if (!fed) feed_pass(frow);
     ++k;
 }
 
@@ -530,6 +444,7 @@ struct Lane {
 
 struct LoopArgs {
     int64_t np;
+    int64_t nrow;  // neurons (the row length of frow)
     double *v, *t, *ie, *ii;
     const double *io, *nz, *vr, *tr;
     const int64_t *am;
@@ -539,6 +454,9 @@ struct LoopArgs {
     double vth, vrest, dt;
     int32_t *spk_out;  // AVX-512 loops: the spike list is written here directly (count returned)
     uint8_t *smask;    // AVX-512 loops: and the spike bits
+    double *fx;        // the AVX-512 bee loop: the filter (fed in the loop, x = x * fdecay + spike)
+    double *frow;      // and its read after the step (n,), or null
+    double fdecay;
     bool all_alive;  // no neuron killed (the padding lanes beyond n are then computed like live ones)
 };
 
@@ -673,15 +591,21 @@ inline int64_t spinnaker_body(const LoopArgs &a) {
 #define LSM_AVX512 __attribute__((target("avx512f,avx512dq,avx512vl,avx2"), flatten))
 // the bee loop written with AVX-512 masks directly (bee_body's operations, in its order, on the same
 // values): the generic lane code turns masks into vectors and back, 4-5 more vector operations per 8
-// neurons in a loop that the vector ports bound
-template <bool ALL>
+// neurons in a loop that the vector ports bound. It also feeds the membrane filter (x = x * fdecay,
+// + 1 where the neuron spiked: two operations per 8 neurons where a pass of its own took 15 % of an
+// open-loop trial) and writes the filter's read to the row `frow`: OUT 0 no row, 1 unaligned stores,
+// 2 streaming stores (every row 64-byte aligned: a whole trial's rows do not stay in cache, and
+// streaming stores skip the read for ownership).
+template <bool ALL, int OUT>
 LSM_AVX512 static int64_t bee_avx512_body(const LoopArgs &a) {
     double *const __restrict v_ = a.v, *const __restrict t_ = a.t, *const __restrict ie_ = a.ie, *const __restrict ii_ = a.ii;
     const double *const io_ = a.io, *const nz_ = a.nz, *const vr_ = a.vr, *const tr_ = a.tr;
     const int64_t *const am_ = a.am;
     int32_t *const out = a.spk_out;
     uint8_t *const bits = a.smask;
-    const int64_t np = a.np;
+    double *const fx = a.fx, *const frow = a.frow;
+    const int64_t np = a.np, nrow = a.nrow;
+    const __m512d FD = _mm512_set1_pd(a.fdecay), ONE = _mm512_set1_pd(1.0);
     const __m512d VTH = _mm512_set1_pd(a.vth), LO = _mm512_set1_pd(-a.vth), VREST = _mm512_set1_pd(a.vrest),
                   DT = _mm512_set1_pd(a.dt), NDT = _mm512_set1_pd(0.0 - a.dt), KC = _mm512_set1_pd(a.c[2]),
                   KM = _mm512_set1_pd(a.c[3]), DE = _mm512_set1_pd(a.c[0]), DI = _mm512_set1_pd(a.c[1]),
@@ -718,11 +642,31 @@ LSM_AVX512 static int64_t bee_avx512_body(const LoopArgs &a) {
         _mm256_storeu_si256((__m256i *)(out + cnt), _mm256_maskz_compress_epi32(spk, lane));
         cnt += __builtin_popcount((unsigned)spk);
         lane = _mm256_add_epi32(lane, EIGHT);
+        // the filter: x * fdecay, + 1 where spiking (dead lanes never spike and stay 0)
+        __m512d x = _mm512_mul_pd(_mm512_loadu_pd(fx + i), FD);
+        x = _mm512_mask_add_pd(x, spk, x, ONE);
+        _mm512_storeu_pd(fx + i, x);
+        if (OUT) {
+            if (i + 8 > nrow)  // the padding lanes are not in the row
+                _mm512_mask_storeu_pd(frow + i, (__mmask8)((1u << (nrow - i)) - 1), x);
+            else if (OUT == 2)
+                _mm512_stream_pd(frow + i, x);
+            else
+                _mm512_storeu_pd(frow + i, x);
+        }
     }
+    if (OUT == 2) _mm_sfence();
     return cnt;
 }
+template <bool ALL>
+LSM_AVX512 static int64_t bee_avx512_out(const LoopArgs &a) {
+    if (!a.frow) return bee_avx512_body<ALL, 0>(a);
+    // streaming stores when every row is 64-byte aligned (rows of a multiple of 8 doubles)
+    if (((uintptr_t)a.frow & 63) == 0 && a.nrow % 8 == 0) return bee_avx512_body<ALL, 2>(a);
+    return bee_avx512_body<ALL, 1>(a);
+}
 LSM_AVX512 static int64_t bee_avx512(const LoopArgs &a) {
-    return a.all_alive ? bee_avx512_body<true>(a) : bee_avx512_body<false>(a);
+    return a.all_alive ? bee_avx512_out<true>(a) : bee_avx512_out<false>(a);
 }
 LSM_AVX512 static int64_t exact_avx512(const LoopArgs &a) {
     return a.all_alive ? exact_body<8, ListSink8, true>(a) : exact_body<8, ListSink8, false>(a);
@@ -783,9 +727,10 @@ bool set_isa(int level) {
     return true;
 }
 
-LoopArgs Trial::loop_args(const double *nz) {
+LoopArgs Trial::loop_args(const double *nz, double *frow) {
     LoopArgs a;
     a.np = padded(M->n);
+    a.nrow = M->n;
     a.v = v.data();
     a.t = timer.data();
     a.ie = pie();
@@ -804,6 +749,9 @@ LoopArgs Trial::loop_args(const double *nz) {
     a.spk_out = spikes.buf.data();
     a.smask = smask.data();
     a.all_alive = all_alive;
+    a.fx = fx.data();
+    a.frow = frow;
+    a.fdecay = M->fdecay;
     return a;
 }
 
@@ -826,14 +774,15 @@ void Trial::collect_spikes() {
 //   else v = v + ((ie + ii + i_offset + noise) * kc + (v_rest - v) * km); clamp [-v_thresh, v_thresh];
 //   timer = max(timer, 0) - dt. A dead neuron keeps v and timer and never spikes. (The decay of line 1
 //   is applied at the end of the previous step's loop, so between steps ie and ii hold decayed values.)
-void Trial::step_bee(const int64_t *active, const double *nz) {
+bool Trial::step_bee(const int64_t *active, const double *nz, double *frow) {
     // ie, ii arrive already decayed by the previous step's loop (zero at the start: 0 * de = 0)
     deliver_list(spikes.begin(), spikes.size(), 0);
-    LoopArgs a = loop_args(nz);
+    LoopArgs a = loop_args(nz, frow);
     // this step's input is added in its own pass: fused into the AVX-512 loop (a range test per input
     // group and block) it made the loop slower than the dense adds (measured, round 2)
     add_input(active, pie());
     run_loop(a, spikes, bee_avx512, bee_avx2, bee_sse2, *this);
+    return bits_ok;  // the AVX-512 loop fed the filter
 }
 
 // "exact": c = [Pmm, Pme, Pmi, Pmc, Pee, Pii] (exact propagators over dt, native.step_constants):
@@ -847,7 +796,7 @@ void Trial::step_bee(const int64_t *active, const double *nz) {
 void Trial::step_exact(const int64_t *active, const double *nz) {
     const Model &m = *M;
     const int64_t n = m.n;
-    const LoopArgs a = loop_args(nz);
+    const LoopArgs a = loop_args(nz, nullptr);
     run_loop(a, spikes, exact_avx512, exact_avx2, exact_sse2, *this);
     double *pv = v.data(), *pt = timer.data();
     const double tnow = (double)k * m.dt;
@@ -894,7 +843,7 @@ void Trial::step_exact(const int64_t *active, const double *nz) {
 void Trial::step_spinnaker(const int64_t *active, const double *nz) {
     const Model &m = *M;
     const int64_t np_ = padded(m.n);
-    LoopArgs a = loop_args(nz);
+    LoopArgs a = loop_args(nz, nullptr);
     a.rbe = rbe.data() + (size_t)(k % R) * np_;
     a.rbi = rbi.data() + (size_t)(k % R) * np_;
     run_loop(a, spikes, spinnaker_avx512, spinnaker_avx2, spinnaker_sse2, *this);
@@ -1013,11 +962,11 @@ int64_t encode_index(const double *grid, int64_t M, bool sorted, double value) {
     return best;
 }
 
-// The readout dot products of one liquid, fused with the filter read r_i = fm_i E[k - fl_i]:
-// acc[8 j + l] = fma(r_i, C[j ldc + off + i], acc[8 j + l]) for the neurons with (off + i) % 8 == l, in
+// The readout dot products of one liquid over its filter's read x (Trial::fx):
+// acc[8 j + l] = fma(x_i, C[j ldc + off + i], acc[8 j + l]) for the neurons with (off + i) % 8 == l, in
 // ascending i (8 interleaved partial sums per output, combined ((a0 + a1) + (a2 + a3)) + ((a4 + a5) +
 // (a6 + a7)) by dot_combine). Fused multiply-adds are rounded once, exactly as IEEE says, so every ISA
-// gives the same sums (the SSE2 fallback through libm's fma). Neurons that never spiked have fm = 0
+// gives the same sums (the SSE2 fallback through libm's fma). Neurons that never spiked have x = 0
 // and add exact zeros (a sum that starts at +0 is unchanged by +-0).
 constexpr int DOTW = 8;
 
@@ -1025,18 +974,12 @@ static inline double dot_combine(const double *a) {
     return ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
 }
 
-// FEED: this step's spikes (bits) are fed to the filter first, as Trial::feed_filter would (fm and fl
-// are written only then)
-template <bool FEED = false>
-static LSM_INLINE void dot_scalar(const double *fm, const int64_t *fl, const double *E, int64_t k, const double *C,
-                                  int64_t ldc, int J, int64_t i0, int64_t i1, int64_t off, double *acc,
-                                  const uint8_t *bits = nullptr) {
+static LSM_INLINE void dot_scalar(const double *x, const double *C, int64_t ldc, int J, int64_t i0, int64_t i1,
+                                  int64_t off, double *acc) {
     for (int64_t i = i0; i < i1; ++i) {
-        const double r = FEED ? feed_read_one(const_cast<double *>(fm), const_cast<int64_t *>(fl), bits, E, k, i)
-                              : fm[i] * E[k - fl[i]];
         const int64_t gi = off + i;
         double *a = acc + (gi & (DOTW - 1));
-        for (int j = 0; j < J; ++j) a[DOTW * j] = __builtin_fma(r, C[(size_t)j * ldc + gi], a[DOTW * j]);
+        for (int j = 0; j < J; ++j) a[DOTW * j] = __builtin_fma(x[i], C[(size_t)j * ldc + gi], a[DOTW * j]);
     }
 }
 
@@ -1045,23 +988,19 @@ static inline int64_t dot_head(int64_t off, int64_t n) { return std::min<int64_t
 
 // partial sums 0-3 and 4-7 in two 4-lane registers per output
 template <int J>
-__attribute__((target("avx2,fma"))) static void dot_avx2(const double *fm, const int64_t *fl, const double *E, int64_t k,
-                                                     const double *C, int64_t ldc, int64_t n, int64_t off, double *acc) {
+__attribute__((target("avx2,fma"))) static void dot_avx2(const double *x, const double *C, int64_t ldc, int64_t n,
+                                                     int64_t off, double *acc) {
     const int64_t i0 = dot_head(off, n);
-    dot_scalar(fm, fl, E, k, C, ldc, J, 0, i0, off, acc);
+    dot_scalar(x, C, ldc, J, 0, i0, off, acc);
     const int64_t i1 = i0 + (n - i0) / 8 * 8;
     __m256d A[J], B[J];
     for (int j = 0; j < J; ++j) {
         A[j] = _mm256_loadu_pd(acc + DOTW * j);
         B[j] = _mm256_loadu_pd(acc + DOTW * j + 4);
     }
-    const __m256i K = _mm256_set1_epi64x(k);
     const double *Cg = C + off;
     for (int64_t i = i0; i < i1; i += 8) {
-        const __m256i ia = _mm256_sub_epi64(K, _mm256_loadu_si256((const __m256i *)(fl + i)));
-        const __m256i ib = _mm256_sub_epi64(K, _mm256_loadu_si256((const __m256i *)(fl + i + 4)));
-        const __m256d ra = _mm256_mul_pd(_mm256_loadu_pd(fm + i), _mm256_i64gather_pd(E, ia, 8));
-        const __m256d rb = _mm256_mul_pd(_mm256_loadu_pd(fm + i + 4), _mm256_i64gather_pd(E, ib, 8));
+        const __m256d ra = _mm256_loadu_pd(x + i), rb = _mm256_loadu_pd(x + i + 4);
         for (int j = 0; j < J; ++j) {
             A[j] = _mm256_fmadd_pd(ra, _mm256_loadu_pd(Cg + (size_t)j * ldc + i), A[j]);
             B[j] = _mm256_fmadd_pd(rb, _mm256_loadu_pd(Cg + (size_t)j * ldc + i + 4), B[j]);
@@ -1071,76 +1010,36 @@ __attribute__((target("avx2,fma"))) static void dot_avx2(const double *fm, const
         _mm256_storeu_pd(acc + DOTW * j, A[j]);
         _mm256_storeu_pd(acc + DOTW * j + 4, B[j]);
     }
-    dot_scalar(fm, fl, E, k, C, ldc, J, i1, n, off, acc);
+    dot_scalar(x, C, ldc, J, i1, n, off, acc);
 }
 
-// one 8-lane register per output: one dependent add per 8 neurons; this step's spikes (bits) are fed
-// to the filter in the same pass (the read of a spiking neuron is its new fm, E[0] = 1)
+// one 8-lane register per output: one dependent add per 8 neurons
 template <int J>
-__attribute__((target("avx512f,avx512dq,avx512vl,avx2"))) static void dot_avx512(double *fm, int64_t *fl,
-                                                                                const uint8_t *bits, const double *E,
-                                                                                int64_t k, const double *C, int64_t ldc,
-                                                                                int64_t n, int64_t off, double *acc) {
+__attribute__((target("avx512f,avx512dq,avx512vl,avx2"))) static void dot_avx512(const double *x, const double *C,
+                                                                                int64_t ldc, int64_t n, int64_t off,
+                                                                                double *acc) {
     const int64_t i0 = dot_head(off, n);
-    dot_scalar<true>(fm, fl, E, k, C, ldc, J, 0, i0, off, acc, bits);
+    dot_scalar(x, C, ldc, J, 0, i0, off, acc);
     const int64_t i1 = i0 + (n - i0) / 8 * 8;
     __m512d A[J];
     for (int j = 0; j < J; ++j) A[j] = _mm512_loadu_pd(acc + DOTW * j);
-    const __m512i K = _mm512_set1_epi64(k);
-    const __m512d ONE = _mm512_set1_pd(1.0);
     const double *Cg = C + off;
     for (int64_t i = i0; i < i1; i += 8) {
-        const __m512i idx = _mm512_sub_epi64(K, _mm512_loadu_si512((const void *)(fl + i)));
-        __m512d r = _mm512_mul_pd(_mm512_loadu_pd(fm + i), _mm512_i64gather_pd(idx, E, 8));
-        const __mmask8 sp = _cvtu32_mask8(bits8(bits, i));
-        r = _mm512_mask_add_pd(r, sp, r, ONE);
-        _mm512_mask_storeu_pd(fm + i, sp, r);
-        _mm512_mask_storeu_epi64(fl + i, sp, K);
+        const __m512d r = _mm512_loadu_pd(x + i);
         for (int j = 0; j < J; ++j) A[j] = _mm512_fmadd_pd(r, _mm512_loadu_pd(Cg + (size_t)j * ldc + i), A[j]);
     }
     for (int j = 0; j < J; ++j) _mm512_storeu_pd(acc + DOTW * j, A[j]);
-    dot_scalar<true>(fm, fl, E, k, C, ldc, J, i1, n, off, acc, bits);
+    dot_scalar(x, C, ldc, J, i1, n, off, acc);
 }
 
-// the filter read of trial T at its last step fused with the readout dot product; feeds the step's
-// spikes to the filter first (in the same pass on AVX-512)
-static void readout_dot_feed(Trial &T, const double *C, int64_t ldc, int J, int64_t off, double *acc);
-
-// (AVX2 and SSE2; AVX-512 feeds and reads in one pass, dot_avx512)
-static void readout_dot(const double *fm, const int64_t *fl, const double *E, int64_t k, const double *C, int64_t ldc,
-                        int J, int64_t n, int64_t off, double *acc) {
-    if (isa_level() >= 1) {
+static void readout_dot(const double *x, const double *C, int64_t ldc, int J, int64_t n, int64_t off, double *acc) {
+    const int isa = isa_level();
+    if (isa >= 1 && J >= 1 && J <= 8) {
         switch (J) {
-#define LSM_DOT_CASE(JJ) \
-    case JJ:             \
-        return dot_avx2<JJ>(fm, fl, E, k, C, ldc, n, off, acc);
-            LSM_DOT_CASE(1)
-            LSM_DOT_CASE(2)
-            LSM_DOT_CASE(3)
-            LSM_DOT_CASE(4)
-            LSM_DOT_CASE(5)
-            LSM_DOT_CASE(6)
-            LSM_DOT_CASE(7)
-            LSM_DOT_CASE(8)
-#undef LSM_DOT_CASE
-            default:
-                break;
-        }
-    }
-    dot_scalar(fm, fl, E, k, C, ldc, J, 0, n, off, acc);
-}
-
-static void readout_dot_feed(Trial &T, const double *C, int64_t ldc, int J, int64_t off, double *acc) {
-    const int64_t k = T.k - 1, n = T.M->n;
-    const double *E = T.M->ftab.data();
-    if (T.bits_ok && J >= 1 && J <= 8) {
-        double *fm = T.fm.data();
-        int64_t *fl = T.fl.data();
-        const uint8_t *b = T.smask.data();
-        switch (J) {
-#define LSM_DOT_CASE(JJ) \
-    case JJ:             \
-        return dot_avx512<JJ>(fm, fl, b, E, k, C, ldc, n, off, acc);
+#define LSM_DOT_CASE(JJ)                                                  \
+    case JJ:                                                              \
+        if (isa == 2) return dot_avx512<JJ>(x, C, ldc, n, off, acc); \
+        return dot_avx2<JJ>(x, C, ldc, n, off, acc);
             LSM_DOT_CASE(1)
             LSM_DOT_CASE(2)
             LSM_DOT_CASE(3)
@@ -1152,8 +1051,7 @@ static void readout_dot_feed(Trial &T, const double *C, int64_t ldc, int J, int6
 #undef LSM_DOT_CASE
         }
     }
-    T.feed_filter();
-    readout_dot(T.fm.data(), T.fl.data(), E, k, C, ldc, J, n, off, acc);
+    dot_scalar(x, C, ldc, J, 0, n, off, acc);
 }
 
 void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *command, double *outputs,
@@ -1182,19 +1080,17 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
                                                  (f[j] - cl.bias[j]) / cl.range[j]);
             for (int j = 0; j < J; ++j)
                 if (act[j] < j * cl.M) act[j] = -1;
-            T.advance(act);
+            T.advance(act);  // steps the liquid and feeds its filter (the read at t = k dt)
             if (spikes[l]) T.spike_row(reinterpret_cast<bool *>(spikes[l] + (size_t)k * n));
-            // filter feed and read at t = k dt fused with the readout dot product (8 interleaved
-            // partial sums per output, see dot_scalar)
+            // the readout dot product (8 interleaved partial sums per output, see dot_scalar)
             if (!mono) std::fill(acc.begin(), acc.end(), 0.0);
             if (mono && !cl.alive[l]) {  // a disconnected column's block of the state is zero
-                T.feed_filter();
                 gbase += n;
                 continue;
             }
             const double *C = cl.coef[mono ? 0 : l].data();
             const int64_t off = mono ? gbase : 0, ldc = mono ? cl.n_total : n;
-            readout_dot_feed(T, C, ldc, J, off, acc.data());
+            readout_dot(T.fx.data(), C, ldc, J, n, off, acc.data());
             if (!mono) {
                 double *o = out.data() + (size_t)l * J;
                 for (int j = 0; j < J; ++j) {

@@ -106,28 +106,29 @@ I64 as_active(py::object obj, py::ssize_t G, const char *name) {
     return a;
 }
 
-void check_table(const lsm::Model &m, int64_t last_step) {
-    if ((int64_t)m.ftab.size() <= last_step)
-        throw py::value_error("the model's filter table covers " + std::to_string(m.ftab.size()) +
-                              " steps, the trial needs " + std::to_string(last_step + 1) + " (call set_filter_table)");
-}
-
 // run T steps of an open-loop trial; outputs may be null
 void run_open(lsm::Trial &tr, const int64_t *act, int64_t T, bool *spk, double *vout, double *filt) {
     const int64_t n = tr.M->n, G = tr.M->G;
     for (int64_t t = 0; t < T; ++t) {
-        tr.advance(act + t * G);
+        tr.advance(act + t * G, filt ? filt + t * n : nullptr);
         if (spk) tr.spike_row(spk + t * n);
         if (vout) std::copy(tr.v.begin(), tr.v.begin() + n, vout + t * n);
-        if (filt)
-            tr.read_feed(filt + t * n);
-        else
-            tr.feed_filter();
     }
 }
 
 // a (a, b) bool array for spike rasters: not cleared, every row is written (Trial::spike_row)
 py::array_t<bool> bool_rows(py::ssize_t a, py::ssize_t b) { return py::array_t<bool>({a, b}); }
+
+// a C-contiguous (a, b) float64 array starting on a 64-byte boundary (a view into a buffer 8 doubles
+// longer): rows of a multiple of 8 doubles are then all aligned, and the bee loop writes the filtered
+// states with streaming stores
+py::array_t<double> aligned_rows(py::ssize_t a, py::ssize_t b) {
+    py::array_t<double> buf(a * b + 8);
+    const uintptr_t p = (uintptr_t)buf.data();
+    const py::ssize_t off = (p & 7) ? 0 : (py::ssize_t)(((64 - (p & 63)) & 63) / 8);
+    return py::array_t<double>({a, b}, {b * (py::ssize_t)sizeof(double), (py::ssize_t)sizeof(double)},
+                               buf.mutable_data() + off, buf);
+}
 
 }  // namespace
 
@@ -136,7 +137,7 @@ void register_lsm(py::module_ &m) {
         .def(py::init([](int sem, Arr<double> c, double dt, double v_rest, double v_thresh, Arr<double> tref, Arr<bool> inh,
                          I64 pre, I64 post, Arr<double> w, I64 dsteps, Arr<double> U, Arr<double> D, Arr<double> F, bool stp,
                          bool reset_redraw, double vr_lo, double vr_hi, I64 in_start, I64 in_post, Arr<double> in_w, int G,
-                         Arr<double> ftab) {
+                         double filter_decay) {
                  if (sem < 0 || sem > 2) throw py::value_error("semantics code must be 0, 1 or 2");
                  auto md = std::make_shared<lsm::Model>();
                  md->sem = sem;
@@ -199,15 +200,16 @@ void register_lsm(py::module_ &m) {
                  md->index_inputs();
                  if (G < 0) throw py::value_error("G must be >= 0");
                  md->G = G;
-                 md->ftab.assign(ftab.data(), ftab.data() + ftab.size());
+                 if (!(filter_decay > 0.0 && filter_decay <= 1.0))
+                     throw py::value_error("filter_decay=" + std::to_string(filter_decay) + " is out of range; allowed (0, 1]");
+                 md->fdecay = filter_decay;
                  return md;
              }),
              py::arg("semantics"), py::arg("constants"), py::arg("dt"), py::arg("v_rest"), py::arg("v_thresh"), py::arg("tref"),
              py::arg("inhibitory"), py::arg("pre"), py::arg("post"), py::arg("weight"), py::arg("delay_steps"), py::arg("U"),
              py::arg("D"), py::arg("F"), py::arg("stp"), py::arg("reset_redraw"), py::arg("vr_lo"), py::arg("vr_hi"),
-             py::arg("in_start"), py::arg("in_post"), py::arg("in_weight"), py::arg("G"), py::arg("filter_table"))
-        .def("set_filter_table", [](lsm::Model &md, Arr<double> t) { md.ftab.assign(t.data(), t.data() + t.size()); })
-        .def_property_readonly("filter_table_size", [](const lsm::Model &md) { return (int64_t)md.ftab.size(); })
+             py::arg("in_start"), py::arg("in_post"), py::arg("in_weight"), py::arg("G"), py::arg("filter_decay"))
+        .def_property_readonly("filter_decay", [](const lsm::Model &md) { return md.fdecay; })
         .def_property_readonly("n", [](const lsm::Model &md) { return md.n; })
         .def_property_readonly("n_synapses", [](const lsm::Model &md) { return md.n_syn; })
         .def_property_readonly("dmax", [](const lsm::Model &md) { return md.dmax; })
@@ -245,7 +247,6 @@ void register_lsm(py::module_ &m) {
                  if (active.ndim() != 1 || active.shape(0) != md.G)
                      throw py::value_error("active must be shaped (" + std::to_string(md.G) + ",), got " + shape_str(active));
                  check_active(active.data(), md.G, md);
-                 check_table(md, t.trial.k);
                  t.trial.step(active.data());
                  py::array_t<bool> out(md.n);
                  bool *o = out.mutable_data();
@@ -261,7 +262,6 @@ void register_lsm(py::module_ &m) {
                  I64 active = as_active(active_obj, md.G, "active");
                  const py::ssize_t T = active.shape(0), n = md.n;
                  check_active(active.data(), active.size(), md);
-                 check_table(md, t.trial.k + T - 1);
                  py::object spk = py::none(), vv = py::none(), ff = py::none();
                  bool *ps = nullptr;
                  double *pv = nullptr, *pf = nullptr;
@@ -276,7 +276,7 @@ void register_lsm(py::module_ &m) {
                      vv = a;
                  }
                  if (record_filtered) {
-                     py::array_t<double> a({T, n});
+                     auto a = aligned_rows(T, n);
                      pf = a.mutable_data();
                      ff = a;
                  }
@@ -290,7 +290,7 @@ void register_lsm(py::module_ &m) {
         .def("read_filter",
              [](const PyTrial &t) {
                  py::array_t<double> out(t.model->n);
-                 if (!t.ready || t.trial.k == 0)
+                 if (!t.ready)
                      std::fill(out.mutable_data(), out.mutable_data() + out.size(), 0.0);
                  else
                      t.trial.read_all(out.mutable_data());
@@ -326,7 +326,6 @@ void register_lsm(py::module_ &m) {
                 act.push_back(as_active(actives[b], md.G, "active"));
                 const py::ssize_t T = act[b].shape(0), n = md.n;
                 check_active(act[b].data(), act[b].size(), md);
-                check_table(md, T - 1);
                 if (record_spikes) {
                     auto a = bool_rows(T, n);
                     ps[b] = a.mutable_data();
@@ -347,7 +346,7 @@ void register_lsm(py::module_ &m) {
                     pf[b] = outp + (size_t)b * out_T * n;
                     f_l.append(py::none());
                 } else if (record_filtered) {
-                    py::array_t<double> a({T, n});
+                    auto a = aligned_rows(T, n);
                     pf[b] = a.mutable_data();
                     f_l.append(a);
                 } else {
@@ -404,7 +403,6 @@ void register_lsm(py::module_ &m) {
             for (auto &md : models) {
                 if (md->G != J) throw py::value_error("every liquid's code must have J = " + std::to_string(J) + " groups");
                 if (md->n_inputs != J * cl.M) throw py::value_error("the code's inputs must be J x M");
-                check_table(*md, steps - 1);
                 ntot += md->n;
             }
             for (int r = 0; r < nR; ++r) {

@@ -390,7 +390,7 @@ class _Liquid:
             self.supplied = D.to_s1615(a, "noise")
         self.rng = noise_generator(setup.seed)
         self.k = 0
-        self.filter = MembraneFilter(spec.n, FILTER_TAU_MS)
+        self.filter = MembraneFilter(spec.n, self.dt, FILTER_TAU_MS)
 
     def currents(self, steps: int) -> np.ndarray:
         """(steps, N) raw currents of the next ``steps`` ticks."""
@@ -452,9 +452,8 @@ class SpinnakerBackend(Backend):
         L = self._liq
         a = L.check_active(active, rows=False)
         cur = L.currents(1)[0]
-        k = L.k - 1
         s = L.core.tick(a, cur)
-        L.filter.update(s, k * L.dt)
+        L.filter.update(s)
         return s
 
     def run(self, active: np.ndarray, record_v: bool = False, filtered: bool = True) -> TrialResult:
@@ -463,11 +462,10 @@ class SpinnakerBackend(Backend):
         L = self._liq
         a = L.check_active(active, rows=True)
         T = a.shape[0]
-        k0 = L.k
         cur = L.currents(T)
         spk, vv = L.core.run(a, cur, record_v)
-        # the stepwise filter continues across run/step calls; row r is read at t = (k0 + r) dt
-        reads = [L.filter.update(spk[r], (k0 + r) * L.dt) for r in range(T)]
+        # the stepwise filter continues across run/step calls
+        reads = [L.filter.update(spk[r]) for r in range(T)]
         filt = (np.stack(reads) if T else np.zeros((0, self.spec.n))) if filtered else None
         return TrialResult(spikes=spk, filtered=filt, v=None if vv is None else D.from_s1615(vv))
 
@@ -495,7 +493,6 @@ class SpinnakerBackend(Backend):
         cur = [lq.currents(steps) for lq in liqs]
         outputs = np.zeros((steps, loop.n_out_rows, loop.J)) if record_outputs else None
         rasters = [np.zeros((steps, s.n), dtype=bool) for s in specs] if record_spikes else None
-        dt = liqs[0].dt
         inputs = np.zeros((steps, L, task.code.n_groups), dtype=np.int64) if record_inputs else None
         for k in range(steps):
             act = loop.active()
@@ -506,7 +503,7 @@ class SpinnakerBackend(Backend):
                 s = lq.core.tick(act[li], cur[li][k])
                 if rasters is not None:
                     rasters[li][k] = s
-                states.append(lq.filter.update(s, k * dt))
+                states.append(lq.filter.update(s))
             outs = loop.step(k, states)
             if outputs is not None:
                 outputs[k] = outs

@@ -248,7 +248,7 @@ def closed_loop_reference(specs: Sequence[LiquidSpec], task: ClosedLoopTask, con
     steppers = [ReferenceStepper(s, code, c, nz, semantics, None if damages is None else damages[i],
                                  None if reset_draws is None else reset_draws[i])
                 for i, (s, c, nz) in enumerate(zip(specs, constants, noises))]
-    filters = [MembraneFilter(s.n, FILTER_TAU_MS) for s in specs]
+    filters = [MembraneFilter(s.n, s.params.dt, FILTER_TAU_MS) for s in specs]
     bias = np.asarray(task.bias, dtype=np.float64)
     rng_ = np.asarray(task.range_, dtype=np.float64)
     alive = np.ones(L, dtype=bool) if task.column_alive is None else np.asarray(task.column_alive, dtype=bool)
@@ -260,14 +260,13 @@ def closed_loop_reference(specs: Sequence[LiquidSpec], task: ClosedLoopTask, con
     outputs = np.zeros((steps, n_out, J))
     rasters = [np.zeros((steps, s.n), dtype=bool) for s in specs]
     feedback = np.tile(np.asarray(task.start, dtype=np.float64), (L, 1))
-    dt = specs[0].params.dt
     for k in range(steps):
         states = []
         for li in range(L):
             active = code.indices(((feedback[li] - bias) / rng_)[None, :])[0]
             spk = steppers[li].step(active)
             rasters[li][k] = spk
-            states.append(filters[li].update(spk, k * dt))
+            states.append(filters[li].update(spk))
         if mode == "monolithic":
             x = np.concatenate([s if a else np.zeros_like(s) for s, a in zip(states, alive)])
             coef, icpt = task.readouts[0]

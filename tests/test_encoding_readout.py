@@ -81,9 +81,38 @@ def test_filter_against_closed_form():
     expect = np.where(t >= 4, np.exp(-(t - 4) / 30), 0) + np.where(t >= 10, np.exp(-(t - 10) / 30), 0)
     assert np.allclose(f[:, 0], expect, rtol=1e-13, atol=1e-15)
     assert np.all(f[:, 1] == 0)
-    mf = MembraneFilter(2)
-    step = np.array([mf.update(spikes[k], t[k]) for k in range(20)])
+    mf = MembraneFilter(2, dt=2.0)
+    step = np.array([mf.update(spikes[k]) for k in range(20)])
     assert np.array_equal(step, f)
+    assert np.array_equal(mf.read(), f[-1])
+
+
+def _closed_form(spikes, dt, tau):
+    """FACTS section 1's formula as the author's code evaluates it (m, t_last, exp of the age)."""
+    T, N = spikes.shape
+    m, t_last, out = np.zeros(N), np.full(N, -np.inf), np.empty((T, N))
+    for k in range(T):
+        t, s = k * dt, spikes[k]
+        m[s] = m[s] * np.exp(-(t - t_last[s]) / tau) + 1.0
+        t_last[s] = t
+        out[k] = np.where(np.isfinite(t_last), m * np.exp(-(t - t_last) / tau), 0.0)
+    return out
+
+
+@pytest.mark.parametrize("dt, rate", [(2.0, 0.2), (0.1, 0.01), (2.0, 0.01)])
+def test_recursive_filter_is_the_closed_form(rng, dt, rate):
+    # 1000 steps of a 600-neuron raster: the recursion differs from the closed form by rounding only
+    spikes = rng.random((1000, 600)) < rate
+    f, ref = filter_states(spikes, dt=dt), _closed_form(spikes, dt, 30.0)
+    assert np.array_equal(f == 0, ref == 0)
+    np.testing.assert_allclose(f, ref, rtol=1e-12, atol=0)
+
+
+def test_filter_rejects_bad_time_constants():
+    with pytest.raises(ValueError, match="tau=0.0 is out of range"):
+        MembraneFilter(3, dt=2.0, tau=0.0)
+    with pytest.raises(ValueError, match="dt=-1.0 is out of range"):
+        filter_states(np.zeros((2, 3), bool), dt=-1.0)
 
 
 def test_ridge_and_ols_recover_a_linear_map(rng):

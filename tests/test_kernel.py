@@ -176,6 +176,12 @@ def test_batch_open_loop_threads_identical(bee_spec, code):
     r = NativeBackend.batch_open_loop(bee_spec, code, setups, acts, threads=2, out=out)
     np.testing.assert_array_equal(out[4], res[1][4].filtered)
     assert r[4].filtered is not None
+    # rows that are not 64-byte aligned (one double off): the unaligned stores, the same states
+    odd = np.empty(B * T * bee_spec.n + 1)[1:].reshape(B, T, bee_spec.n)
+    NativeBackend.batch_open_loop(bee_spec, code, setups, acts, threads=1, out=odd)
+    np.testing.assert_array_equal(odd, out)
+    # the states returned are 64-byte aligned (the streaming stores' rows)
+    assert res[1][0].filtered.ctypes.data % 64 == 0 and res[1][0].filtered.flags.c_contiguous
     assert not np.array_equal(res[1][0].spikes, res[1][1].spikes)  # different seeds, different trials
 
 
@@ -563,3 +569,4 @@ def test_odd_sized_liquid(semantics):
     assert ref_spk.any()
     np.testing.assert_array_equal(r.spikes, ref_spk)
     np.testing.assert_array_equal(r.v, ref_v)
+    np.testing.assert_array_equal(r.filtered, filter_states(ref_spk, spec.params.dt))

@@ -467,7 +467,7 @@ class _BrianNetwork:
         self._seed = int(np.random.SeedSequence(seeds).generate_state(1)[0])
         self._seeded = False
         self.step_count = 0
-        self.filters = [MembraneFilter(n, FILTER_TAU_MS) for n in self.layout.n]
+        self.filters = [MembraneFilter(n, self.dt_ms, FILTER_TAU_MS) for n in self.layout.n]
 
     # ----- running
     def set_inputs(self, active: np.ndarray) -> None:
@@ -653,7 +653,7 @@ class Brian2Backend(Backend):
             out["s"] = spk
 
         net.run_steps(1, driver)
-        net.filters[0].update(out["s"], (net.step_count - 1) * net.dt_ms)
+        net.filters[0].update(out["s"])
         return out["s"]
 
     def run(self, active: np.ndarray, record_v: bool = False, filtered: bool = True) -> TrialResult:
@@ -674,7 +674,7 @@ class Brian2Backend(Backend):
             r = k - k0
             spikes[r] = spk
             if filtered:
-                filt[r] = filt_obj.update(spk, k * net.dt_ms)
+                filt[r] = filt_obj.update(spk)
             if record_v:
                 vrec[r] = vv * 1e3
             if r + 1 < T:
@@ -710,7 +710,7 @@ class Brian2Backend(Backend):
                 s_l = spk[off[li]:off[li + 1]]
                 if rasters is not None:
                     rasters[li][k] = s_l
-                states.append(net.filters[li].update(s_l, k * net.dt_ms))
+                states.append(net.filters[li].update(s_l))
             outs = loop.step(k, states)
             if outputs is not None:
                 outputs[k] = outs

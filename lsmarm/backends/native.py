@@ -36,12 +36,12 @@ so a trial is the same on any thread and in any batch; :func:`draw_noise` and :f
 return the very same numbers as arrays, e.g. to drive another backend identically. Supplied arrays (``TrialSetup.noise``, ``TrialSetup.reset_draws``,
 (steps, N); row k used in step k, the last row repeating) replace them.
 
-Membrane filter: the formula of :func:`lsmarm.readout.filter_states` with ``exp`` taken from a table
-``numpy.exp(-(n dt)/tau)``; for a ``dt`` with an exact binary expansion (2 ms) the states equal
-``filter_states`` bit for bit. The closed loop's readout dot product sums with fused multiply-adds in 8
-interleaved partial sums (lane ``i % 8`` of the global neuron index, combined
-``((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7))``, the same on every instruction set), so it
-differs from ``numpy``'s ``@`` in the last bits only.
+Membrane filter: the recursion of :func:`lsmarm.readout.filter_states`, ``x = x e + spike`` with the
+same ``e`` (:func:`lsmarm.readout.filter_decay`), so the states equal ``filter_states`` of the spikes
+bit for bit; the AVX-512 bee loop feeds it in its own pass over the neurons. The closed loop's
+readout dot product sums with fused multiply-adds in 8 interleaved partial sums (lane ``i % 8`` of the
+global neuron index, combined ``((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7))``, the same on every
+instruction set), so it differs from ``numpy``'s ``@`` in the last bits only.
 
 Speed: the per-neuron loops, the noise generator, the filter reads and the readout dot run on the
 widest instruction set the CPU has (AVX-512 F/DQ/VL/BW, else AVX2 with FMA, else SSE2; ``_kernel.lsm_set_isa``
@@ -78,13 +78,12 @@ from .. import _kernel
 from ..encoding import PopulationCode
 from ..liquid import Damage, LiquidSpec, TrialConstants, trial_constants
 from ..params import check_delay_rule, check_semantics, delay_steps
-from ..readout import FILTER_TAU_MS
+from ..readout import FILTER_TAU_MS, filter_decay
 from .protocol import Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_ensemble
 
 SEMANTICS_CODE = {"bee": 0, "exact": 1, "spinnaker": 2}
 MODE_CODE = {"single": 0, "parallel": 1, "modular": 1, "serial": 2, "monolithic": 3}
 OPTIONS = ("semantics", "delay_rule", "filter_tau", "threads")
-_TABLE_MIN = 1 << 15
 _SEED_MAX = 2 ** 64 - 1
 
 
@@ -144,13 +143,6 @@ def kernel_delay_steps(spec: LiquidSpec, semantics: str | None = None, delay_rul
     if sem == "spinnaker":
         d = np.maximum(d, 1)
     return d.astype(np.int64)
-
-
-def filter_table(length: int, dt: float, tau: float = FILTER_TAU_MS) -> np.ndarray:
-    """(length,) ``numpy.exp(-(n dt)/tau)``, the filter decay after n steps, computed exactly as
-    :func:`lsmarm.readout.filter_states` computes it."""
-    n = np.arange(int(length), dtype=np.float64)
-    return np.exp(-(n * float(dt)) / float(tau))
 
 
 def check_seed(seed) -> int:
@@ -279,16 +271,10 @@ def _model(spec: LiquidSpec, code: PopulationCode | None, sem: str, rule: str, t
         v_thresh=float(p.v_thresh), tref=refractory(spec, sem), inhibitory=spec.inhibitory, pre=spec.pre, post=spec.post,
         weight=spec.weight, delay_steps=kernel_delay_steps(spec, sem, rule), U=spec.U, D=spec.D, F=spec.F,
         stp=bool(spec.stp), reset_redraw=redraw, vr_lo=float(p.v_reset[0]), vr_hi=float(p.v_reset[1]),
-        in_start=in_start, in_post=in_post, in_weight=in_w, G=int(G), filter_table=filter_table(_TABLE_MIN, p.dt, tau))
-    m._lsm_dt, m._lsm_tau = float(p.dt), tau  # noqa: SLF001 (python-side attributes)
+        in_start=in_start, in_post=in_post, in_weight=in_w, G=int(G), filter_decay=filter_decay(p.dt, tau))
     per_spec[key] = (fp, code, m, arrays, settings)
     return m
 
-
-def _ensure_table(model, steps_needed: int) -> None:
-    size = model.filter_table_size
-    if steps_needed > size:
-        model.set_filter_table(filter_table(max(steps_needed, 2 * size), model._lsm_dt, model._lsm_tau))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -432,7 +418,6 @@ class NativeBackend(Backend):
         """Advance one step with the (G,) active input indices (-1 = silent); return (N,) bool spikes."""
         self._check_ready()
         a = _active(active, self._model.G, 1)
-        _ensure_table(self._model, self._trial.k + 1)
         return self._trial.step(a)
 
     def read_filter(self) -> np.ndarray:
@@ -447,7 +432,6 @@ class NativeBackend(Backend):
         each step at t = k dt (None unless ``filtered``), v (T, N) mV after each step (if ``record_v``)."""
         self._check_ready()
         a = _active(active, self._model.G, 2)
-        _ensure_table(self._model, self._trial.k + a.shape[0])
         spk, v, f = self._trial.run(a, bool(record_spikes), bool(record_v), bool(filtered))
         return TrialResult(spikes=spk, filtered=f, v=v)
 
@@ -527,8 +511,6 @@ class NativeBackend(Backend):
                 raise ValueError(f"setups[{b}] must hold one TrialSetup per liquid ({L}), got {len(trial)}")
             cfgs.append([_config(m, s, st, sem, f"setups[{b}][{li}]")
                          for li, ((m, sem), s, st) in enumerate(zip(models, specs, trial))])
-        for m, _ in models:
-            _ensure_table(m, steps)
         command, outputs, spikes = _kernel.lsm_closed_loop(
             [m for m, _ in models], MODE_CODE[mode], grid, coefs, np.array(icpts), bias, rng_, start, steps, alive,
             cfgs, th, bool(record_outputs), bool(record_spikes))
@@ -566,7 +548,6 @@ class NativeBackend(Backend):
             sem, rule, tau = _parse_options(s, opts)
             m = _model(s, code, sem, rule, tau)
             a = _active(a, m.G, 2, f"actives[{b}]")
-            _ensure_table(m, a.shape[0])
             models.append(m)
             cfgs.append(_config(m, s, st, sem, f"setups[{b}]"))
             acts.append(a)
@@ -588,5 +569,5 @@ class NativeBackend(Backend):
         return res
 
 
-__all__ = ["NativeBackend", "draw_noise", "draw_resets", "filter_table", "floor_ms", "kernel_delay_steps",
+__all__ = ["NativeBackend", "draw_noise", "draw_resets", "floor_ms", "kernel_delay_steps",
            "refractory", "step_constants", "check_seed", "OPTIONS"]
