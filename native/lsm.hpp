@@ -256,10 +256,10 @@ struct Trial {
 
     void reset(const Model &model, const TrialConfig &cfg);
     // one step with G active input indices (validated by the caller): fills `spikes`, feeds the
-    // filter and, when frow is given, writes the filter's read after the step to frow (n,). The bee
-    // loop on AVX-512 feeds the filter in its own pass over the neurons; the other loops in a pass
-    // after it (the same values).
-    void advance(const int64_t *active, double *frow = nullptr);
+    // filter and, when given, writes the filter's read after the step to frow (n,) and the step's
+    // spikes as bools to srow (n,). The bee loop on AVX-512 does all of it in its own pass over the
+    // neurons; the other loops in passes after it (the same values).
+    void advance(const int64_t *active, double *frow = nullptr, bool *srow = nullptr);
     void step(const int64_t *active) { advance(active); }
     // this step's spikes as a bool row (n,): every entry written
     void spike_row(bool *row) const;
@@ -269,7 +269,7 @@ struct Trial {
 
    private:
     void noise_row(const double *&nz);
-    bool step_bee(const int64_t *active, const double *nz, double *frow);
+    bool step_bee(const int64_t *active, const double *nz, double *frow, bool *srow);
     void step_exact(const int64_t *active, const double *nz);
     void step_spinnaker(const int64_t *active, const double *nz);
     void deliver(int32_t pre, int d, double tnow);
@@ -278,7 +278,7 @@ struct Trial {
     void add_input(const int64_t *active, double *target);
     void collect_spikes();
     void feed_pass(double *frow);
-    struct LoopArgs loop_args(const double *nz, double *frow);
+    struct LoopArgs loop_args(const double *nz, double *frow, bool *srow);
 };
 
 // ISA of the vector loops: 2 = AVX-512 (F, DQ; with AVX2), 1 = AVX2, 0 = SSE2 (same results);

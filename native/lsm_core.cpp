@@ -359,14 +359,14 @@ void Trial::spike_row(bool *row) const {
     for (int32_t i : spikes) row[i] = true;
 }
 
-void Trial::advance(const int64_t *active, double *frow) {
+void Trial::advance(const int64_t *active, double *frow, bool *srow) {
     const double *nz = nullptr;
     // noise is drawn for every neuron each step; drawing it first changes no value
     noise_row(nz);
     bool fed = false;  // the loop fed the filter
     switch (M->sem) {
         case BEE:
-            fed = step_bee(active, nz, frow);
+            fed = step_bee(active, nz, frow, srow);
             break;
         case EXACT:
             step_exact(active, nz);
@@ -375,7 +375,10 @@ void Trial::advance(const int64_t *active, double *frow) {
             step_spinnaker(active, nz);
             break;
     }
-    if (!fed) feed_pass(frow);
+    if (!fed) {
+        feed_pass(frow);
+        if (srow) spike_row(srow);
+    }
     ++k;
 }
 
@@ -456,6 +459,7 @@ struct LoopArgs {
     uint8_t *smask;    // AVX-512 loops: and the spike bits
     double *fx;        // the AVX-512 bee loop: the filter (fed in the loop, x = x * fdecay + spike)
     double *frow;      // and its read after the step (n,), or null
+    bool *srow;        // and this step's spikes as bools (n,), or null
     double fdecay;
     bool all_alive;  // no neuron killed (the padding lanes beyond n are then computed like live ones)
 };
@@ -588,32 +592,38 @@ inline int64_t spinnaker_body(const LoopArgs &a) {
 }
 
 // flatten: the loop bodies and the sink are inlined here, where the target allows the intrinsics
-#define LSM_AVX512 __attribute__((target("avx512f,avx512dq,avx512vl,avx2"), flatten))
+#define LSM_AVX512 __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2"), flatten))
 // the bee loop written with AVX-512 masks directly (bee_body's operations, in its order, on the same
 // values): the generic lane code turns masks into vectors and back, 4-5 more vector operations per 8
 // neurons in a loop that the vector ports bound. It also feeds the membrane filter (x = x * fdecay,
 // + 1 where the neuron spiked: two operations per 8 neurons where a pass of its own took 15 % of an
-// open-loop trial) and writes the filter's read to the row `frow`: OUT 0 no row, 1 unaligned stores,
-// 2 streaming stores (every row 64-byte aligned: a whole trial's rows do not stay in cache, and
-// streaming stores skip the read for ownership).
-template <bool ALL, int OUT>
+// open-loop trial), writes the filter's read to the row `frow` (OUT 0 no row, 1 unaligned stores,
+// 2 streaming stores: every row 64-byte aligned; a whole trial's rows do not stay in cache, and
+// streaming stores skip the read for ownership) and, RASTER, this step's spikes as bools to `srow`.
+// Every array is addressed from its end by one index running from -np to 0, so that the loop keeps
+// its pointers in general registers (with a loop bound besides, GCC moved four of them to vector
+// registers and back every iteration; -2 % per trial).
+template <bool ALL, int OUT, bool RASTER>
 LSM_AVX512 static int64_t bee_avx512_body(const LoopArgs &a) {
-    double *const __restrict v_ = a.v, *const __restrict t_ = a.t, *const __restrict ie_ = a.ie, *const __restrict ii_ = a.ii;
-    const double *const io_ = a.io, *const nz_ = a.nz, *const vr_ = a.vr, *const tr_ = a.tr;
-    const int64_t *const am_ = a.am;
-    int32_t *const out = a.spk_out;
-    uint8_t *const bits = a.smask;
-    double *const fx = a.fx, *const frow = a.frow;
-    const int64_t np = a.np, nrow = a.nrow;
+    const int64_t np = a.np, tail = a.nrow - np;  // tail: -(padding lanes), in (-8, 0]
+    double *const __restrict v_ = a.v + np, *const __restrict t_ = a.t + np, *const __restrict ie_ = a.ie + np,
+                             *const __restrict ii_ = a.ii + np, *const __restrict fx = a.fx + np;
+    const double *const io_ = a.io + np, *const nz_ = a.nz + np, *const vr_ = a.vr + np, *const tr_ = a.tr + np;
+    const int64_t *const am_ = a.am + np;
+    double *const frow = OUT ? a.frow + np : nullptr;
+    bool *const srow = RASTER ? a.srow + np : nullptr;
+    int32_t *out = a.spk_out;
+    int32_t *const out0 = out;
+    uint8_t *bits = a.smask;
     const __m512d FD = _mm512_set1_pd(a.fdecay), ONE = _mm512_set1_pd(1.0);
+    const __m128i ONE8 = _mm_set1_epi8(1);
     const __m512d VTH = _mm512_set1_pd(a.vth), LO = _mm512_set1_pd(-a.vth), VREST = _mm512_set1_pd(a.vrest),
                   DT = _mm512_set1_pd(a.dt), NDT = _mm512_set1_pd(0.0 - a.dt), KC = _mm512_set1_pd(a.c[2]),
                   KM = _mm512_set1_pd(a.c[3]), DE = _mm512_set1_pd(a.c[0]), DI = _mm512_set1_pd(a.c[1]),
                   ZERO = _mm512_setzero_pd();
     __m256i lane = _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0);
     const __m256i EIGHT = _mm256_set1_epi32(8);
-    int64_t cnt = 0;
-    for (int64_t i = 0; i < np; i += 8) {
+    for (int64_t i = -np; i < 0; i += 8) {
         const __mmask8 al = ALL ? (__mmask8)0xff : _mm512_movepi64_mask(_mm512_loadu_si512((const void *)(am_ + i)));
         const __m512d v0 = _mm512_loadu_pd(v_ + i), r = _mm512_loadu_pd(vr_ + i), t0 = _mm512_loadu_pd(t_ + i);
         const __mmask8 spk = _mm512_mask_cmp_pd_mask(al, v0, VTH, _CMP_GE_OQ);
@@ -638,32 +648,44 @@ LSM_AVX512 static int64_t bee_avx512_body(const LoopArgs &a) {
             _mm512_storeu_pd(v_ + i, _mm512_mask_mov_pd(v0, al, vv));
             _mm512_storeu_pd(t_ + i, _mm512_mask_mov_pd(t0, al, tn));
         }
-        bits[i >> 3] = (uint8_t)spk;
-        _mm256_storeu_si256((__m256i *)(out + cnt), _mm256_maskz_compress_epi32(spk, lane));
-        cnt += __builtin_popcount((unsigned)spk);
+        *bits++ = (uint8_t)spk;
+        _mm256_storeu_si256((__m256i *)out, _mm256_maskz_compress_epi32(spk, lane));
+        out += __builtin_popcount((unsigned)spk);
         lane = _mm256_add_epi32(lane, EIGHT);
         // the filter: x * fdecay, + 1 where spiking (dead lanes never spike and stay 0)
         __m512d x = _mm512_mul_pd(_mm512_loadu_pd(fx + i), FD);
         x = _mm512_mask_add_pd(x, spk, x, ONE);
         _mm512_storeu_pd(fx + i, x);
-        if (OUT) {
-            if (i + 8 > nrow)  // the padding lanes are not in the row
-                _mm512_mask_storeu_pd(frow + i, (__mmask8)((1u << (nrow - i)) - 1), x);
-            else if (OUT == 2)
-                _mm512_stream_pd(frow + i, x);
+        // the rows hold n lanes: the last vector stores only those (OUT 2: n is a multiple of 8)
+        const bool last = i + 8 > tail;
+        if (OUT == 2) _mm512_stream_pd(frow + i, x);
+        if (OUT == 1) {
+            if (last)
+                _mm512_mask_storeu_pd(frow + i, (__mmask8)((1u << (tail - i)) - 1), x);
             else
                 _mm512_storeu_pd(frow + i, x);
         }
+        if (RASTER) {
+            const __m128i b8 = _mm_maskz_mov_epi8((__mmask16)spk, ONE8);
+            if (last)
+                _mm_mask_storeu_epi8(srow + i, (__mmask16)((1u << (tail - i)) - 1), b8);
+            else
+                _mm_storel_epi64((__m128i *)(srow + i), b8);
+        }
     }
     if (OUT == 2) _mm_sfence();
-    return cnt;
+    return out - out0;
+}
+template <bool ALL, int OUT>
+LSM_AVX512 static int64_t bee_avx512_raster(const LoopArgs &a) {
+    return a.srow ? bee_avx512_body<ALL, OUT, true>(a) : bee_avx512_body<ALL, OUT, false>(a);
 }
 template <bool ALL>
 LSM_AVX512 static int64_t bee_avx512_out(const LoopArgs &a) {
-    if (!a.frow) return bee_avx512_body<ALL, 0>(a);
+    if (!a.frow) return bee_avx512_raster<ALL, 0>(a);
     // streaming stores when every row is 64-byte aligned (rows of a multiple of 8 doubles)
-    if (((uintptr_t)a.frow & 63) == 0 && a.nrow % 8 == 0) return bee_avx512_body<ALL, 2>(a);
-    return bee_avx512_body<ALL, 1>(a);
+    if (((uintptr_t)a.frow & 63) == 0 && a.nrow % 8 == 0) return bee_avx512_raster<ALL, 2>(a);
+    return bee_avx512_raster<ALL, 1>(a);
 }
 LSM_AVX512 static int64_t bee_avx512(const LoopArgs &a) {
     return a.all_alive ? bee_avx512_out<true>(a) : bee_avx512_out<false>(a);
@@ -727,7 +749,7 @@ bool set_isa(int level) {
     return true;
 }
 
-LoopArgs Trial::loop_args(const double *nz, double *frow) {
+LoopArgs Trial::loop_args(const double *nz, double *frow, bool *srow) {
     LoopArgs a;
     a.np = padded(M->n);
     a.nrow = M->n;
@@ -751,6 +773,7 @@ LoopArgs Trial::loop_args(const double *nz, double *frow) {
     a.all_alive = all_alive;
     a.fx = fx.data();
     a.frow = frow;
+    a.srow = srow;
     a.fdecay = M->fdecay;
     return a;
 }
@@ -774,15 +797,15 @@ void Trial::collect_spikes() {
 //   else v = v + ((ie + ii + i_offset + noise) * kc + (v_rest - v) * km); clamp [-v_thresh, v_thresh];
 //   timer = max(timer, 0) - dt. A dead neuron keeps v and timer and never spikes. (The decay of line 1
 //   is applied at the end of the previous step's loop, so between steps ie and ii hold decayed values.)
-bool Trial::step_bee(const int64_t *active, const double *nz, double *frow) {
+bool Trial::step_bee(const int64_t *active, const double *nz, double *frow, bool *srow) {
     // ie, ii arrive already decayed by the previous step's loop (zero at the start: 0 * de = 0)
     deliver_list(spikes.begin(), spikes.size(), 0);
-    LoopArgs a = loop_args(nz, frow);
+    LoopArgs a = loop_args(nz, frow, srow);
     // this step's input is added in its own pass: fused into the AVX-512 loop (a range test per input
     // group and block) it made the loop slower than the dense adds (measured, round 2)
     add_input(active, pie());
     run_loop(a, spikes, bee_avx512, bee_avx2, bee_sse2, *this);
-    return bits_ok;  // the AVX-512 loop fed the filter
+    return bits_ok;  // the AVX-512 loop fed the filter and wrote srow
 }
 
 // "exact": c = [Pmm, Pme, Pmi, Pmc, Pee, Pii] (exact propagators over dt, native.step_constants):
@@ -796,7 +819,7 @@ bool Trial::step_bee(const int64_t *active, const double *nz, double *frow) {
 void Trial::step_exact(const int64_t *active, const double *nz) {
     const Model &m = *M;
     const int64_t n = m.n;
-    const LoopArgs a = loop_args(nz, nullptr);
+    const LoopArgs a = loop_args(nz, nullptr, nullptr);
     run_loop(a, spikes, exact_avx512, exact_avx2, exact_sse2, *this);
     double *pv = v.data(), *pt = timer.data();
     const double tnow = (double)k * m.dt;
@@ -843,7 +866,7 @@ void Trial::step_exact(const int64_t *active, const double *nz) {
 void Trial::step_spinnaker(const int64_t *active, const double *nz) {
     const Model &m = *M;
     const int64_t np_ = padded(m.n);
-    LoopArgs a = loop_args(nz, nullptr);
+    LoopArgs a = loop_args(nz, nullptr, nullptr);
     a.rbe = rbe.data() + (size_t)(k % R) * np_;
     a.rbi = rbi.data() + (size_t)(k % R) * np_;
     run_loop(a, spikes, spinnaker_avx512, spinnaker_avx2, spinnaker_sse2, *this);
@@ -1080,8 +1103,8 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
                                                  (f[j] - cl.bias[j]) / cl.range[j]);
             for (int j = 0; j < J; ++j)
                 if (act[j] < j * cl.M) act[j] = -1;
-            T.advance(act);  // steps the liquid and feeds its filter (the read at t = k dt)
-            if (spikes[l]) T.spike_row(reinterpret_cast<bool *>(spikes[l] + (size_t)k * n));
+            // step the liquid, feed its filter (the read at t = k dt), write its spikes row
+            T.advance(act, nullptr, spikes[l] ? reinterpret_cast<bool *>(spikes[l] + (size_t)k * n) : nullptr);
             // the readout dot product (8 interleaved partial sums per output, see dot_scalar)
             if (!mono) std::fill(acc.begin(), acc.end(), 0.0);
             if (mono && !cl.alive[l]) {  // a disconnected column's block of the state is zero
