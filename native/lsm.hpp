@@ -24,9 +24,9 @@ enum Semantics : int { BEE = 0, EXACT = 1, SPINNAKER = 2 };
 enum Mode : int { SINGLE = 0, PARALLEL = 1, SERIAL = 2, MONOLITHIC = 3 };
 
 constexpr int DCHUNK = 8;  // synapses copied per spike by the branch-free delivery
-// internal noise is drawn this many steps at a time: the slow draws of both rows share one pass
-// (against 1 row: -6 % per trial in a first A/B, within +-5 % in an order-balanced one; 4 rows were
-// slower for five liquids, whose buffers then crowd the cache)
+// internal noise is drawn up to this many steps at a time (Trial::noise_block): the slow draws of
+// both rows share one pass (closed loop against 1 row: -6 % per trial in a first A/B, within +-5 %
+// in an order-balanced one; 4 rows were slower for five liquids, whose buffers then crowd the cache)
 constexpr int NOISE_ROWS = 2;
 constexpr int VW = 8;  // lanes of the widest per-neuron loop; per-neuron arrays are padded to a multiple
 inline int64_t padded(int64_t n) { return (n + VW - 1) / VW * VW; }
@@ -240,8 +240,12 @@ struct Trial {
     int64_t noise_rows = 0;
     double sigma = 0.0;
     uint64_t kn = 0, kx = 0, kr = 0;
-    avec<double> nbuf;       // NOISE_ROWS rows of padded(n) noise, from step nrow0 on
+    avec<double> nbuf;       // noise_block rows of padded(n) noise, from step nrow0 on
     int64_t nrow0 = -1;
+    // rows drawn at a time (1 .. NOISE_ROWS; the same values): the open loop draws 1 (its states and
+    // raster rows crowd the cache; in-process A/B against 2: -4 to -9 % per trial), the closed
+    // loop 2 (+1.6 to 2.3 % with 1)
+    int noise_block = NOISE_ROWS;
     const double *resets = nullptr;
     int64_t reset_rows = 0;
     // membrane filter (lsmarm.readout.filter_states): the read after the last step, x = x * fdecay +

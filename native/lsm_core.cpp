@@ -204,9 +204,9 @@ void Trial::noise_row(const double *&nz) {
     }
     // rows are pure functions of (seed, step): drawing a few steps ahead changes no value
     const int64_t np_ = padded(n);
-    if (nrow0 < 0 || k < nrow0 || k >= nrow0 + NOISE_ROWS) {
+    if (nrow0 < 0 || k < nrow0 || k >= nrow0 + noise_block) {
         nrow0 = k;
-        gauss_rows(kn, kx, (uint64_t)k, NOISE_ROWS, n, np_, sigma, nbuf.data());
+        gauss_rows(kn, kx, (uint64_t)k, noise_block, n, np_, sigma, nbuf.data());
     }
     nz = nbuf.data() + (k - nrow0) * np_;
 }

@@ -109,6 +109,7 @@ I64 as_active(py::object obj, py::ssize_t G, const char *name) {
 // run T steps of an open-loop trial; outputs may be null
 void run_open(lsm::Trial &tr, const int64_t *act, int64_t T, bool *spk, double *vout, double *filt) {
     const int64_t n = tr.M->n, G = tr.M->G;
+    tr.noise_block = 1;  // see Trial::noise_block
     for (int64_t t = 0; t < T; ++t) {
         tr.advance(act + t * G, filt ? filt + t * n : nullptr, spk ? spk + t * n : nullptr);
         if (vout) std::copy(tr.v.begin(), tr.v.begin() + n, vout + t * n);
