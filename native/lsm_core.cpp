@@ -389,10 +389,12 @@ void Trial::advance(const int64_t *active, double *frow, bool *srow) {
 // -ffp-contract=off, and the avx2 target does not enable FMA instructions).
 //
 // Measured (round 2, in-process A/B on the benchmark trials): the AVX-512 bee loop is fastest lean.
-// Fusing more work into it made whole trials slower every time: the external input adds (a range test
-// per input group and block, +4-7 %), the filter feed and read (+2-5 %), the noise draw (+15-25 %); so
-// did a pull delivery (incoming synapses as 8-lane slots tested against a spike bitset: ~300 slot
-// vectors per step cost more than the ~250 scalar adds of the push delivery at these rates, +5-10 %).
+// Fusing more work into it made whole trials slower (round 2): the external input adds (a range test
+// per input group and block, +4-7 %), the filter feed and read while the filter was m E[s - t_last]
+// (a gather per 8 neurons, +2-5 %), the noise draw (+15-25 %); so did a pull delivery (incoming
+// synapses as 8-lane slots tested against a spike bitset: ~300 slot vectors per step cost more than
+// the ~250 scalar adds of the push delivery at these rates, +5-10 %). The recursive filter (two
+// operations per 8 neurons) and the raster row are fused (round 4: -12 % and -5 % per open-loop trial).
 
 typedef double vd2 __attribute__((vector_size(16)));
 typedef int64_t vm2 __attribute__((vector_size(16)));

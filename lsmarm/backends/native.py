@@ -43,15 +43,16 @@ readout dot product sums with fused multiply-adds in 8 interleaved partial sums 
 global neuron index, combined ``((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7))``, the same on every
 instruction set), so it differs from ``numpy``'s ``@`` in the last bits only.
 
-Speed: the per-neuron loops, the noise generator, the filter reads and the readout dot run on the
+Speed: the per-neuron loops (with the filter), the noise generator and the readout dot run on the
 widest instruction set the CPU has (AVX-512 F/DQ/VL/BW, else AVX2 with FMA, else SSE2; ``_kernel.lsm_set_isa``
 forces one), each computing the same IEEE operations in the same order, so results do not depend on
 it (tests/test_kernel.py checks every available set). Spike delivery is a branch-free two-pass copy
 and add in the order above, over one record per synapse (target and weight; 8 bytes when every weight
 is a float32 value, as in Bee's liquids); contiguous input projections are added as dense vectors
 read from one pool of weights (a population code's shifted tuning curves share it); the noise is
-drawn two steps at a time; the filter feed is fused into the pass that reads it (open-loop states,
-closed-loop readout). Batches run on worker threads that persist between calls (a forked child
+drawn one step at a time in the open loop and two in the closed loop; the AVX-512 bee loop feeds the
+filter and writes the states row (streaming stores into 64-byte aligned rows) and the raster row
+in its own pass. Batches run on worker threads that persist between calls (a forked child
 makes its own). ``make bench`` measures it against a floor (the trial's noise plus one pass over the
 neuron arrays per step).
 
