@@ -147,19 +147,19 @@ def _native_batch(ctx):
     return {"threads": {1: make(1), 2: make(2)}, "per_call_trials": B}
 
 
-FLOOR_SHAPES = {"open_loop_1000": (600, 1000), "open_loop_1000_spikes": (600, 1000),
-                "closed_single_1000": (600, 1000), "closed_parallel5_2000": (3000, 2000),
-                "batch_single_1000": (600, 1000)}
-"""(neurons, steps) of each case's floor."""
+FLOOR_SHAPES = {"open_loop_1000": (600, 1000, 1), "open_loop_1000_spikes": (600, 1000, 1),
+                "closed_single_1000": (600, 1000, 2), "closed_parallel5_2000": (3000, 2000, 2),
+                "batch_single_1000": (600, 1000, 2)}
+"""(neurons, steps, noise rows drawn at a time, as the case's trials draw them) of each case's floor."""
 
 
 def _floor_fn(case: str, trials: int = 1, threads: int = 1) -> Callable:
     """``trials`` floor runs of the case's shape per call on ``threads`` workers (new seeds each time)."""
     from .backends.native import floor_ms
 
-    n, steps = FLOOR_SHAPES[case]
+    n, steps, rows = FLOOR_SHAPES[case]
     seeds = iter(range(0, 10 ** 9, trials))
-    return lambda: floor_ms(n, steps, seed=next(seeds), repeats=trials, threads=threads)
+    return lambda: floor_ms(n, steps, seed=next(seeds), repeats=trials, threads=threads, noise_rows=rows)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -54,7 +54,7 @@ def filter_states(spikes: np.ndarray, dt: float = 2.0, tau: float = FILTER_TAU_M
 class MembraneFilter:
     """The same filter, stepwise: ``update(spikes)`` feeds one step's spikes and returns the read."""
 
-    def __init__(self, n: int, dt: float, tau: float = FILTER_TAU_MS):
+    def __init__(self, n: int, *, dt: float, tau: float = FILTER_TAU_MS):
         self.e = filter_decay(dt, tau)
         self.dt, self.tau = float(dt), float(tau)
         self.x = np.zeros(n)

@@ -285,7 +285,7 @@ struct Trial {
     struct LoopArgs loop_args(const double *nz, double *frow, bool *srow);
 };
 
-// ISA of the vector loops: 2 = AVX-512 (F, DQ; with AVX2), 1 = AVX2, 0 = SSE2 (same results);
+// ISA of the vector loops: 2 = AVX-512 (F, DQ, VL, BW, with BMI2 and AVX2), 1 = AVX2, 0 = SSE2 (same results);
 // set_isa(-1) = the best the CPU has
 int isa_level();
 bool set_isa(int level);
@@ -298,10 +298,11 @@ void gauss_rows(uint64_t kn, uint64_t kx, uint64_t row0, int64_t rows, int64_t n
 
 // rows step0 .. step0 + steps - 1 (stride n) with the streams of `seed`
 void fill_noise(uint64_t seed, int64_t step0, int64_t steps, int64_t n, double sigma, double *out);
-// the benchmark floor of a trial of n neurons: its Gaussian noise drawn as a trial draws it, plus
+// the benchmark floor of a trial of n neurons: its Gaussian noise drawn as a trial draws it (noise_rows
+// steps at a time: 1 in the open loop, NOISE_ROWS in the closed loop), plus
 // per step one branch-free pass over the arrays a bee step reads (v, timer, ie, ii, i_offset,
 // noise, v_reset, tref) and writes (v, timer, ie, ii), on the widest ISA; returns a checksum
-double floor_trial(int64_t n, int64_t steps, uint64_t seed, double sigma);
+double floor_trial(int64_t n, int64_t steps, uint64_t seed, double sigma, int noise_rows = NOISE_ROWS);
 
 // reset draws lo + (hi - lo) * U[0,1) for counters step*n + i
 void fill_resets(uint64_t seed, int64_t step, int64_t n, double lo, double hi, double *out);

@@ -185,6 +185,7 @@ void Trial::reset(const Model &model, const TrialConfig &cfg) {
     kr = stream_key(cfg.seed, DOMAIN_RESET);
     nbuf.assign((size_t)NOISE_ROWS * np_, 0.0);
     nrow0 = -1;
+    noise_block = NOISE_ROWS;
     resets = cfg.resets;
     reset_rows = cfg.reset_rows;
     fx.assign(np_, 0.0);
@@ -917,15 +918,16 @@ static void floor_pass_sse2(int64_t np, double *v, double *t, double *ie, double
     floor_pass_body<2>(np, v, t, ie, ii, io, nz, vr, tr);
 }
 
-double floor_trial(int64_t n, int64_t steps, uint64_t seed, double sigma) {
+double floor_trial(int64_t n, int64_t steps, uint64_t seed, double sigma, int noise_rows) {
     const int64_t np_ = padded(n);
     const uint64_t kn = stream_key(seed, DOMAIN_NOISE), kx = stream_key(seed, DOMAIN_EXTRA);
     avec<double> v(np_, 14.0), t(np_, 0.0), ie(np_, 0.5), ii(np_, -0.5), io(np_, 14.0), vr(np_, 14.0), tr(np_, 3.0);
-    avec<double> nbuf((size_t)NOISE_ROWS * np_, 0.0);
+    const int R = std::max(1, std::min(noise_rows, NOISE_ROWS));
+    avec<double> nbuf((size_t)R * np_, 0.0);
     const int isa = isa_level();
     for (int64_t k = 0; k < steps; ++k) {
-        if (k % NOISE_ROWS == 0) gauss_rows(kn, kx, (uint64_t)k, NOISE_ROWS, n, np_, sigma, nbuf.data());
-        const double *nz = nbuf.data() + (k % NOISE_ROWS) * np_;
+        if (k % R == 0) gauss_rows(kn, kx, (uint64_t)k, std::min<int64_t>(R, steps - k), n, np_, sigma, nbuf.data());
+        const double *nz = nbuf.data() + (k % R) * np_;
         if (isa == 2)
             floor_pass_avx512(np_, v.data(), t.data(), ie.data(), ii.data(), io.data(), nz, vr.data(), tr.data());
         else if (isa == 1)

@@ -200,8 +200,8 @@ void register_lsm(py::module_ &m) {
                  md->index_inputs();
                  if (G < 0) throw py::value_error("G must be >= 0");
                  md->G = G;
-                 if (!(filter_decay > 0.0 && filter_decay <= 1.0))
-                     throw py::value_error("filter_decay=" + std::to_string(filter_decay) + " is out of range; allowed (0, 1]");
+                 if (!(filter_decay >= 0.0 && filter_decay <= 1.0))
+                     throw py::value_error("filter_decay=" + std::to_string(filter_decay) + " is out of range; allowed [0, 1]");
                  md->fdecay = filter_decay;
                  return md;
              }),
@@ -519,19 +519,23 @@ void register_lsm(py::module_ &m) {
 
     m.def(
         "lsm_floor",
-        [](int64_t n, int64_t steps, uint64_t seed, double sigma, int64_t trials, int threads) {
+        [](int64_t n, int64_t steps, uint64_t seed, double sigma, int64_t trials, int threads, int noise_rows) {
             if (n < 1 || steps < 1) throw py::value_error("n and steps must be >= 1");
+            if (noise_rows < 1 || noise_rows > lsm::NOISE_ROWS)
+                throw py::value_error("noise_rows=" + std::to_string(noise_rows) + " is out of range; allowed [1, " +
+                                      std::to_string(lsm::NOISE_ROWS) + "]");
             if (trials < 1) throw py::value_error("trials must be >= 1");
             if (threads < 1) throw py::value_error("threads must be >= 1");
             py::gil_scoped_release rel;
             std::vector<double> chk((size_t)trials);
-            lsm::parallel_for(trials, threads, [&](int64_t b) { chk[b] = lsm::floor_trial(n, steps, seed + (uint64_t)b, sigma); });
+            lsm::parallel_for(trials, threads, [&](int64_t b) { chk[b] = lsm::floor_trial(n, steps, seed + (uint64_t)b, sigma, noise_rows); });
             double s = 0.0;
             for (double c : chk) s += c;
             return s;
         },
         py::arg("n"), py::arg("steps"), py::arg("seed"), py::arg("sigma") = 1.0, py::arg("trials") = 1,
-        py::arg("threads") = 1,
-        "Benchmark floor: `trials` floor trials (a trial's Gaussian noise plus one pass over the neuron arrays "
-        "per step, floor_trial; seeds seed, seed + 1, ...) on `threads` workers.");
+        py::arg("threads") = 1, py::arg("noise_rows") = lsm::NOISE_ROWS,
+        "Benchmark floor: `trials` floor trials (a trial's Gaussian noise, `noise_rows` steps at a time as a trial "
+        "draws it, plus one pass over the neuron arrays per step, floor_trial; seeds seed, seed + 1, ...) on "
+        "`threads` workers.");
 }

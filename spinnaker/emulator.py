@@ -390,7 +390,7 @@ class _Liquid:
             self.supplied = D.to_s1615(a, "noise")
         self.rng = noise_generator(setup.seed)
         self.k = 0
-        self.filter = MembraneFilter(spec.n, self.dt, FILTER_TAU_MS)
+        self.filter = MembraneFilter(spec.n, dt=self.dt, tau=FILTER_TAU_MS)
 
     def currents(self, steps: int) -> np.ndarray:
         """(steps, N) raw currents of the next ``steps`` ticks."""

@@ -248,7 +248,7 @@ def closed_loop_reference(specs: Sequence[LiquidSpec], task: ClosedLoopTask, con
     steppers = [ReferenceStepper(s, code, c, nz, semantics, None if damages is None else damages[i],
                                  None if reset_draws is None else reset_draws[i])
                 for i, (s, c, nz) in enumerate(zip(specs, constants, noises))]
-    filters = [MembraneFilter(s.n, s.params.dt, FILTER_TAU_MS) for s in specs]
+    filters = [MembraneFilter(s.n, dt=s.params.dt, tau=FILTER_TAU_MS) for s in specs]
     bias = np.asarray(task.bias, dtype=np.float64)
     rng_ = np.asarray(task.range_, dtype=np.float64)
     alive = np.ones(L, dtype=bool) if task.column_alive is None else np.asarray(task.column_alive, dtype=bool)

@@ -111,6 +111,8 @@ def test_recursive_filter_is_the_closed_form(rng, dt, rate):
 def test_filter_rejects_bad_time_constants():
     with pytest.raises(ValueError, match="tau=0.0 is out of range"):
         MembraneFilter(3, dt=2.0, tau=0.0)
+    with pytest.raises(TypeError):
+        MembraneFilter(3, 30.0)  # dt is keyword-only: the old (n, tau) call cannot pass as (n, dt)
     with pytest.raises(ValueError, match="dt=-1.0 is out of range"):
         filter_states(np.zeros((2, 3), bool), dt=-1.0)
 

@@ -570,3 +570,14 @@ def test_odd_sized_liquid(semantics):
     np.testing.assert_array_equal(r.spikes, ref_spk)
     np.testing.assert_array_equal(r.v, ref_v)
     np.testing.assert_array_equal(r.filtered, filter_states(ref_spk, spec.params.dt))
+
+
+def test_filter_time_constant_far_below_the_step(bee_spec, code):
+    """filter_tau << dt: the decay rounds to 0 and the states are the spikes themselves."""
+    act = teacher_inputs(code, 50)
+    b = NativeBackend(bee_spec, code, filter_tau=1e-3)
+    b.reset(TrialSetup(seed=3))
+    r = b.run(act)
+    assert r.spikes.any()
+    np.testing.assert_array_equal(r.filtered, r.spikes.astype(float))
+    np.testing.assert_array_equal(r.filtered, filter_states(r.spikes, bee_spec.params.dt, tau=1e-3))

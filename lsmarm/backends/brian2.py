@@ -467,7 +467,7 @@ class _BrianNetwork:
         self._seed = int(np.random.SeedSequence(seeds).generate_state(1)[0])
         self._seeded = False
         self.step_count = 0
-        self.filters = [MembraneFilter(n, self.dt_ms, FILTER_TAU_MS) for n in self.layout.n]
+        self.filters = [MembraneFilter(n, dt=self.dt_ms, tau=FILTER_TAU_MS) for n in self.layout.n]
 
     # ----- running
     def set_inputs(self, active: np.ndarray) -> None:
@@ -673,8 +673,9 @@ class Brian2Backend(Backend):
         def driver(k, spk):
             r = k - k0
             spikes[r] = spk
+            read = filt_obj.update(spk)  # the filter follows every step, read or not
             if filtered:
-                filt[r] = filt_obj.update(spk)
+                filt[r] = read
             if record_v:
                 vrec[r] = vv * 1e3
             if r + 1 < T:

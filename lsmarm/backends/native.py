@@ -43,7 +43,7 @@ readout dot product sums with fused multiply-adds in 8 interleaved partial sums 
 global neuron index, combined ``((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7))``, the same on every
 instruction set), so it differs from ``numpy``'s ``@`` in the last bits only.
 
-Speed: the per-neuron loops (with the filter), the noise generator and the readout dot run on the
+Speed: the per-neuron loops, the noise generator and the readout dot run on the
 widest instruction set the CPU has (AVX-512 F/DQ/VL/BW, else AVX2 with FMA, else SSE2; ``_kernel.lsm_set_isa``
 forces one), each computing the same IEEE operations in the same order, so results do not depend on
 it (tests/test_kernel.py checks every available set). Spike delivery is a branch-free two-pass copy
@@ -174,17 +174,19 @@ def draw_resets(seed: int, steps: int, n: int, v_reset: tuple) -> np.ndarray:
     return _kernel.lsm_draw_resets(check_seed(seed), int(steps), int(n), lo, hi)
 
 
-def floor_ms(n: int = 600, steps: int = 1000, seed: int = 0, repeats: int = 1, threads: int = 1) -> float:
+def floor_ms(n: int = 600, steps: int = 1000, seed: int = 0, repeats: int = 1, threads: int = 1,
+             noise_rows: int = 2) -> float:
     """Milliseconds per trial of the benchmark floor of an n-neuron trial: its Gaussian noise, drawn as
-    a trial draws it, plus per step one branch-free pass over the neuron arrays a ``bee`` step reads
-    (v, timer, ie, ii, i_offset, noise, v_reset, tref) and writes (v, timer, ie, ii), on the widest
-    instruction set; no spikes, delivery, input or readout. ``repeats`` trials run on ``threads``
-    workers (so ``threads=2`` measures what two cores give this work on the machine at the time)."""
+    a trial draws it (``noise_rows`` steps at a time: 1 for an open-loop trial, 2 for a closed-loop
+    one), plus per step one branch-free pass over the neuron arrays a ``bee`` step reads (v, timer,
+    ie, ii, i_offset, noise, v_reset, tref) and writes (v, timer, ie, ii), on the widest instruction
+    set; no spikes, delivery, input or readout. ``repeats`` trials run on ``threads`` workers (so
+    ``threads=2`` measures what two cores give this work on the machine at the time)."""
     import time
 
     th = _threads(threads)
     t0 = time.perf_counter()
-    _kernel.lsm_floor(int(n), int(steps), check_seed(seed), 1.0, int(repeats), th)
+    _kernel.lsm_floor(int(n), int(steps), check_seed(seed), 1.0, int(repeats), th, int(noise_rows))
     return (time.perf_counter() - t0) * 1e3 / repeats
 
 

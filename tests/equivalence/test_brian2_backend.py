@@ -54,6 +54,11 @@ def test_step_equals_run_and_filter(b2):
     from lsmarm.readout import filter_states
 
     np.testing.assert_array_equal(whole.filtered, filter_states(whole.spikes))
+    # the filter follows the steps of a run that does not return it
+    sim.reset(case.setup)
+    sim.run(case.active[:12], filtered=False)
+    rest = sim.run(case.active[12:])
+    np.testing.assert_array_equal(rest.filtered, whole.filtered[12:])
 
 
 def test_supplied_arrays_are_checked(b2):
