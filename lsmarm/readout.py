@@ -41,13 +41,11 @@ def filter_states(spikes: np.ndarray, dt: float = 2.0, tau: float = FILTER_TAU_M
     spikes = np.asarray(spikes, dtype=bool)
     if spikes.ndim != 2:
         raise ValueError(f"spikes must be a (steps, neurons) raster, got shape {spikes.shape}")
-    e = filter_decay(dt, tau)
     T, N = spikes.shape
-    x = np.zeros(N)
+    f = MembraneFilter(N, dt=dt, tau=tau)
     out = np.empty((T, N))
     for k in range(T):
-        x = x * e + spikes[k]
-        out[k] = x
+        out[k] = f.update(spikes[k])
     return out
 
 
@@ -56,7 +54,6 @@ class MembraneFilter:
 
     def __init__(self, n: int, *, dt: float, tau: float = FILTER_TAU_MS):
         self.e = filter_decay(dt, tau)
-        self.dt, self.tau = float(dt), float(tau)
         self.x = np.zeros(n)
 
     def update(self, spikes: np.ndarray) -> np.ndarray:

@@ -86,11 +86,10 @@ static inline uint32_t draw_u32(uint64_t kn, uint64_t wb, int64_t i) {
     return (i & 1) ? (uint32_t)(w >> 32) : (uint32_t)w;
 }
 
-// draws i0 .. n - 1 of row `row` (i0 even: one word per pair of draws), in scalar code
-static void gauss_row_scalar(uint64_t kn, uint64_t kx, uint64_t row, int64_t n, int64_t i0, double sigma,
-                             double *out) {
+// the draws of row `row` in scalar code, one word per pair of draws
+static void gauss_row_scalar(uint64_t kn, uint64_t kx, uint64_t row, int64_t n, double sigma, double *out) {
     const uint64_t wb = row * row_words(n), ib = row * (uint64_t)n;
-    for (int64_t i = i0; i < n; i += 2) {
+    for (int64_t i = 0; i < n; i += 2) {
         const uint64_t r = wy_at(kn, wb + (uint64_t)(i / 2));
         out[i] = sigma * gauss_u32(kx, ib + (uint64_t)i, (uint32_t)r);
         if (i + 1 < n) out[i + 1] = sigma * gauss_u32(kx, ib + (uint64_t)i + 1, (uint32_t)(r >> 32));
@@ -333,7 +332,7 @@ void gauss_rows(uint64_t kn, uint64_t kx, uint64_t row0, int64_t rows, int64_t n
         return;
     }
     // AVX2 has no 16-lane permutes or compress: the scalar code (the same bits)
-    for (int64_t r = 0; r < rows; ++r) gauss_row_scalar(kn, kx, row0 + (uint64_t)r, n, 0, sigma, out + r * stride);
+    for (int64_t r = 0; r < rows; ++r) gauss_row_scalar(kn, kx, row0 + (uint64_t)r, n, sigma, out + r * stride);
 }
 
 void fill_noise(uint64_t seed, int64_t step0, int64_t steps, int64_t n, double sigma, double *out) {

@@ -279,7 +279,6 @@ def _model(spec: LiquidSpec, code: PopulationCode | None, sem: str, rule: str, t
     return m
 
 
-
 # --------------------------------------------------------------------------------------------------
 # argument checking
 
