@@ -262,7 +262,9 @@ struct Trial {
     // one step with G active input indices (validated by the caller): fills `spikes`, feeds the
     // filter and, when given, writes the filter's read after the step to frow (n,) and the step's
     // spikes as bools to srow (n,). The bee loop on AVX-512 does all of it in its own pass over the
-    // neurons; the other loops in passes after it (the same values).
+    // neurons; the other loops in passes after it (the same values). frow rows may be written with
+    // streaming stores, which are not ordered with later stores: call store_fence() once after the
+    // last step, before another thread may read them.
     void advance(const int64_t *active, double *frow = nullptr, bool *srow = nullptr);
     void step(const int64_t *active) { advance(active); }
     // this step's spikes as a bool row (n,): every entry written
@@ -288,6 +290,8 @@ struct Trial {
 // ISA of the vector loops: 2 = AVX-512 (F, DQ, VL, BW, with BMI2 and AVX2), 1 = AVX2, 0 = SSE2 (same results);
 // set_isa(-1) = the best the CPU has
 int isa_level();
+// orders the streaming stores of advance()'s frow rows before every later store (an sfence)
+void store_fence();
 bool set_isa(int level);
 
 // rows row0 .. row0 + rows - 1 of n Gaussians times sigma, row r at out + r * stride (stride >= n):

@@ -602,7 +602,9 @@ inline int64_t spinnaker_body(const LoopArgs &a) {
 // + 1 where the neuron spiked: two operations per 8 neurons where a pass of its own took 15 % of an
 // open-loop trial), writes the filter's read to the row `frow` (OUT 0 no row, 1 unaligned stores,
 // 2 streaming stores: every row 64-byte aligned; a whole trial's rows do not stay in cache, and
-// streaming stores skip the read for ownership) and, RASTER, this step's spikes as bools to `srow`.
+// streaming stores skip the read for ownership; the caller fences once per trial (store_fence): an
+// sfence after every row made the next step's stores wait for the row's lines to drain, 4-12 % of an
+// open-loop trial) and, RASTER, this step's spikes as bools to `srow`.
 // Every array is addressed from its end by one index running from -np to 0, so that the loop keeps
 // its pointers in general registers (with a loop bound besides, GCC moved four of them to vector
 // registers and back every iteration; -2 % per trial).
@@ -676,7 +678,6 @@ LSM_AVX512 static int64_t bee_avx512_body(const LoopArgs &a) {
                 _mm_storel_epi64((__m128i *)(srow + i), b8);
         }
     }
-    if (OUT == 2) _mm_sfence();
     return out - out0;
 }
 template <bool ALL, int OUT>
@@ -741,6 +742,8 @@ int isa_level() {
     }
     return v;
 }
+
+void store_fence() { _mm_sfence(); }
 
 bool set_isa(int level) {
     if (level < 0) {

@@ -114,6 +114,7 @@ void run_open(lsm::Trial &tr, const int64_t *act, int64_t T, bool *spk, double *
         tr.advance(act + t * G, filt ? filt + t * n : nullptr, spk ? spk + t * n : nullptr);
         if (vout) std::copy(tr.v.begin(), tr.v.begin() + n, vout + t * n);
     }
+    lsm::store_fence();  // the filt rows' streaming stores, before the caller or another thread reads them
 }
 
 // a (a, b) bool array for spike rasters: not cleared, every row is written (Trial::spike_row)
