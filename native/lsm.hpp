@@ -308,6 +308,10 @@ void fill_noise(uint64_t seed, int64_t step0, int64_t steps, int64_t n, double s
 // noise, v_reset, tref) and writes (v, timer, ie, ii), on the widest ISA; returns a checksum
 double floor_trial(int64_t n, int64_t steps, uint64_t seed, double sigma, int noise_rows = NOISE_ROWS);
 
+// numpy's np.random.default_rng(seed).uniform(lo[j], hi[j], n) for j = 0 .. k - 1 in turn (one generator),
+// bit for bit, into out (k, n) (numpy_rng.cpp)
+void numpy_uniforms(uint64_t seed, const double *lo, const double *hi, int64_t k, int64_t n, double *out);
+
 // reset draws lo + (hi - lo) * U[0,1) for counters step*n + i
 void fill_resets(uint64_t seed, int64_t step, int64_t n, double lo, double hi, double *out);
 

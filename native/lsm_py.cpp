@@ -519,6 +519,24 @@ void register_lsm(py::module_ &m) {
         "The closed loop's encoder on one grid: argmin |grid - value| (first on ties), NaN -> -1 (tests).");
 
     m.def(
+        "lsm_numpy_uniforms",
+        [](uint64_t seed, Arr<double> lo, Arr<double> hi, int64_t n) {
+            if (lo.ndim() != 1 || hi.ndim() != 1 || lo.shape(0) != hi.shape(0))
+                throw py::value_error("lo and hi must be 1-D arrays of one length");
+            if (n < 0) throw py::value_error("n=" + std::to_string(n) + " is out of range; allowed >= 0");
+            const py::ssize_t k = lo.shape(0);
+            for (py::ssize_t j = 0; j < k; ++j)
+                if (!std::isfinite(lo.data()[j]) || !std::isfinite(hi.data()[j]) || !std::isfinite(hi.data()[j] - lo.data()[j]))
+                    throw py::value_error("lo, hi and hi - lo must be finite");
+            py::array_t<double> out({k, (py::ssize_t)n});
+            lsm::numpy_uniforms(seed, lo.data(), hi.data(), k, n, out.mutable_data());
+            return out;
+        },
+        py::arg("seed"), py::arg("lo"), py::arg("hi"), py::arg("n"),
+        "numpy.random.default_rng(seed).uniform(lo[j], hi[j], n) for each j in turn from one generator, "
+        "bit for bit, as a (len(lo), n) array (the per-trial constants without numpy's per-call cost).");
+
+    m.def(
         "lsm_floor",
         [](int64_t n, int64_t steps, uint64_t seed, double sigma, int64_t trials, int threads, int noise_rows) {
             if (n < 1 || steps < 1) throw py::value_error("n and steps must be >= 1");

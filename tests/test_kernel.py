@@ -297,6 +297,40 @@ def test_noise_draws_are_gaussian_and_seeded():
     assert u.min() >= 13.8 and u.max() < 14.5 and abs(u.mean() - 14.15) < 0.01
 
 
+def test_trial_constants_drawn_by_the_kernel_are_numpys(bee_spec, brian_era_spec):
+    """The kernel's copy of numpy's SeedSequence + PCG64 + uniform gives numpy's bits (seeds of one,
+    two and three... 32-bit words, 0 and 2**64 - 1 included), and the native backend's constants are
+    trial_constants(spec, default_rng(seed)) whether the spec fixes i_offset and v_reset or not."""
+    import dataclasses
+
+    from lsmarm.backends.native import _drawn_constants
+
+    lo, hi = np.array([13.5, -2.0, 0.0, 5.0]), np.array([14.9, 3.0, 1e-3, 5.0])
+    for seed in [*range(200), 2**32 - 1, 2**32, 2**32 + 1, 2**63 + 12345, 2**64 - 1]:
+        g = np.random.default_rng(seed)
+        ref = np.stack([g.uniform(a, b, 61) for a, b in zip(lo, hi)])
+        np.testing.assert_array_equal(_kernel.lsm_numpy_uniforms(seed, lo, hi, 61), ref)
+    assert _kernel.lsm_numpy_uniforms(3, lo, hi, 0).shape == (4, 0)
+    with pytest.raises(ValueError, match="finite"):
+        _kernel.lsm_numpy_uniforms(3, np.array([0.0]), np.array([np.inf]), 5)
+    free = dataclasses.replace(bee_spec, i_offset=None, v_reset=None)
+    half = dataclasses.replace(bee_spec, v_reset=None)
+    for spec in (bee_spec, brian_era_spec, free, half):
+        for seed in (0, 1, 977, 2**64 - 1):
+            want = trial_constants(spec, np.random.default_rng(seed))
+            got = _drawn_constants(spec, seed)
+            for w, g in zip((want.v_init, want.i_offset, want.v_reset), got):
+                np.testing.assert_array_equal(np.asarray(g, dtype=np.float64), w)
+    # and a trial started from the drawn constants is the trial started from numpy's
+    b = NativeBackend(free, None)
+    b.reset(TrialSetup(seed=41))
+    r1 = b.run(np.full((50, b._model.G), -1, dtype=np.int64))
+    b.reset(TrialSetup(seed=41, constants=trial_constants(free, np.random.default_rng(41))))
+    r2 = b.run(np.full((50, b._model.G), -1, dtype=np.int64))
+    np.testing.assert_array_equal(r1.filtered, r2.filtered)
+    assert r1.spikes.any()
+
+
 # --------------------------------------------------------------------------------------------------
 # damage (FACTS section 3)
 

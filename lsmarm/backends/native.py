@@ -28,8 +28,9 @@ operations, so they agree bit for bit:
   ``timer = ceil(tau_refrac/dt)`` ticks); ``isyn *= decay``. Spikes of tick k land at ``k + max(1, d)``;
   this step's input lands at ``k + 1``. No clamp, no STP (refused).
 
-Randomness: the per-trial constants come from :func:`lsmarm.liquid.trial_constants` with
-``numpy.random.default_rng(seed)`` (unless given). The noise (``sigma N(0, 1)`` nA per neuron per
+Randomness: the per-trial constants are those of :func:`lsmarm.liquid.trial_constants` with
+``numpy.random.default_rng(seed)`` (unless given), drawn by the kernel's copy of numpy's SeedSequence,
+PCG64 and uniform (``native/numpy_rng.cpp``; the same bits, tested against numpy). The noise (``sigma N(0, 1)`` nA per neuron per
 step) and the ``exact`` semantics' reset draws are counter-based: a pure function of (seed, step,
 neuron) (wyrand words, two 32-bit draws each, through a 256-layer ziggurat; ``native/noise.cpp``),
 so a trial is the same on any thread and in any batch; :func:`draw_noise` and :func:`draw_resets`
@@ -77,7 +78,7 @@ import numpy as np
 
 from .. import _kernel
 from ..encoding import PopulationCode
-from ..liquid import Damage, LiquidSpec, TrialConstants, trial_constants
+from ..liquid import Damage, LiquidSpec, TrialConstants
 from ..params import check_delay_rule, check_semantics, delay_steps
 from ..readout import FILTER_TAU_MS, filter_decay
 from .protocol import Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_ensemble
@@ -334,17 +335,43 @@ def _active(a, G: int, ndim: int, name: str = "active") -> np.ndarray:
     return np.ascontiguousarray(arr, dtype=np.int64)
 
 
+def _drawn_constants(spec: LiquidSpec, seed: int) -> tuple:
+    """(v_init, i_offset, v_reset) of ``trial_constants(spec, np.random.default_rng(seed))``, the same
+    bits, with the uniform draws made by the kernel (numpy's generator objects cost about 20 us per
+    trial). The drawn rows are finite (the kernel checks the ranges); spec-fixed rows are the spec's."""
+    p = spec.params
+    ranges = [p.v_init]
+    if spec.i_offset is None:
+        ranges.append(p.i_offset)
+    if spec.v_reset is None:
+        ranges.append(p.v_reset)
+    lo = np.array([float(r[0]) for r in ranges])
+    hi = np.array([float(r[1]) for r in ranges])
+    d = _kernel.lsm_numpy_uniforms(seed, lo, hi, spec.n)
+    j = 1
+    i_off = spec.i_offset
+    if i_off is None:
+        i_off, j = d[j], j + 1
+    v_res = spec.v_reset if spec.v_reset is not None else d[j]
+    return d[0], i_off, v_res
+
+
 def _config(model, spec: LiquidSpec, setup: TrialSetup, sem: str, name: str = "setup"):
     if not isinstance(setup, TrialSetup):
         raise ValueError(f"{name} must be a TrialSetup, got {type(setup).__name__}")
     seed = check_seed(setup.seed)
     n = spec.n
-    c = setup.constants if setup.constants is not None else trial_constants(spec, np.random.default_rng(seed))
-    if not isinstance(c, TrialConstants):
-        raise ValueError(f"{name}.constants must be TrialConstants, got {type(c).__name__}")
-    v_init = _vector(c.v_init, n, f"{name}.constants.v_init")
-    i_off = _vector(c.i_offset, n, f"{name}.constants.i_offset")
-    v_res = _vector(c.v_reset, n, f"{name}.constants.v_reset")
+    if setup.constants is None:
+        v_init, i_off, v_res = _drawn_constants(spec, seed)
+        i_off = _vector(i_off, n, f"{name}.constants.i_offset")
+        v_res = _vector(v_res, n, f"{name}.constants.v_reset")
+    else:
+        c = setup.constants
+        if not isinstance(c, TrialConstants):
+            raise ValueError(f"{name}.constants must be TrialConstants, got {type(c).__name__}")
+        v_init = _vector(c.v_init, n, f"{name}.constants.v_init")
+        i_off = _vector(c.i_offset, n, f"{name}.constants.i_offset")
+        v_res = _vector(c.v_reset, n, f"{name}.constants.v_reset")
     sigma = spec.params.i_noise if setup.noise_sigma is None else setup.noise_sigma
     try:
         sigma = float(sigma)
