@@ -4,7 +4,7 @@ Every row times the public backend call a chapter makes (reset + whole trial, or
 call), one core unless the case says otherwise, ``runs`` repetitions after one warm-up (so Brian2's
 code generation and compilation are not counted; :func:`lsmarm.backends.brian2.compile_report` has
 them). ``floor_ratio`` compares a native row with the measured floor of the same trial: drawing its
-Gaussian noise plus one pass over the neuron arrays per step (the 8 arrays a ``bee`` step reads, 4
+Gaussian noise plus one pass over the neuron arrays per step (the 7 arrays a ``bee`` step reads, 4
 it writes), in the same binary (:func:`lsmarm.backends.native.floor_ms`).
 
 Cases (see :data:`CASES`); backends register a runner per case with :func:`register`, so another

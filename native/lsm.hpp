@@ -149,6 +149,14 @@ struct Model {
     double dt = 2.0, v_rest = 0.0, v_thresh = 15.0;
     avec<double> tref;        // per neuron, padded: ms (bee) or ticks (spinnaker); unused by exact
     std::vector<uint8_t> inh; // per neuron
+    // tref by type (bee): tref_typed when tref[i] == (inh[i] ? tref_i : tref_e) for every neuron, as a
+    // LiquidSpec's tau_refrac always is; the AVX-512 bee loop then blends the two values by the
+    // inhibitory bits inh_bits (neuron i = bit i % 8 of byte i / 8) instead of reading tref: one
+    // per-neuron array fewer in a loop whose arrays do not all fit in L1 (each array streamed costs it
+    // 3-5 % of an open-loop trial). Set by build().
+    bool tref_typed = false;
+    double tref_e = 0.0, tref_i = 0.0;
+    avec<uint8_t> inh_bits;
     // recurrent synapses, CSR by (pre, delay): synapses of pre p with delay d are
     // [start[p*d1 + d], start[p*d1 + d + 1]), in their original order
     std::vector<int64_t> start;
@@ -305,7 +313,7 @@ void fill_noise(uint64_t seed, int64_t step0, int64_t steps, int64_t n, double s
 // the benchmark floor of a trial of n neurons: its Gaussian noise drawn as a trial draws it (noise_rows
 // steps at a time: 1 in the open loop, NOISE_ROWS in the closed loop), plus
 // per step one branch-free pass over the arrays a bee step reads (v, timer, ie, ii, i_offset,
-// noise, v_reset, tref) and writes (v, timer, ie, ii), on the widest ISA; returns a checksum
+// noise, v_reset; tref by type, a constant) and writes (v, timer, ie, ii), on the widest ISA; returns a checksum
 double floor_trial(int64_t n, int64_t steps, uint64_t seed, double sigma, int noise_rows = NOISE_ROWS);
 
 // numpy's np.random.default_rng(seed).uniform(lo[j], hi[j], n) for j = 0 .. k - 1 in turn (one generator),

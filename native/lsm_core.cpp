@@ -27,6 +27,20 @@ namespace lsm {
 
 void Model::build(const int64_t *pre, const int64_t *post_, const double *w_, const int64_t *dsteps,
                   const double *U_, const double *D_, const double *F_, int64_t S) {
+    inh_bits.assign((size_t)(padded(n) / 8 + 8), 0);
+    tref_typed = true;
+    bool seen_e = false, seen_i = false;
+    for (int64_t i = 0; i < n; ++i) {
+        if (inh[i]) inh_bits[(size_t)(i >> 3)] |= (uint8_t)(1u << (i & 7));
+        double &ref = inh[i] ? tref_i : tref_e;
+        bool &seen = inh[i] ? seen_i : seen_e;
+        if (!seen) {
+            ref = tref[i];
+            seen = true;
+        }
+        // bitwise equality (a NaN tref is refused by the bindings)
+        tref_typed = tref_typed && tref[i] == ref;
+    }
     n_syn = S;
     dmax = 0;
     for (int64_t s = 0; s < S; ++s) dmax = std::max<int64_t>(dmax, dsteps[s]);
@@ -453,6 +467,8 @@ struct LoopArgs {
     int64_t nrow;  // neurons (the row length of frow)
     double *v, *t, *ie, *ii;
     const double *io, *nz, *vr, *tr;
+    const uint8_t *ib;  // the AVX-512 bee loop: inhibitory bits (Model::inh_bits) with tre, tri (Model::tref_e/_i)
+    double tre, tri;
     const int64_t *am;
     int64_t *sf;
     double *rbe, *rbi;  // spinnaker: this tick's ring slots
@@ -613,13 +629,15 @@ LSM_AVX512 static int64_t bee_avx512_body(const LoopArgs &a) {
     const int64_t np = a.np, tail = a.nrow - np;  // tail: -(padding lanes), in (-8, 0]
     double *const __restrict v_ = a.v + np, *const __restrict t_ = a.t + np, *const __restrict ie_ = a.ie + np,
                              *const __restrict ii_ = a.ii + np, *const __restrict fx = a.fx + np;
-    const double *const io_ = a.io + np, *const nz_ = a.nz + np, *const vr_ = a.vr + np, *const tr_ = a.tr + np;
+    const double *const io_ = a.io + np, *const nz_ = a.nz + np, *const vr_ = a.vr + np;
     const int64_t *const am_ = a.am + np;
     double *const frow = OUT ? a.frow + np : nullptr;
     bool *const srow = RASTER ? a.srow + np : nullptr;
     int32_t *out = a.spk_out;
     int32_t *const out0 = out;
     uint8_t *bits = a.smask;
+    const uint8_t *ibits = a.ib;
+    const __m512d TRE = _mm512_set1_pd(a.tre), TRI = _mm512_set1_pd(a.tri);
     const __m512d FD = _mm512_set1_pd(a.fdecay), ONE = _mm512_set1_pd(1.0);
     const __m128i ONE8 = _mm_set1_epi8(1);
     const __m512d VTH = _mm512_set1_pd(a.vth), LO = _mm512_set1_pd(-a.vth), VREST = _mm512_set1_pd(a.vrest),
@@ -633,7 +651,8 @@ LSM_AVX512 static int64_t bee_avx512_body(const LoopArgs &a) {
         const __m512d v0 = _mm512_loadu_pd(v_ + i), r = _mm512_loadu_pd(vr_ + i), t0 = _mm512_loadu_pd(t_ + i);
         const __mmask8 spk = _mm512_mask_cmp_pd_mask(al, v0, VTH, _CMP_GE_OQ);
         const __m512d vi = _mm512_mask_mov_pd(v0, spk, r);
-        const __m512d t = _mm512_mask_loadu_pd(t0, spk, tr_ + i);
+        // tref by type (Model::tref_typed): the inhibitory bits choose between the two values
+        const __m512d t = _mm512_mask_mov_pd(t0, spk, _mm512_mask_blend_pd((__mmask8)*ibits++, TRE, TRI));
         const __m512d e = _mm512_loadu_pd(ie_ + i), h = _mm512_loadu_pd(ii_ + i);
         const __m512d sum = _mm512_add_pd(_mm512_add_pd(_mm512_add_pd(e, h), _mm512_loadu_pd(io_ + i)), _mm512_loadu_pd(nz_ + i));
         const __m512d vn =
@@ -767,6 +786,9 @@ LoopArgs Trial::loop_args(const double *nz, double *frow, bool *srow) {
     a.nz = nz;
     a.vr = vr.data();
     a.tr = M->tref.data();
+    a.ib = M->inh_bits.data();
+    a.tre = M->tref_e;
+    a.tri = M->tref_i;
     a.am = amask.data();
     a.sf = sflag.data();
     a.rbe = a.rbi = nullptr;
@@ -810,6 +832,12 @@ bool Trial::step_bee(const int64_t *active, const double *nz, double *frow, bool
     // this step's input is added in its own pass: fused into the AVX-512 loop (a range test per input
     // group and block) it made the loop slower than the dense adds (measured, round 2)
     add_input(active, pie());
+    if (!M->tref_typed && isa_level() == 2) {  // (a model from outside a LiquidSpec) the AVX2 loop, then passes
+        bits_ok = false;
+        bee_avx2(a);
+        collect_spikes_public();
+        return false;
+    }
     run_loop(a, spikes, bee_avx512, bee_avx2, bee_sse2, *this);
     return bits_ok;  // the AVX-512 loop fed the filter and wrote srow
 }
@@ -893,38 +921,37 @@ void Trial::step_spinnaker(const int64_t *active, const double *nz) {
 template <int W>
 static LSM_INLINE void floor_pass_body(int64_t np, double *__restrict v, double *__restrict t, double *__restrict ie,
                                        double *__restrict ii, const double *__restrict io, const double *__restrict nz,
-                                       const double *__restrict vr, const double *__restrict tr) {
+                                       const double *__restrict vr) {
     typedef Lane<W> L;
     typedef typename L::d d;
     const d DE = L::bc(1.0 / 3.0), DI = L::bc(2.0 / 3.0), KC = L::bc(1.0 / 15.0), KM = L::bc(1.0 / 15.0),
-            H = L::bc(0.5);
+            H = L::bc(0.5), TR = L::bc(3.0);  // tref: a constant, as the bee loop takes it by type (Model::tref_typed)
     for (int64_t i = 0; i < np; i += W) {
         const d e = L::ld(ie + i), h = L::ld(ii + i), v0 = L::ld(v + i);
         L::st(v + i, v0 + ((e + h + L::ld(io + i) + L::ld(nz + i)) * KC + (L::ld(vr + i) - v0) * KM));
-        L::st(t + i, L::ld(t + i) * H + L::ld(tr + i));
+        L::st(t + i, L::ld(t + i) * H + TR);
         L::st(ie + i, e * DE);
         L::st(ii + i, h * DI);
     }
 }
 __attribute__((target("avx512f,avx512dq,avx512vl,avx2"), flatten)) static void floor_pass_avx512(
-    int64_t np, double *v, double *t, double *ie, double *ii, const double *io, const double *nz, const double *vr,
-    const double *tr) {
-    floor_pass_body<8>(np, v, t, ie, ii, io, nz, vr, tr);
+    int64_t np, double *v, double *t, double *ie, double *ii, const double *io, const double *nz, const double *vr) {
+    floor_pass_body<8>(np, v, t, ie, ii, io, nz, vr);
 }
 __attribute__((target("avx2"), flatten)) static void floor_pass_avx2(int64_t np, double *v, double *t, double *ie,
                                                                      double *ii, const double *io, const double *nz,
-                                                                     const double *vr, const double *tr) {
-    floor_pass_body<4>(np, v, t, ie, ii, io, nz, vr, tr);
+                                                                     const double *vr) {
+    floor_pass_body<4>(np, v, t, ie, ii, io, nz, vr);
 }
 static void floor_pass_sse2(int64_t np, double *v, double *t, double *ie, double *ii, const double *io,
-                            const double *nz, const double *vr, const double *tr) {
-    floor_pass_body<2>(np, v, t, ie, ii, io, nz, vr, tr);
+                            const double *nz, const double *vr) {
+    floor_pass_body<2>(np, v, t, ie, ii, io, nz, vr);
 }
 
 double floor_trial(int64_t n, int64_t steps, uint64_t seed, double sigma, int noise_rows) {
     const int64_t np_ = padded(n);
     const uint64_t kn = stream_key(seed, DOMAIN_NOISE), kx = stream_key(seed, DOMAIN_EXTRA);
-    avec<double> v(np_, 14.0), t(np_, 0.0), ie(np_, 0.5), ii(np_, -0.5), io(np_, 14.0), vr(np_, 14.0), tr(np_, 3.0);
+    avec<double> v(np_, 14.0), t(np_, 0.0), ie(np_, 0.5), ii(np_, -0.5), io(np_, 14.0), vr(np_, 14.0);
     const int R = std::max(1, std::min(noise_rows, NOISE_ROWS));
     avec<double> nbuf((size_t)R * np_, 0.0);
     const int isa = isa_level();
@@ -932,11 +959,11 @@ double floor_trial(int64_t n, int64_t steps, uint64_t seed, double sigma, int no
         if (k % R == 0) gauss_rows(kn, kx, (uint64_t)k, std::min<int64_t>(R, steps - k), n, np_, sigma, nbuf.data());
         const double *nz = nbuf.data() + (k % R) * np_;
         if (isa == 2)
-            floor_pass_avx512(np_, v.data(), t.data(), ie.data(), ii.data(), io.data(), nz, vr.data(), tr.data());
+            floor_pass_avx512(np_, v.data(), t.data(), ie.data(), ii.data(), io.data(), nz, vr.data());
         else if (isa == 1)
-            floor_pass_avx2(np_, v.data(), t.data(), ie.data(), ii.data(), io.data(), nz, vr.data(), tr.data());
+            floor_pass_avx2(np_, v.data(), t.data(), ie.data(), ii.data(), io.data(), nz, vr.data());
         else
-            floor_pass_sse2(np_, v.data(), t.data(), ie.data(), ii.data(), io.data(), nz, vr.data(), tr.data());
+            floor_pass_sse2(np_, v.data(), t.data(), ie.data(), ii.data(), io.data(), nz, vr.data());
     }
     double chk = 0.0;
     for (int64_t i = 0; i < n; ++i) chk += v[i] + t[i];

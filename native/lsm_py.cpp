@@ -215,6 +215,7 @@ void register_lsm(py::module_ &m) {
         .def_property_readonly("n_synapses", [](const lsm::Model &md) { return md.n_syn; })
         .def_property_readonly("dmax", [](const lsm::Model &md) { return md.dmax; })
         .def_property_readonly("float32_weights", [](const lsm::Model &md) { return md.w32; })
+        .def_property_readonly("tref_by_type", [](const lsm::Model &md) { return md.tref_typed; })
         .def_property_readonly("input_pool_size", [](const lsm::Model &md) { return (int64_t)md.in_pool.size(); })
         .def_property_readonly("G", [](const lsm::Model &md) { return md.G; })
         .def_property_readonly("n_inputs", [](const lsm::Model &md) { return md.n_inputs; })

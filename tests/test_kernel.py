@@ -215,6 +215,43 @@ def test_instruction_sets_identical(bee_spec, brian_era_spec, code, code3):
     np.testing.assert_array_equal(draw_noise(3, 50, 613, 1.5), _noise_scalar(3, 50, 613, 1.5))
 
 
+def test_refractory_periods_not_by_type(bee_spec, code, monkeypatch):
+    """The AVX-512 bee loop takes tref by neuron type (every LiquidSpec's); a model whose tref is not
+    (a direct kernel caller's) runs the generic loop and its passes. Here one excitatory neuron's tref
+    is 3 ms + 1e-9, which holds it for as many steps: the same trial either way, on every ISA."""
+    import dataclasses
+
+    from lsmarm.backends import native
+
+    act = teacher_inputs(code, 300)
+    typed = NativeBackend(bee_spec, code)
+    typed.reset(TrialSetup(seed=4))
+    want = typed.run(act, record_v=True)
+    e = int(np.flatnonzero(~bee_spec.inhibitory)[3])
+    real = native.refractory
+
+    def odd(spec, semantics=None):
+        tr = real(spec, semantics)
+        tr[e] += 1e-9
+        return tr
+
+    monkeypatch.setattr(native, "refractory", odd)
+    spec = dataclasses.replace(bee_spec)  # a new spec object: a model of its own
+    try:
+        for isa in ("auto", "avx2"):
+            _kernel.lsm_set_isa(isa)
+            b = NativeBackend(spec, code)
+            assert not b._model.tref_by_type and typed._model.tref_by_type
+            b.reset(TrialSetup(seed=4))
+            got = b.run(act, record_v=True)
+            np.testing.assert_array_equal(got.spikes, want.spikes)
+            np.testing.assert_array_equal(got.v, want.v)
+            np.testing.assert_array_equal(got.filtered, want.filtered)
+    finally:
+        _kernel.lsm_set_isa("auto")
+    assert want.spikes[:, e].sum() > 10
+
+
 def test_instruction_set_switched_within_a_trial(bee_spec, code):
     """Each step's spike-reading passes use what that step's loop left (bits or list)."""
     best = _kernel.lsm_set_isa("auto")

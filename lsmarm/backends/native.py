@@ -180,7 +180,7 @@ def floor_ms(n: int = 600, steps: int = 1000, seed: int = 0, repeats: int = 1, t
     """Milliseconds per trial of the benchmark floor of an n-neuron trial: its Gaussian noise, drawn as
     a trial draws it (``noise_rows`` steps at a time: 1 for an open-loop trial, 2 for a closed-loop
     one), plus per step one branch-free pass over the neuron arrays a ``bee`` step reads (v, timer,
-    ie, ii, i_offset, noise, v_reset, tref) and writes (v, timer, ie, ii), on the widest instruction
+    ie, ii, i_offset, noise, v_reset; tref is taken by neuron type) and writes (v, timer, ie, ii), on the widest instruction
     set; no spikes, delivery, input or readout. ``repeats`` trials run on ``threads`` workers (so
     ``threads=2`` measures what two cores give this work on the machine at the time)."""
     import time
