@@ -157,6 +157,15 @@ struct Model {
     bool tref_typed = false;
     double tref_e = 0.0, tref_i = 0.0;
     avec<uint8_t> inh_bits;
+    // bee: the refractory hold as a count of steps. The timer recursion of FACTS section 1 (on a spike
+    // timer = tref; held while timer > 0; timer = (held ? timer : 0) - dt) holds a neuron for exactly
+    // hold(tref) steps from its spike on, hold(tref) = how many of tref, tref - dt, (tref - dt) - dt, ...
+    // (double arithmetic, as the recursion computes them) are > 0; so the bee loops keep a uint16
+    // count per neuron (on a spike: hold; held while count > 0; count = held ? count - 1 : 0), the same
+    // holds bit for bit, in an eighth of the double timer's bytes (-4 to -6 % per open-loop trial).
+    uint16_t hold_e = 0, hold_i = 0;  // by type (tref_typed)
+    avec<uint16_t> holdn;             // per neuron, padded (the generic loops)
+    bool hold_ok = true;              // every hold below 65536 steps (else the bindings refuse the model)
     // recurrent synapses, CSR by (pre, delay): synapses of pre p with delay d are
     // [start[p*d1 + d], start[p*d1 + d + 1]), in their original order
     std::vector<int64_t> start;
@@ -222,7 +231,8 @@ struct SpikeList {
 struct Trial {
     const Model *M = nullptr;
     int64_t k = 0;  // index of the next step
-    avec<double> v, timer, ioff, vr;
+    avec<double> v, timer, ioff, vr;  // timer: exact and spinnaker
+    avec<uint16_t> hold;  // bee: the steps each neuron is still held for (Model::hold_e)
     avec<double> syn;  // the synaptic currents: ie = syn[0, padded(n)), ii = syn[padded(n), 2 padded(n))
     double *pie() { return syn.data(); }
     double *pii() { return syn.data() + padded(M->n); }
@@ -312,8 +322,8 @@ void gauss_rows(uint64_t kn, uint64_t kx, uint64_t row0, int64_t rows, int64_t n
 void fill_noise(uint64_t seed, int64_t step0, int64_t steps, int64_t n, double sigma, double *out);
 // the benchmark floor of a trial of n neurons: its Gaussian noise drawn as a trial draws it (noise_rows
 // steps at a time: 1 in the open loop, NOISE_ROWS in the closed loop), plus
-// per step one branch-free pass over the arrays a bee step reads (v, timer, ie, ii, i_offset,
-// noise, v_reset; tref by type, a constant) and writes (v, timer, ie, ii), on the widest ISA; returns a checksum
+// per step one branch-free pass over the arrays a bee step reads (v, hold, ie, ii, i_offset,
+// noise, v_reset; tref by type, a constant) and writes (v, hold, ie, ii), on the widest ISA; returns a checksum
 double floor_trial(int64_t n, int64_t steps, uint64_t seed, double sigma, int noise_rows = NOISE_ROWS);
 
 // numpy's np.random.default_rng(seed).uniform(lo[j], hi[j], n) for j = 0 .. k - 1 in turn (one generator),

@@ -41,6 +41,18 @@ void Model::build(const int64_t *pre, const int64_t *post_, const double *w_, co
         // bitwise equality (a NaN tref is refused by the bindings)
         tref_typed = tref_typed && tref[i] == ref;
     }
+    // the holds (Model::hold_e), counted with the recursion's own double operations
+    hold_ok = true;
+    const auto hold_of = [&](double t) {
+        int64_t h = 0;
+        for (; t > 0.0 && h <= 65535; t = t - dt) ++h;
+        hold_ok = hold_ok && h <= 65535;
+        return (uint16_t)std::min<int64_t>(h, 65535);
+    };
+    holdn.assign((size_t)padded(n) + 8, 0);
+    for (int64_t i = 0; i < n; ++i) holdn[(size_t)i] = hold_of(tref[i]);
+    hold_e = hold_of(tref_e);
+    hold_i = hold_of(tref_i);
     n_syn = S;
     dmax = 0;
     for (int64_t s = 0; s < S; ++s) dmax = std::max<int64_t>(dmax, dsteps[s]);
@@ -147,6 +159,7 @@ void Trial::reset(const Model &model, const TrialConfig &cfg) {
     padcopy(vr, cfg.v_reset);
     syn.assign(2 * np_, 0.0);
     timer.assign(np_, 0.0);
+    hold.assign((size_t)np_ + 8, 0);
     amask.assign(np_, 0);
     all_alive = true;
     for (int64_t i = 0; i < n; ++i) {
@@ -467,8 +480,10 @@ struct LoopArgs {
     int64_t nrow;  // neurons (the row length of frow)
     double *v, *t, *ie, *ii;
     const double *io, *nz, *vr, *tr;
-    const uint8_t *ib;  // the AVX-512 bee loop: inhibitory bits (Model::inh_bits) with tre, tri (Model::tref_e/_i)
-    double tre, tri;
+    uint16_t *hc;           // bee: the hold counts (Trial::hold)
+    const uint16_t *hn;     // and each neuron's hold (Model::holdn)
+    const uint8_t *ib;      // the AVX-512 bee loop: inhibitory bits (Model::inh_bits) with he, hi (Model::hold_e/_i)
+    uint16_t he, hi;
     const int64_t *am;
     int64_t *sf;
     double *rbe, *rbi;  // spinnaker: this tick's ring slots
@@ -508,33 +523,42 @@ template <int W, class Sink = FlagSink, bool ALL = false>
 inline int64_t bee_body(const LoopArgs &a) {
     int64_t cnt = 0;
     // local copies: the lane stores (memcpy) may alias anything, so members of `a` would be reloaded
-    double *const __restrict v_ = a.v, *const __restrict t_ = a.t, *const __restrict ie_ = a.ie, *const __restrict ii_ = a.ii;
-    const double *const io_ = a.io, *const nz_ = a.nz, *const vr_ = a.vr, *const tr_ = a.tr;
+    double *const __restrict v_ = a.v, *const __restrict ie_ = a.ie, *const __restrict ii_ = a.ii;
+    uint16_t *const __restrict hc_ = a.hc;
+    const uint16_t *const hn_ = a.hn;
+    const double *const io_ = a.io, *const nz_ = a.nz, *const vr_ = a.vr;
     const int64_t *const am_ = a.am;
     const int64_t np = a.np;
     typedef Lane<W> L;
     typedef typename L::d d;
     typedef typename L::m m;
-    const d VTH = L::bc(a.vth), LO = L::bc(-a.vth), VREST = L::bc(a.vrest), DT = L::bc(a.dt), KC = L::bc(a.c[2]),
-            KM = L::bc(a.c[3]), ZERO = L::bc(0.0), DE = L::bc(a.c[0]), DI = L::bc(a.c[1]);
+    const d VTH = L::bc(a.vth), LO = L::bc(-a.vth), VREST = L::bc(a.vrest), KC = L::bc(a.c[2]), KM = L::bc(a.c[3]),
+            DE = L::bc(a.c[0]), DI = L::bc(a.c[1]);
     for (int64_t i = 0; i < np; i += W) {
         // ALL: no dead neuron in this trial, the alive mask is all ones (its selects fold away)
         const m al = ALL ? L::ones() : L::ldm(am_ + i);
-        const d v0 = L::ld(v_ + i), r = L::ld(vr_ + i), t0 = L::ld(t_ + i);
+        const d v0 = L::ld(v_ + i), r = L::ld(vr_ + i);
         const m spk = (v0 >= VTH) & al;
         const d vi = spk ? r : v0;
-        const d t = spk ? L::ld(tr_ + i) : t0;
+        // the hold count (Model::hold_e): on a spike the neuron's hold, held while > 0
+        m c0, hn;
+        for (int j = 0; j < W; ++j) {
+            c0[j] = hc_[i + j];
+            hn[j] = hn_[i + j];
+        }
+        const m c = spk ? hn : c0;
+        const m held = c > 0;
         const d e = L::ld(ie_ + i), h = L::ld(ii_ + i);
         const d vn = vi + ((e + h + L::ld(io_ + i) + L::ld(nz_ + i)) * KC + (VREST - vi) * KM);
         // the next step's decay (line 1) done here, one pass fewer; same values when they are used
         L::st(ie_ + i, e * DE);
         L::st(ii_ + i, h * DI);
-        const m held = t > ZERO;
         d vv = held ? r : vn;
         vv = vv < LO ? LO : vv;
         vv = vv > VTH ? VTH : vv;
         L::st(v_ + i, al ? vv : v0);
-        L::st(t_ + i, al ? (held ? t : ZERO) - DT : t0);
+        const m cn = al ? (held ? c - 1 : c & 0) : c0;
+        for (int j = 0; j < W; ++j) hc_[i + j] = (uint16_t)cn[j];
         Sink::put(a, i, spk, cnt);
     }
     return cnt;
@@ -627,7 +651,7 @@ inline int64_t spinnaker_body(const LoopArgs &a) {
 template <bool ALL, int OUT, bool RASTER>
 LSM_AVX512 static int64_t bee_avx512_body(const LoopArgs &a) {
     const int64_t np = a.np, tail = a.nrow - np;  // tail: -(padding lanes), in (-8, 0]
-    double *const __restrict v_ = a.v + np, *const __restrict t_ = a.t + np, *const __restrict ie_ = a.ie + np,
+    double *const __restrict v_ = a.v + np, *const __restrict ie_ = a.ie + np,
                              *const __restrict ii_ = a.ii + np, *const __restrict fx = a.fx + np;
     const double *const io_ = a.io + np, *const nz_ = a.nz + np, *const vr_ = a.vr + np;
     const int64_t *const am_ = a.am + np;
@@ -637,40 +661,41 @@ LSM_AVX512 static int64_t bee_avx512_body(const LoopArgs &a) {
     int32_t *const out0 = out;
     uint8_t *bits = a.smask;
     const uint8_t *ibits = a.ib;
-    const __m512d TRE = _mm512_set1_pd(a.tre), TRI = _mm512_set1_pd(a.tri);
+    const __m128i HE = _mm_set1_epi16((short)a.he), HI = _mm_set1_epi16((short)a.hi), ONE16 = _mm_set1_epi16(1);
+    uint16_t *const hc_ = a.hc + np;
     const __m512d FD = _mm512_set1_pd(a.fdecay), ONE = _mm512_set1_pd(1.0);
     const __m128i ONE8 = _mm_set1_epi8(1);
     const __m512d VTH = _mm512_set1_pd(a.vth), LO = _mm512_set1_pd(-a.vth), VREST = _mm512_set1_pd(a.vrest),
-                  DT = _mm512_set1_pd(a.dt), NDT = _mm512_set1_pd(0.0 - a.dt), KC = _mm512_set1_pd(a.c[2]),
-                  KM = _mm512_set1_pd(a.c[3]), DE = _mm512_set1_pd(a.c[0]), DI = _mm512_set1_pd(a.c[1]),
-                  ZERO = _mm512_setzero_pd();
+                  KC = _mm512_set1_pd(a.c[2]), KM = _mm512_set1_pd(a.c[3]), DE = _mm512_set1_pd(a.c[0]),
+                  DI = _mm512_set1_pd(a.c[1]);
     __m256i lane = _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0);
     const __m256i EIGHT = _mm256_set1_epi32(8);
     for (int64_t i = -np; i < 0; i += 8) {
         const __mmask8 al = ALL ? (__mmask8)0xff : _mm512_movepi64_mask(_mm512_loadu_si512((const void *)(am_ + i)));
-        const __m512d v0 = _mm512_loadu_pd(v_ + i), r = _mm512_loadu_pd(vr_ + i), t0 = _mm512_loadu_pd(t_ + i);
+        const __m512d v0 = _mm512_loadu_pd(v_ + i), r = _mm512_loadu_pd(vr_ + i);
         const __mmask8 spk = _mm512_mask_cmp_pd_mask(al, v0, VTH, _CMP_GE_OQ);
         const __m512d vi = _mm512_mask_mov_pd(v0, spk, r);
-        // tref by type (Model::tref_typed): the inhibitory bits choose between the two values
-        const __m512d t = _mm512_mask_mov_pd(t0, spk, _mm512_mask_blend_pd((__mmask8)*ibits++, TRE, TRI));
+        // the hold counts (Model::hold_e), 8 x uint16: on a spike the hold of the neuron's type
+        // (Model::tref_typed: the inhibitory bits choose), held while > 0
+        const __m128i c0 = _mm_loadu_si128((const __m128i *)(hc_ + i));
+        const __m128i c = _mm_mask_mov_epi16(c0, spk, _mm_mask_blend_epi16((__mmask8)*ibits++, HE, HI));
+        const __mmask8 held = _mm_test_epi16_mask(c, c);
         const __m512d e = _mm512_loadu_pd(ie_ + i), h = _mm512_loadu_pd(ii_ + i);
         const __m512d sum = _mm512_add_pd(_mm512_add_pd(_mm512_add_pd(e, h), _mm512_loadu_pd(io_ + i)), _mm512_loadu_pd(nz_ + i));
         const __m512d vn =
             _mm512_add_pd(vi, _mm512_add_pd(_mm512_mul_pd(sum, KC), _mm512_mul_pd(_mm512_sub_pd(VREST, vi), KM)));
         _mm512_storeu_pd(ie_ + i, _mm512_mul_pd(e, DE));
         _mm512_storeu_pd(ii_ + i, _mm512_mul_pd(h, DI));
-        const __mmask8 held = _mm512_cmp_pd_mask(t, ZERO, _CMP_GT_OQ);
         // clamp [-v_thresh, v_thresh]: vv < LO ? LO : vv, then vv > VTH ? VTH : vv, as max and min (one
         // operation each instead of a compare and a blend; the same values for every finite vv)
         const __m512d vv = _mm512_min_pd(_mm512_max_pd(_mm512_mask_mov_pd(vn, held, r), LO), VTH);
-        // timer: (held ? t : 0) - dt
-        const __m512d tn = _mm512_mask_sub_pd(NDT, held, t, DT);
+        const __m128i cn = _mm_maskz_sub_epi16(held, c, ONE16);  // held ? c - 1 : 0
         if (ALL) {
             _mm512_storeu_pd(v_ + i, vv);
-            _mm512_storeu_pd(t_ + i, tn);
+            _mm_storeu_si128((__m128i *)(hc_ + i), cn);
         } else {
             _mm512_storeu_pd(v_ + i, _mm512_mask_mov_pd(v0, al, vv));
-            _mm512_storeu_pd(t_ + i, _mm512_mask_mov_pd(t0, al, tn));
+            _mm_storeu_si128((__m128i *)(hc_ + i), _mm_mask_mov_epi16(c0, al, cn));
         }
         *bits++ = (uint8_t)spk;
         _mm256_storeu_si256((__m256i *)out, _mm256_maskz_compress_epi32(spk, lane));
@@ -786,9 +811,11 @@ LoopArgs Trial::loop_args(const double *nz, double *frow, bool *srow) {
     a.nz = nz;
     a.vr = vr.data();
     a.tr = M->tref.data();
+    a.hc = hold.data();
+    a.hn = M->holdn.data();
     a.ib = M->inh_bits.data();
-    a.tre = M->tref_e;
-    a.tri = M->tref_i;
+    a.he = M->hold_e;
+    a.hi = M->hold_i;
     a.am = amask.data();
     a.sf = sflag.data();
     a.rbe = a.rbi = nullptr;
@@ -823,7 +850,8 @@ void Trial::collect_spikes() {
 //   ie *= de; ii *= di; deliver previous spikes; ie += input;
 //   per neuron: spike if v >= v_thresh (v = v_reset_i, timer = tau_refrac_i); if timer > 0 v = v_reset_i
 //   else v = v + ((ie + ii + i_offset + noise) * kc + (v_rest - v) * km); clamp [-v_thresh, v_thresh];
-//   timer = max(timer, 0) - dt. A dead neuron keeps v and timer and never spikes. (The decay of line 1
+//   timer = max(timer, 0) - dt (the loops count the timer's holds instead, the same steps: Model::hold_e).
+//   A dead neuron keeps v and timer and never spikes. (The decay of line 1
 //   is applied at the end of the previous step's loop, so between steps ie and ii hold decayed values.)
 bool Trial::step_bee(const int64_t *active, const double *nz, double *frow, bool *srow) {
     // ie, ii arrive already decayed by the previous step's loop (zero at the start: 0 * de = 0)
@@ -919,31 +947,30 @@ void Trial::step_spinnaker(const int64_t *active, const double *nz) {
 // benchmark floor
 
 template <int W>
-static LSM_INLINE void floor_pass_body(int64_t np, double *__restrict v, double *__restrict t, double *__restrict ie,
+static LSM_INLINE void floor_pass_body(int64_t np, double *__restrict v, uint16_t *__restrict t, double *__restrict ie,
                                        double *__restrict ii, const double *__restrict io, const double *__restrict nz,
                                        const double *__restrict vr) {
     typedef Lane<W> L;
     typedef typename L::d d;
-    const d DE = L::bc(1.0 / 3.0), DI = L::bc(2.0 / 3.0), KC = L::bc(1.0 / 15.0), KM = L::bc(1.0 / 15.0),
-            H = L::bc(0.5), TR = L::bc(3.0);  // tref: a constant, as the bee loop takes it by type (Model::tref_typed)
+    const d DE = L::bc(1.0 / 3.0), DI = L::bc(2.0 / 3.0), KC = L::bc(1.0 / 15.0), KM = L::bc(1.0 / 15.0);
     for (int64_t i = 0; i < np; i += W) {
         const d e = L::ld(ie + i), h = L::ld(ii + i), v0 = L::ld(v + i);
         L::st(v + i, v0 + ((e + h + L::ld(io + i) + L::ld(nz + i)) * KC + (L::ld(vr + i) - v0) * KM));
-        L::st(t + i, L::ld(t + i) * H + TR);
+        for (int j = 0; j < W; ++j) t[i + j] = (uint16_t)((t[i + j] >> 1) + 1);  // the hold counts (uint16)
         L::st(ie + i, e * DE);
         L::st(ii + i, h * DI);
     }
 }
 __attribute__((target("avx512f,avx512dq,avx512vl,avx2"), flatten)) static void floor_pass_avx512(
-    int64_t np, double *v, double *t, double *ie, double *ii, const double *io, const double *nz, const double *vr) {
+    int64_t np, double *v, uint16_t *t, double *ie, double *ii, const double *io, const double *nz, const double *vr) {
     floor_pass_body<8>(np, v, t, ie, ii, io, nz, vr);
 }
-__attribute__((target("avx2"), flatten)) static void floor_pass_avx2(int64_t np, double *v, double *t, double *ie,
+__attribute__((target("avx2"), flatten)) static void floor_pass_avx2(int64_t np, double *v, uint16_t *t, double *ie,
                                                                      double *ii, const double *io, const double *nz,
                                                                      const double *vr) {
     floor_pass_body<4>(np, v, t, ie, ii, io, nz, vr);
 }
-static void floor_pass_sse2(int64_t np, double *v, double *t, double *ie, double *ii, const double *io,
+static void floor_pass_sse2(int64_t np, double *v, uint16_t *t, double *ie, double *ii, const double *io,
                             const double *nz, const double *vr) {
     floor_pass_body<2>(np, v, t, ie, ii, io, nz, vr);
 }
@@ -951,7 +978,8 @@ static void floor_pass_sse2(int64_t np, double *v, double *t, double *ie, double
 double floor_trial(int64_t n, int64_t steps, uint64_t seed, double sigma, int noise_rows) {
     const int64_t np_ = padded(n);
     const uint64_t kn = stream_key(seed, DOMAIN_NOISE), kx = stream_key(seed, DOMAIN_EXTRA);
-    avec<double> v(np_, 14.0), t(np_, 0.0), ie(np_, 0.5), ii(np_, -0.5), io(np_, 14.0), vr(np_, 14.0);
+    avec<double> v(np_, 14.0), ie(np_, 0.5), ii(np_, -0.5), io(np_, 14.0), vr(np_, 14.0);
+    avec<uint16_t> t(np_, 0);
     const int R = std::max(1, std::min(noise_rows, NOISE_ROWS));
     avec<double> nbuf((size_t)R * np_, 0.0);
     const int isa = isa_level();

@@ -178,6 +178,9 @@ void register_lsm(py::module_ &m) {
                          if (!(D.data()[s] >= 0) || !(F.data()[s] >= 0)) throw py::value_error("STP D and F must be >= 0 ms");
                  }
                  md->build(pre.data(), post.data(), w.data(), dsteps.data(), U.data(), D.data(), F.data(), S);
+                 if (sem == lsm::BEE && !md->hold_ok)
+                     throw py::value_error("tref / dt is out of range for the bee semantics: a refractory hold of more than 65535 "
+                                           "steps (dt=" + std::to_string(dt) + " ms)");
                  md->stp = stp;
                  md->reset_redraw = reset_redraw;
                  md->vr_lo = vr_lo;

@@ -69,6 +69,43 @@ def test_bee_matches_reference_1000_steps(bee_spec, code):
     np.testing.assert_array_equal(b.run(act).spikes, ref_spk)
 
 
+@pytest.mark.parametrize("dt, tref", [(0.1, (0.4, 0.2)), (0.5, (3.0, 1.0)), (2.0, (0.0, 5.9))])
+def test_bee_refractory_holds_as_the_timer(bee_spec, code, dt, tref):
+    """The bee loops count a neuron's hold in steps (Model::hold_e) where FACTS section 1 decrements a
+    double timer; the counts are the timer's own: 0.4 - 0.1 - 0.1 - 0.1 - 0.1 is 2.8e-17 > 0 in
+    doubles, so a 0.4 ms refractory period at dt = 0.1 ms holds for 5 steps, not 4. Every ISA, against the
+    numpy reference's timer, with and without dead neurons."""
+    import dataclasses
+
+    p = dataclasses.replace(bee_spec.params, dt=dt, tau_refrac_E=tref[0], tau_refrac_I=tref[1])
+    spec = dataclasses.replace(bee_spec, params=p)
+    T = 300
+    act = teacher_inputs(code, T)
+    c, noise = constants_and_noise(spec, 5, T)
+    dead = Damage(neuron_alive=np.arange(spec.n) % 7 != 3)
+    for damage in (None, dead):
+        ref_spk, ref_v = step_trial(spec, code, act, c, noise, damage=damage)
+        assert ref_spk.mean() > 0.01
+        try:
+            for isa in ("auto", "avx2", "sse2"):
+                _kernel.lsm_set_isa(isa)
+                b = NativeBackend(spec, code)
+                b.reset(TrialSetup(seed=5, constants=c, noise=noise, damage=damage))
+                r = b.run(act, record_v=True)
+                np.testing.assert_array_equal(r.spikes, ref_spk)
+                np.testing.assert_array_equal(r.v, ref_v)
+        finally:
+            _kernel.lsm_set_isa("auto")
+
+
+def test_bee_refractory_hold_out_of_range(bee_spec, code):
+    import dataclasses
+
+    p = dataclasses.replace(bee_spec.params, dt=1e-3, tau_refrac_E=70.0)
+    with pytest.raises(ValueError, match="65535"):
+        NativeBackend(dataclasses.replace(bee_spec, params=p), code)
+
+
 @pytest.mark.parametrize("rule", ["truncate", "round"])
 def test_exact_stp_matches_reference_1000_steps(brian_era_spec, code3, rule):
     spec = brian_era_spec.replace(delay_rule=rule)
