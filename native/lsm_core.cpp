@@ -49,10 +49,13 @@ void Model::build(const int64_t *pre, const int64_t *post_, const double *w_, co
         hold_ok = hold_ok && h <= 65535;
         return (uint16_t)std::min<int64_t>(h, 65535);
     };
-    holdn.assign((size_t)padded(n) + 8, 0);
-    for (int64_t i = 0; i < n; ++i) holdn[(size_t)i] = hold_of(tref[i]);
     hold_e = hold_of(tref_e);
     hold_i = hold_of(tref_i);
+    holdn.assign((size_t)padded(n) + 8, 0);
+    for (int64_t i = 0; i < n; ++i) {
+        const double ref = inh[i] ? tref_i : tref_e;
+        holdn[(size_t)i] = tref[i] == ref ? (inh[i] ? hold_i : hold_e) : hold_of(tref[i]);
+    }
     n_syn = S;
     dmax = 0;
     for (int64_t s = 0; s < S; ++s) dmax = std::max<int64_t>(dmax, dsteps[s]);
@@ -557,7 +560,8 @@ inline int64_t bee_body(const LoopArgs &a) {
         vv = vv < LO ? LO : vv;
         vv = vv > VTH ? VTH : vv;
         L::st(v_ + i, al ? vv : v0);
-        const m cn = al ? (held ? c - 1 : c & 0) : c0;
+        const m none = {};
+        const m cn = al ? (held ? c - 1 : none) : c0;
         for (int j = 0; j < W; ++j) hc_[i + j] = (uint16_t)cn[j];
         Sink::put(a, i, spk, cnt);
     }

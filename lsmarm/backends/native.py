@@ -15,7 +15,9 @@ operations, so they agree bit for bit:
   (``v = v_reset_i``, ``timer = tau_refrac_i``); if ``timer > 0``: ``v = v_reset_i``, else
   ``v = v + ((ie + ii + i_offset + noise) * (dt/cm) + (v_rest - v) * (dt/tau_m))``; clamp to
   ``[-v_thresh, v_thresh]``; ``timer = max(timer, 0) - dt``. Transmission delays are ignored; STP is
-  refused.
+  refused. (The kernel keeps the timer as a count of the steps a neuron is still held, counted once
+  per model by that recursion's own double arithmetic: the same holds; a hold of more than 65535
+  steps is refused.)
 - ``exact``: ``v = v_rest + (v - v_rest) Pmm + ie Pme + ii Pmi + (i_offset + noise) Pmc`` (unless held),
   ``ie *= Pee``, ``ii *= Pii``; spike if ``v > v_thresh``; then (Brian's synapse slot) the spikes of
   step ``k - d`` are delivered for ``d = dmax .. 0`` (ascending pre, spec order, Tsodyks-Markram at
@@ -179,8 +181,9 @@ def floor_ms(n: int = 600, steps: int = 1000, seed: int = 0, repeats: int = 1, t
              noise_rows: int = 2) -> float:
     """Milliseconds per trial of the benchmark floor of an n-neuron trial: its Gaussian noise, drawn as
     a trial draws it (``noise_rows`` steps at a time: 1 for an open-loop trial, 2 for a closed-loop
-    one), plus per step one branch-free pass over the neuron arrays a ``bee`` step reads (v, timer,
-    ie, ii, i_offset, noise, v_reset; tref is taken by neuron type) and writes (v, timer, ie, ii), on the widest instruction
+    one), plus per step one branch-free pass over the neuron arrays a ``bee`` step reads (v, hold
+    count, ie, ii, i_offset, noise, v_reset; tref is taken by neuron type) and writes (v, hold count,
+    ie, ii), on the widest instruction
     set; no spikes, delivery, input or readout. ``repeats`` trials run on ``threads`` workers (so
     ``threads=2`` measures what two cores give this work on the machine at the time)."""
     import time
