@@ -162,7 +162,7 @@ struct Model {
     // hold(tref) steps from its spike on, hold(tref) = how many of tref, tref - dt, (tref - dt) - dt, ...
     // (double arithmetic, as the recursion computes them) are > 0; so the bee loops keep a uint16
     // count per neuron (on a spike: hold; held while count > 0; count = held ? count - 1 : 0), the same
-    // holds bit for bit, in an eighth of the double timer's bytes (-4 to -6 % per open-loop trial).
+    // holds bit for bit, in a quarter of the double timer's bytes (-6 to -7 % per open-loop trial).
     uint16_t hold_e = 0, hold_i = 0;  // by type (tref_typed)
     avec<uint16_t> holdn;             // per neuron, padded (the generic loops)
     bool hold_ok = true;              // every hold below 65536 steps (else the bindings refuse the model)

@@ -757,8 +757,7 @@ __attribute__((flatten)) static void spinnaker_sse2(const LoopArgs &a) { spinnak
 
 // run a semantics' per-neuron loop on the chosen ISA and leave this step's spike list in `spikes`
 template <class F8, class F4, class F2>
-static LSM_INLINE void run_loop(const LoopArgs &a, SpikeList &spikes, F8 f8, F4 f4, F2 f2, Trial &tr) {
-    const int isa = isa_level();
+static LSM_INLINE void run_loop(int isa, const LoopArgs &a, SpikeList &spikes, F8 f8, F4 f4, F2 f2, Trial &tr) {
     tr.bits_ok = isa == 2;
     if (isa == 2) {
         spikes.cnt = f8(a);
@@ -864,13 +863,14 @@ bool Trial::step_bee(const int64_t *active, const double *nz, double *frow, bool
     // this step's input is added in its own pass: fused into the AVX-512 loop (a range test per input
     // group and block) it made the loop slower than the dense adds (measured, round 2)
     add_input(active, pie());
-    if (!M->tref_typed && isa_level() == 2) {  // (a model from outside a LiquidSpec) the AVX2 loop, then passes
+    const int isa = isa_level();  // read once: lsm_set_isa may switch it meanwhile
+    if (!M->tref_typed && isa == 2) {  // (a model from outside a LiquidSpec) the AVX2 loop, then passes
         bits_ok = false;
         bee_avx2(a);
         collect_spikes_public();
         return false;
     }
-    run_loop(a, spikes, bee_avx512, bee_avx2, bee_sse2, *this);
+    run_loop(isa, a, spikes, bee_avx512, bee_avx2, bee_sse2, *this);
     return bits_ok;  // the AVX-512 loop fed the filter and wrote srow
 }
 
@@ -886,7 +886,7 @@ void Trial::step_exact(const int64_t *active, const double *nz) {
     const Model &m = *M;
     const int64_t n = m.n;
     const LoopArgs a = loop_args(nz, nullptr, nullptr);
-    run_loop(a, spikes, exact_avx512, exact_avx2, exact_sse2, *this);
+    run_loop(isa_level(), a, spikes, exact_avx512, exact_avx2, exact_sse2, *this);
     double *pv = v.data(), *pt = timer.data();
     const double tnow = (double)k * m.dt;
     if (m.dmax == 0) {
@@ -935,7 +935,7 @@ void Trial::step_spinnaker(const int64_t *active, const double *nz) {
     LoopArgs a = loop_args(nz, nullptr, nullptr);
     a.rbe = rbe.data() + (size_t)(k % R) * np_;
     a.rbi = rbi.data() + (size_t)(k % R) * np_;
-    run_loop(a, spikes, spinnaker_avx512, spinnaker_avx2, spinnaker_sse2, *this);
+    run_loop(isa_level(), a, spikes, spinnaker_avx512, spinnaker_avx2, spinnaker_sse2, *this);
     for (int32_t p : spikes) {
         double *rb = m.inh[p] ? rbi.data() : rbe.data();
         for (int d = 1; d <= m.dmax; ++d) {

@@ -148,6 +148,8 @@ void register_lsm(py::module_ &m) {
                  if (c.ndim() != 1 || c.shape(0) != 6) throw py::value_error("constants must be shaped (6,)");
                  md->c.assign(c.data(), c.data() + 6);
                  need_finite(md->c.data(), 6, "constants");
+                 if (!(std::isfinite(dt) && dt > 0))
+                     throw py::value_error("dt=" + std::to_string(dt) + " is out of range; allowed (0, inf) ms");
                  md->dt = dt;
                  md->v_rest = v_rest;
                  md->v_thresh = v_thresh;
@@ -179,8 +181,8 @@ void register_lsm(py::module_ &m) {
                  }
                  md->build(pre.data(), post.data(), w.data(), dsteps.data(), U.data(), D.data(), F.data(), S);
                  if (sem == lsm::BEE && !md->hold_ok)
-                     throw py::value_error("tref / dt is out of range for the bee semantics: a refractory hold of more than 65535 "
-                                           "steps (dt=" + std::to_string(dt) + " ms)");
+                     throw py::value_error("tau_refrac / dt is out of range for the bee semantics: a refractory hold of more "
+                                           "than 65535 steps (dt=" + std::to_string(dt) + " ms); allowed at most 65535 steps");
                  md->stp = stp;
                  md->reset_redraw = reset_redraw;
                  md->vr_lo = vr_lo;
@@ -532,6 +534,8 @@ void register_lsm(py::module_ &m) {
             for (py::ssize_t j = 0; j < k; ++j)
                 if (!std::isfinite(lo.data()[j]) || !std::isfinite(hi.data()[j]) || !std::isfinite(hi.data()[j] - lo.data()[j]))
                     throw py::value_error("lo, hi and hi - lo must be finite");
+                else if (hi.data()[j] < lo.data()[j])
+                    throw py::value_error("hi < lo at " + std::to_string(j) + "; allowed lo <= hi (as numpy's uniform)");
             py::array_t<double> out({k, (py::ssize_t)n});
             lsm::numpy_uniforms(seed, lo.data(), hi.data(), k, n, out.mutable_data());
             return out;

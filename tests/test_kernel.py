@@ -387,6 +387,8 @@ def test_trial_constants_drawn_by_the_kernel_are_numpys(bee_spec, brian_era_spec
     assert _kernel.lsm_numpy_uniforms(3, lo, hi, 0).shape == (4, 0)
     with pytest.raises(ValueError, match="finite"):
         _kernel.lsm_numpy_uniforms(3, np.array([0.0]), np.array([np.inf]), 5)
+    with pytest.raises(ValueError, match="lo <= hi"):  # as numpy's uniform refuses high < low
+        _kernel.lsm_numpy_uniforms(3, np.array([1.0]), np.array([0.5]), 5)
     free = dataclasses.replace(bee_spec, i_offset=None, v_reset=None)
     half = dataclasses.replace(bee_spec, v_reset=None)
     for spec in (bee_spec, brian_era_spec, free, half):
