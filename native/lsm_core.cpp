@@ -863,14 +863,11 @@ bool Trial::step_bee(const int64_t *active, const double *nz, double *frow, bool
     // this step's input is added in its own pass: fused into the AVX-512 loop (a range test per input
     // group and block) it made the loop slower than the dense adds (measured, round 2)
     add_input(active, pie());
-    const int isa = isa_level();  // read once: lsm_set_isa may switch it meanwhile
-    if (!M->tref_typed && isa == 2) {  // (a model from outside a LiquidSpec) the AVX2 loop, then passes
-        bits_ok = false;
-        bee_avx2(a);
-        collect_spikes_public();
-        return false;
-    }
-    run_loop(isa, a, spikes, bee_avx512, bee_avx2, bee_sse2, *this);
+    // the fused AVX-512 loop takes tref by type; a model whose tref is not (one from outside a
+    // LiquidSpec) runs the AVX2 loop and the passes after it (the ISA read once: lsm_set_isa may
+    // switch it meanwhile)
+    const int isa = isa_level();
+    run_loop(isa == 2 && !M->tref_typed ? 1 : isa, a, spikes, bee_avx512, bee_avx2, bee_sse2, *this);
     return bits_ok;  // the AVX-512 loop fed the filter and wrote srow
 }
 
