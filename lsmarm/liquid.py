@@ -193,15 +193,27 @@ class TrialConstants:
     v_reset: np.ndarray
 
 
+def constant_ranges(spec: LiquidSpec) -> list:
+    """The (name, (lo, hi)) ranges a trial draws its constants from, in draw order: v_init always, then
+    i_offset and v_reset where the spec does not fix them (each an (N,) uniform draw)."""
+    p = spec.params
+    names = ["v_init"] + [k for k in ("i_offset", "v_reset") if getattr(spec, k) is None]
+    return [(k, getattr(p, k)) for k in names]
+
+
+def constants_from_draws(spec: LiquidSpec, draws: dict) -> TrialConstants:
+    """TrialConstants from the rows drawn for :func:`constant_ranges` (name -> (N,)), the spec's fixed
+    i_offset / v_reset elsewhere."""
+    i_off = draws["i_offset"] if "i_offset" in draws else np.array(spec.i_offset, dtype=np.float64)
+    v_res = draws["v_reset"] if "v_reset" in draws else np.array(spec.v_reset, dtype=np.float64)
+    return TrialConstants(draws["v_init"], i_off, v_res)
+
+
 def trial_constants(spec: LiquidSpec, rng: np.random.Generator) -> TrialConstants:
     """Draw the constants a trial starts with: initial v always; i_offset and v_reset where the spec
-    does not fix them. Every backend gets them from here, so the same seed gives the same trial."""
-    p = spec.params
-    n = spec.n
-    v_init = rng.uniform(p.v_init[0], p.v_init[1], n)
-    i_off = spec.i_offset if spec.i_offset is not None else rng.uniform(p.i_offset[0], p.i_offset[1], n)
-    v_res = spec.v_reset if spec.v_reset is not None else rng.uniform(p.v_reset[0], p.v_reset[1], n)
-    return TrialConstants(v_init, np.array(i_off, dtype=np.float64), np.array(v_res, dtype=np.float64))
+    does not fix them (:func:`constant_ranges`). Every backend gets them from here (the native one
+    through its copy of numpy's generator, the same bits), so the same seed gives the same trial."""
+    return constants_from_draws(spec, {k: rng.uniform(lo, hi, spec.n) for k, (lo, hi) in constant_ranges(spec)})
 
 
 # --------------------------------------------------------------------------------------------------

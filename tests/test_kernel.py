@@ -395,8 +395,8 @@ def test_trial_constants_drawn_by_the_kernel_are_numpys(bee_spec, brian_era_spec
         for seed in (0, 1, 977, 2**64 - 1):
             want = trial_constants(spec, np.random.default_rng(seed))
             got = _drawn_constants(spec, seed)
-            for w, g in zip((want.v_init, want.i_offset, want.v_reset), got):
-                np.testing.assert_array_equal(np.asarray(g, dtype=np.float64), w)
+            for k in ("v_init", "i_offset", "v_reset"):
+                np.testing.assert_array_equal(getattr(got, k), getattr(want, k))
     # and a trial started from the drawn constants is the trial started from numpy's
     b = NativeBackend(free, None)
     b.reset(TrialSetup(seed=41))

@@ -80,7 +80,7 @@ import numpy as np
 
 from .. import _kernel
 from ..encoding import PopulationCode
-from ..liquid import Damage, LiquidSpec, TrialConstants
+from ..liquid import Damage, LiquidSpec, TrialConstants, constant_ranges, constants_from_draws
 from ..params import check_delay_rule, check_semantics, delay_steps
 from ..readout import FILTER_TAU_MS, filter_decay
 from .protocol import Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_ensemble
@@ -338,25 +338,15 @@ def _active(a, G: int, ndim: int, name: str = "active") -> np.ndarray:
     return np.ascontiguousarray(arr, dtype=np.int64)
 
 
-def _drawn_constants(spec: LiquidSpec, seed: int) -> tuple:
-    """(v_init, i_offset, v_reset) of ``trial_constants(spec, np.random.default_rng(seed))``, the same
-    bits, with the uniform draws made by the kernel (numpy's generator objects cost about 20 us per
-    trial). The drawn rows are finite (the kernel checks the ranges); spec-fixed rows are the spec's."""
-    p = spec.params
-    ranges = [p.v_init]
-    if spec.i_offset is None:
-        ranges.append(p.i_offset)
-    if spec.v_reset is None:
-        ranges.append(p.v_reset)
-    lo = np.array([float(r[0]) for r in ranges])
-    hi = np.array([float(r[1]) for r in ranges])
+def _drawn_constants(spec: LiquidSpec, seed: int) -> TrialConstants:
+    """``trial_constants(spec, np.random.default_rng(seed))``, the same bits, with the uniform draws of
+    :func:`lsmarm.liquid.constant_ranges` made by the kernel (numpy's generator objects cost about
+    20 us per trial). The drawn rows are finite (the kernel checks the ranges)."""
+    ranges = constant_ranges(spec)
+    lo = np.array([float(r[0]) for _, r in ranges])
+    hi = np.array([float(r[1]) for _, r in ranges])
     d = _kernel.lsm_numpy_uniforms(seed, lo, hi, spec.n)
-    j = 1
-    i_off = spec.i_offset
-    if i_off is None:
-        i_off, j = d[j], j + 1
-    v_res = spec.v_reset if spec.v_reset is not None else d[j]
-    return d[0], i_off, v_res
+    return constants_from_draws(spec, {k: d[j] for j, (k, _) in enumerate(ranges)})
 
 
 def _config(model, spec: LiquidSpec, setup: TrialSetup, sem: str, name: str = "setup"):
@@ -365,9 +355,10 @@ def _config(model, spec: LiquidSpec, setup: TrialSetup, sem: str, name: str = "s
     seed = check_seed(setup.seed)
     n = spec.n
     if setup.constants is None:
-        v_init, i_off, v_res = _drawn_constants(spec, seed)
-        i_off = _vector(i_off, n, f"{name}.constants.i_offset")
-        v_res = _vector(v_res, n, f"{name}.constants.v_reset")
+        c = _drawn_constants(spec, seed)
+        v_init = c.v_init
+        i_off = _vector(c.i_offset, n, f"{name}.constants.i_offset")
+        v_res = _vector(c.v_reset, n, f"{name}.constants.v_reset")
     else:
         c = setup.constants
         if not isinstance(c, TrialConstants):
