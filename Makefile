@@ -54,10 +54,10 @@ equivalence: install ## backend equivalence suite and report in figures/equivale
 	$(PY) -m lsmarm.equivalence --out figures/equivalence
 
 spinnaker: install ## SpiNNaker portability study (square, rows a-d): report in figures/spinnaker/
-	$(PY) -m spinnaker.study --out $(OUT) --figures figures/spinnaker $(if $(WORKERS),--workers $(WORKERS))
+	$(PY) -m chapters.portability --out $(OUT) --figures figures/spinnaker $(if $(WORKERS),--workers $(WORKERS))
 
 export: install ## the trained square controller as a SpiNNaker description + PyNN script in figures/spinnaker/export/
-	$(PY) -m spinnaker.study export --out $(OUT) --folder figures/spinnaker/export $(if $(WORKERS),--workers $(WORKERS))
+	$(PY) -m chapters.portability.export --out $(OUT) --figures figures/spinnaker/export $(if $(WORKERS),--workers $(WORKERS))
 
 clean: ## remove the build, the venv, results and regenerated figures
 	rm -rf build $(VENV) $(OUT) .pytest_cache .hypothesis

@@ -356,13 +356,10 @@ def ks_compare(a: np.ndarray, b: np.ndarray) -> dict:
 
 
 def _reference_module():
-    """``tests.reference_steppers`` when importable (from the repository root), else None."""
-    try:
-        import importlib
+    """The numpy reference simulator (:mod:`lsmarm.backends.reference`)."""
+    from .backends import reference
 
-        return importlib.import_module("tests.reference_steppers")
-    except Exception:  # noqa: BLE001 - the report works without it
-        return None
+    return reference
 
 
 def _reference_run(ref, case: Case) -> TrialResult:
@@ -449,7 +446,7 @@ def run_report(out: str | Path, names: Sequence[str] | None = None, trials: int 
     ref = _reference_module()
     pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]]
     lines = ["# Backend equivalence report", "",
-             f"Backends: {', '.join(names)}" + ("; numpy reference steppers (tests/reference_steppers.py)" if ref else ""),
+             f"Backends: {', '.join(names)}" + ("; the numpy reference simulator (lsmarm.backends.reference)" if ref else ""),
              f"Generated {time.strftime('%Y-%m-%d %H:%M:%S')} by `python -m lsmarm.equivalence`.", ""]
     if "brian2" in names:
         from .backends.brian2 import resolve_target

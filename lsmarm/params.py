@@ -18,14 +18,26 @@ Step semantics (the one place every backend reads them from):
     ``v_reset_i`` is fixed per neuron for the trial; no STP, no transmission delays.
 
 ``"exact"`` -- the chapter-3 Brian 1.4 integration: the linear LIF + exponential synapse system is
-    integrated exactly over the step with the currents piecewise constant; a spike (``v > v_thresh``
-    after the update) resets ``v`` to a value redrawn from ``v_reset`` at every spike and holds it one
-    step; transmission delays in whole steps (Brian 1.4 truncation by default, ``int(d/dt)``, so 0 steps
-    at 2 ms; Brian2 rounding ``int(d/dt + 0.5)`` as an option); optional Tsodyks-Markram STP.
+    integrated exactly over the step with the currents piecewise constant. Step k:
+    1. unless held: ``v = v_rest + (v - v_rest) Pmm + ie Pme + ii Pmi + (i_offset + noise) Pmc``;
+       ``ie *= Pee; ii *= Pii`` (the exact propagators over dt);
+    2. spike if ``v > v_thresh`` (strict, after the update);
+    3. (Brian's synapse slot) the spikes of step ``k - d`` are delivered for ``d = dmax .. 0``
+       (ascending pre, spec order; Tsodyks-Markram at delivery time ``t = k dt`` when ``spec.stp``),
+       then this step's external input;
+    4. spiking neurons reset (to a value redrawn at every spike when ``spec.v_reset_per_spike``, else
+       to ``v_reset_i``) and are held one step.
+    Transmission delays in whole steps (Brian 1.4 truncation by default, ``int(d/dt)``, so 0 steps at
+    2 ms; Brian2 rounding ``int(d/dt + 0.5)`` as an option); optional Tsodyks-Markram STP.
 
-``"spinnaker"`` -- float64 model of sPyNNaker's IF_curr_exp tick (FACTS section 7): ring-buffer input,
-    closed-form exponential membrane and synaptic decays, threshold and reset in the crossing tick,
-    refractory countdown in ticks, no clamp.
+``"spinnaker"`` -- float64 model of sPyNNaker's IF_curr_exp tick (FACTS section 7). Tick k:
+    1. ring-buffer input: ``isyn += rb * init`` (``init = (tau_syn/dt)(1 - exp(-dt/tau_syn))``);
+    2. if ``timer <= 0``: ``alpha = (ie + ii + i_offset + noise) R + v_rest`` (``R = tau_m/cm``),
+       ``v = alpha - exp(-dt/tau_m) (alpha - v)``; else ``timer -= 1``;
+    3. spike if ``v >= v_thresh``: ``v = v_reset_i``, ``timer = ceil(tau_refrac/dt)`` ticks;
+    4. ``isyn *= exp(-dt/tau_syn)``.
+    The spikes of tick k land at ``k + max(1, d)``; this step's input lands at ``k + 1``. No clamp, no
+    STP (refused).
 """
 
 from __future__ import annotations

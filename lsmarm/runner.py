@@ -37,6 +37,14 @@ def trial_seed(experiment: str, condition: str, trial: int, root: int = 0) -> in
     return int(ss.generate_state(1, dtype=np.uint32)[0])
 
 
+def child_seeds(seed: int, n: int) -> list[int]:
+    """``n`` independent uint32 seeds derived from ``seed`` (``SeedSequence(seed).spawn(n)``, one word
+    each): how a trial splits its seed among its liquids, its training trials and its noise."""
+    if int(n) < 0:
+        raise ValueError(f"n={n} is out of range; allowed [0, inf)")
+    return [int(s.generate_state(1, dtype=np.uint32)[0]) for s in np.random.SeedSequence(int(seed)).spawn(int(n))]
+
+
 def default_workers() -> int:
     """The number of cores this process may use."""
     try:

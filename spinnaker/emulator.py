@@ -52,7 +52,7 @@ import numpy as np
 from lsmarm.encoding import PopulationCode
 from lsmarm.liquid import LiquidSpec, TrialConstants, trial_constants
 from lsmarm.backends.protocol import (Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup,
-                                      check_ensemble)
+                                      check_ensemble, check_setup)
 from lsmarm.backends.hostloop import HostLoop
 from lsmarm.readout import FILTER_TAU_MS, MembraneFilter
 
@@ -356,16 +356,13 @@ class _Liquid:
         self.G = code.n_groups if code is not None else 0
 
     def reset(self, setup: TrialSetup, steps_hint: int = 0) -> None:
-        if not isinstance(setup, TrialSetup):
-            raise ValueError(f"setup must be a TrialSetup, got {type(setup).__name__}")
         spec = self.spec
-        c = setup.constants if setup.constants is not None else trial_constants(spec, np.random.default_rng(setup.seed))
-        if not isinstance(c, TrialConstants):
-            raise ValueError("setup.constants must be TrialConstants")
+        st = check_setup(setup, spec, "setup", reset_draws_used=False)
+        c = st.constants if st.constants is not None else trial_constants(spec, np.random.default_rng(st.seed))
         alive = None
         self.core = self._intact
-        if setup.damage is not None:
-            dmg = setup.damage.validate(spec)
+        if st.damage is not None:
+            dmg = st.damage
             if dmg.neuron_alive is not None:
                 alive = np.asarray(dmg.neuron_alive, bool)
             if dmg.synapse_alive is not None:
@@ -378,17 +375,9 @@ class _Liquid:
         self.alive = np.ones(spec.n, bool) if alive is None else alive
         self.core.reset(D.to_s1615(c.v_init, "v_init"), D.to_s1615(c.i_offset, "i_offset"),
                         D.to_s1615(c.v_reset, "v_reset"), alive)
-        sigma = spec.params.i_noise if setup.noise_sigma is None else float(setup.noise_sigma)
-        if not sigma >= 0:
-            raise ValueError(f"setup.noise_sigma={setup.noise_sigma} is out of range; allowed [0, inf) nA")
-        self.stdev = int(D.to_s1615(sigma, "noise_sigma"))
-        self.supplied = None
-        if setup.noise is not None:
-            a = np.asarray(setup.noise, dtype=np.float64)
-            if a.ndim != 2 or a.shape[1] != spec.n or a.shape[0] < 1:
-                raise ValueError(f"setup.noise must be shaped (steps, {spec.n}), got {a.shape}")
-            self.supplied = D.to_s1615(a, "noise")
-        self.rng = noise_generator(setup.seed)
+        self.stdev = int(D.to_s1615(st.sigma, "noise_sigma"))
+        self.supplied = None if st.noise is None else D.to_s1615(st.noise, "noise")
+        self.rng = noise_generator(st.seed)
         self.k = 0
         self.filter = MembraneFilter(spec.n, dt=self.dt, tau=FILTER_TAU_MS)
 
@@ -469,6 +458,11 @@ class SpinnakerBackend(Backend):
         filt = (np.stack(reads) if T else np.zeros((0, self.spec.n))) if filtered else None
         return TrialResult(spikes=spk, filtered=filt, v=None if vv is None else D.from_s1615(vv))
 
+    def read_filter(self) -> np.ndarray:
+        """(N,) membrane-filter read after the last tick (zeros before the first)."""
+        self._check_ready()
+        return self._liq.filter.read()
+
     def counters(self) -> dict:
         """Per core of the liquid: saturations, wraps, spikes (int64 arrays)."""
         return self._liq.core.counters()
@@ -476,9 +470,9 @@ class SpinnakerBackend(Backend):
     @classmethod
     def closed_loop(cls, specs: Sequence[LiquidSpec], task: ClosedLoopTask, setups: Sequence[TrialSetup],
                     record_outputs: bool = False, record_spikes: bool = False, **options) -> ClosedLoopResult:
-        """One closed-loop trial (protocol semantics) with every liquid on the emulator and the host loop
-        in float64. The result has extra attributes ``counters`` (per liquid the per-core counters) and,
-        with the option ``record_inputs=True``, ``inputs`` ((steps, L, G) input indices sent per tick)."""
+        """One closed-loop trial (protocol semantics, any plant) with every liquid on the emulator and the
+        host loop in float64. ``extras``: ``counters`` (per liquid the per-core counters) and, with the
+        option ``record_inputs=True``, ``inputs`` ((steps, L, G) input indices sent per tick)."""
         record_inputs = bool(options.pop("record_inputs", False))
         _check_options(options)
         specs = check_ensemble(specs, task)
@@ -495,7 +489,7 @@ class SpinnakerBackend(Backend):
         rasters = [np.zeros((steps, s.n), dtype=bool) for s in specs] if record_spikes else None
         inputs = np.zeros((steps, L, task.code.n_groups), dtype=np.int64) if record_inputs else None
         for k in range(steps):
-            act = loop.active()
+            act = loop.active(k)
             if inputs is not None:
                 inputs[k] = act
             states = []
@@ -507,10 +501,11 @@ class SpinnakerBackend(Backend):
             outs = loop.step(k, states)
             if outputs is not None:
                 outputs[k] = outs
-        res = ClosedLoopResult(command=loop.command, outputs=outputs, spikes=rasters)
-        res.counters = [lq.core.counters() for lq in liqs]
-        res.inputs = inputs
-        return res
+        extras = {"counters": [lq.core.counters() for lq in liqs]}
+        if inputs is not None:
+            extras["inputs"] = inputs
+        return ClosedLoopResult(command=loop.command, outputs=outputs, spikes=rasters, state=loop.states,
+                                extras=extras)
 
 
 _ENSEMBLE_CACHE: dict = {}

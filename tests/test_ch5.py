@@ -5,9 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from chapters.ch5 import experiment, report
-from chapters.ch5.__main__ import main
+from chapters.ch5 import CHAPTER, experiment, report
 from chapters.ch5.config import THESIS, Ch5Config
+
+main = CHAPTER.main
 
 
 def test_thesis_config_is_the_thesis():
@@ -28,11 +29,34 @@ def test_bad_config_is_refused(kw, msg):
         Ch5Config(**kw)
 
 
-def test_cli_refuses_bad_values(capsys):
-    assert main(["--trials", "0", "--quiet"]) == 2
-    assert "test_trials=0 is out of range" in capsys.readouterr().err
+def test_cli_refuses_bad_values(capsys, tmp_path):
+    out = tmp_path / "r"
+    assert main(["--trials", "0", "--quiet", "--out", str(out)]) == 2
+    assert "test_trials=0 is out of range; allowed integers in [2, 10000]" in capsys.readouterr().err
+    assert main(["--backend", "nest", "--out", str(out)]) == 2
+    assert "backend='nest' is not allowed; choose one of ('native', 'brian2', 'spinnaker')" in capsys.readouterr().err
+    assert main(["--seed", "-1", "--out", str(out)]) == 2
+    assert "seed=-1 is out of range" in capsys.readouterr().err
+    assert main(["--workers", "0", "--out", str(out)]) == 2
+    assert "workers=0 is out of range" in capsys.readouterr().err
+    assert not out.exists()  # nothing was started
+    (tmp_path / "file").write_text("x")
+    assert main(["--out", str(tmp_path / "file")]) == 2
+    assert "is a file" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        main(["--backend", "nest"])
+        main(["--trials", "ten"])  # not a number: argparse's own message
+
+
+def test_help_is_generated_from_the_config(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for name, default, p in Ch5Config.params():
+        flag = p.flag or "--" + name.replace("_", "-")
+        assert flag in text
+        assert p.help in text
+    assert "(default 1.0 nA; allowed [0, 100] nA)" in text
+    assert "--demo" in text and "train_trials=20" in text
 
 
 def test_tiny_run_end_to_end(tmp_path):
@@ -42,7 +66,9 @@ def test_tiny_run_end_to_end(tmp_path):
     for m in ("parallel", "serial"):
         assert a["raw"][m].shape == (2,) and np.all(a["raw"][m] > 0)
         assert a["tips"][m].shape == (2, 61, 3)
-    assert max(a["norm"]["parallel"].max(), a["norm"]["serial"].max()) == pytest.approx(1.0)
+    assert [c.name for c in res.readouts] == ["train-square-L0", "train-square-L1"]
+    assert [c.name for c in res.tests] == ["square-parallel", "square-serial"]
+    assert res.readout(liquid=1).coef.shape == (4, 600)
     md, js = report.write(res, experiment.analyse(res), tmp_path / "fig")
     rows = json.loads(js.read_text())["rows"]
     assert {"quantity", "thesis", "ours", "ci_low", "ci_high", "verdict"} <= set(rows[0])

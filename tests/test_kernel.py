@@ -1,4 +1,4 @@
-"""The native kernel against the numpy reference steppers (tests/reference_steppers.py): spike for
+"""The native kernel against the numpy reference steppers (lsmarm.backends.reference): spike for
 spike and bit for bit, per-step vs whole-trial, thread counts, instruction sets, damage, closed-loop
 modes and error messages."""
 
@@ -13,7 +13,7 @@ from lsmarm.encoding import arm2dof_code, baxter_code, baxter_index_noise
 from lsmarm.liquid import Damage, kill_neurons, drop_synapses, trial_constants
 from lsmarm.readout import filter_states
 
-from .reference_steppers import closed_loop_reference, step_trial
+from lsmarm.backends.reference import closed_loop_reference, step_trial
 
 
 @pytest.fixture(scope="module")

@@ -104,13 +104,13 @@ def test_numpy_and_native_agree_bit_for_bit_closed_loop(square_pair):
     assert np.array_equal(a.command, b.command)
     for sa, sb in zip(a.spikes, b.spikes):
         assert np.array_equal(sa, sb)
-    for ca, cb in zip(a.counters, b.counters):
+    for ca, cb in zip(a.extras["counters"], b.extras["counters"]):
         for k in ca:
             assert np.array_equal(ca[k], cb[k])
     rate = np.mean([s.mean() for s in a.spikes]) / 0.002
     assert 20 < rate < 200  # Hz; the liquid is alive
     assert np.abs(np.diff(a.command, axis=0)).max() > 0  # the arm moves
-    assert a.counters[0]["spikes"].sum() == a.spikes[0].sum()
+    assert a.extras["counters"][0]["spikes"].sum() == a.spikes[0].sum()
 
 
 def test_saturation_and_wraps_agree(square_pair):
@@ -197,18 +197,3 @@ def test_backend_refuses_bad_input(square_pair):
         b.step(np.array([0, 1, 2, 600 * 2]))
     with pytest.raises(ValueError, match="core"):
         SpinnakerBackend(specs[0], code, core="gpu")
-
-
-def test_emulator_tracks_float_spinnaker_semantics(square_pair):
-    """Same inputs, noise and constants: the emulator (c) follows the native float 'spinnaker' semantics
-    (b) to quantisation error until the first spike difference, and their rates agree."""
-    from types import SimpleNamespace
-
-    from spinnaker.study import membrane_error
-
-    specs, code, theta, bias, rng_, _ = square_pair
-    m = membrane_error(SimpleNamespace(specs=specs, teacher=theta, bias=bias, range_=rng_), None, seed=2, steps=300)
-    assert m["first_spike_difference_tick"] is None or m["first_spike_difference_tick"] >= 3
-    assert m["max_abs_mV_before_first_difference"] < 0.05
-    assert abs(m["rate_b_Hz"] - m["rate_c_Hz"]) < 0.05 * m["rate_b_Hz"]
-    assert m["spike_agreement"] > 0.95

@@ -1,5 +1,23 @@
-"""Chapter 5: ensembles of liquids teach Baxter to draw the square, triangle and circle.
+"""Chapter 5: parallel vs serial ensembles of liquids drawing a square, a triangle and a circle.
 
-``python -m chapters.ch5 --help`` lists the options; ``make chapter5`` runs the thesis's counts and
-``make demo`` a reduced square.
+``CHAPTER`` is the chapter as a command (``python -m chapters.ch5``); see README.md beside this file.
 """
+
+from lsmarm.experiment import Chapter
+
+from . import outputs as _outputs
+from .config import DEMO, THESIS, Ch5Config
+
+
+def _experiment(config, author_data=None):
+    from .experiment import Ch5Experiment
+
+    return Ch5Experiment(config, author_data)
+
+
+CHAPTER = Chapter(
+    prog="python -m chapters.ch5",
+    description="Chapter 5 of the thesis: parallel vs serial ensembles of liquids drawing shapes with Baxter "
+                "(report and figures in figures/ch5/).",
+    config=Ch5Config, presets={"thesis": THESIS, "demo": DEMO}, experiment=_experiment,
+    outputs=_outputs.outputs, folder=_outputs.folder)

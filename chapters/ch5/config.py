@@ -6,9 +6,9 @@ ours beside them; nothing of ours is ever taken from here.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
+from lsmarm.experiment import ChapterConfig, param
 from lsmarm.tasks import SHAPES
 
 LIQUID_SEEDS = {
@@ -53,66 +53,32 @@ TEACHERS = ("ik", "vrep")
 
 
 @dataclass(frozen=True)
-class Ch5Config:
-    """One chapter-5 run. Defaults are the thesis's counts.
+class Ch5Config(ChapterConfig):
+    """One chapter-5 run; the defaults are the thesis's counts (section 5.2). ``python -m chapters.ch5
+    --help`` lists the fields with their units and allowed values."""
 
-    shapes: which shapes. train_trials: teacher-forced trials per liquid. test_trials: parallel and
-    serial trials per shape. steps: closed-loop steps per test trial. train_steps: teacher samples
-    used for training (1000). noise_sigma: noise current SD (nA). alpha: ridge penalty. backend,
-    liquids (``thesis`` seeds or ``random``), readouts (``ours`` trained here or the ``author``'s),
-    n_liquids: liquids per ensemble. seed: root seed of every derived seed. ik: the teacher's pen
-    orientation -- ``start`` holds the start pose's (as the author's V-REP trajectories do, ~2 degrees
-    from vertical), ``vertical`` keeps the pen exactly vertical. teacher: ``ik`` (our Baxter IK of the
-    shape, the default) or ``vrep`` (the author's recorded V-REP joints, from the author's data: tells
-    robot/IK effects apart from network effects).
-    """
+    shapes: tuple = param(SHAPES, "shapes to draw", choices=SHAPES)
+    train_trials: int = param(100, "teacher-forced training trials per liquid", low=1, high=10000)
+    test_trials: int = param(10, "parallel and serial closed-loop test trials per shape", low=2, high=10000,
+                             flag="--trials")
+    steps: int = param(2000, "closed-loop steps per test trial (2 ms each)", low=1, high=100000)
+    train_steps: int = param(1000, "teacher samples used for training", low=10, high=1000)
+    noise_sigma: float = param(1.0, "noise current sigma", unit="nA", low=0.0, high=100.0, flag="--noise")
+    alpha: float = param(1.0, "ridge penalty of the readouts", low=0.0, high=1e12)
+    backend: str = param("native", "simulator", choices=BACKENDS)
+    liquids: str = param("thesis", "the author's liquid seeds (thesis) or fresh random liquids", choices=LIQUIDS)
+    readouts: str = param("ours", "train our readouts, or run the author's stored readouts on our liquids",
+                          choices=READOUTS)
+    n_liquids: int = param(5, "liquids per ensemble", low=1, high=5)
+    seed: int = param(0, "root seed of every derived seed", low=0, high=2 ** 32 - 1)
+    ik: str = param("start", "teacher pen orientation: the start pose's (as the author's V-REP "
+                    "trajectories, ~2 degrees from vertical) or exactly vertical", choices=IK_ORIENTATIONS)
+    teacher: str = param("ik", "train on our Baxter IK joints or the author's V-REP joints (author data)",
+                         choices=TEACHERS)
 
-    shapes: tuple = SHAPES
-    train_trials: int = 100
-    test_trials: int = 10
-    steps: int = 2000
-    train_steps: int = 1000
-    noise_sigma: float = 1.0
-    alpha: float = 1.0
-    backend: str = "native"
-    liquids: str = "thesis"
-    readouts: str = "ours"
-    n_liquids: int = 5
-    seed: int = 0
-    ik: str = "start"
-    teacher: str = "ik"
-
-    def __post_init__(self) -> None:
-        shapes = tuple(self.shapes)
-        bad = [s for s in shapes if s not in SHAPES]
-        if not shapes or bad:
-            raise ValueError(f"shapes={list(shapes)} has unknown shapes {bad}; allowed {list(SHAPES)}")
-        object.__setattr__(self, "shapes", shapes)
-        for name, lo, hi in (("train_trials", 1, 10000), ("test_trials", 2, 10000), ("steps", 1, 100000),
-                             ("train_steps", 10, 1000), ("n_liquids", 1, 5)):
-            v = getattr(self, name)
-            if not isinstance(v, int) or not lo <= v <= hi:
-                raise ValueError(f"{name}={v!r} is out of range; allowed integers in [{lo}, {hi}]")
-        if not 0 <= self.noise_sigma <= 100:
-            raise ValueError(f"noise_sigma={self.noise_sigma} is out of range; allowed [0, 100] nA")
-        if not self.alpha >= 0:
-            raise ValueError(f"alpha={self.alpha} is out of range; allowed [0, inf)")
-        for name, allowed in (("backend", BACKENDS), ("liquids", LIQUIDS), ("readouts", READOUTS),
-                              ("ik", IK_ORIENTATIONS), ("teacher", TEACHERS)):
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"{name}={getattr(self, name)!r} is not allowed; choose one of {allowed}")
+    def check(self) -> None:
         if self.readouts == "author" and (self.liquids != "thesis" or self.n_liquids != 5):
             raise ValueError("readouts='author' needs liquids='thesis' and n_liquids=5 (the author's liquids)")
-
-    def to_dict(self) -> dict:
-        """JSON-ready configuration (what the result store's manifest records)."""
-        d = dataclasses.asdict(self)
-        d["shapes"] = list(self.shapes)
-        return d
-
-    def replace(self, **changes) -> "Ch5Config":
-        """A copy with ``changes`` applied (validated)."""
-        return dataclasses.replace(self, **changes)
 
 
 THESIS = Ch5Config()

@@ -1,44 +1,36 @@
-"""Chapter 5 experiment: teacher, liquids, training, parallel and serial tests, costs.
+"""Chapter 5 experiment: teacher, liquids, training, parallel and serial tests (thesis section 5.2).
 
-Every step is a trial of :mod:`lsmarm.runner` (a pure function of configuration and seed) stored
-in one :class:`lsmarm.results.ResultStore`, so an interrupted run resumes:
+Written on :mod:`lsmarm.experiment`:
 
-- condition ``train-<shape>-L<k>`` (1 trial): ``train_trials`` teacher-forced trials of liquid k,
-  input index noise, Ridge(alpha) on the next-joint targets (FACTS section 3); stores the readout
-  and its training fit.
-- conditions ``<shape>-parallel`` / ``<shape>-serial`` (``test_trials`` each): closed-loop trials of
-  ``steps`` steps from the first teacher sample; stores the commanded joints and the pen tip (FK).
+- training conditions ``train-<shape>-L<k>`` (one trial each): ``train_trials`` teacher-forced trials
+  of liquid k with input-index noise, Ridge(alpha) on the next-joint targets (thesis section 5.2.3;
+  the author's IJCNN2016 code); the readout and its fit are stored.
+- test conditions ``<shape>-parallel`` / ``<shape>-serial`` (``test_trials`` each): closed-loop trials of
+  ``steps`` steps from the first teacher sample; the commanded joints and the pen tip (forward
+  kinematics) are stored.
 
-:func:`analyse` turns the stored trials into the chapter's costs (DTW of FACTS section 6, Z
-max-delta, Welch's t-test).
+:func:`analyse` turns the stored trials into the chapter's costs (DTW, Z max-delta, Welch's t-test).
 """
 
 from __future__ import annotations
 
-import time
+import functools
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from lsmarm import backends
-from lsmarm.backends import ClosedLoopTask, TrialSetup
+from lsmarm.backends import ClosedLoopTask
 from lsmarm.encoding import baxter_code, baxter_index_noise, normalisation, normalise
+from lsmarm.experiment import Condition, Ensemble, Experiment, Readout, RunResult, TeacherForcing
 from lsmarm.liquid import bee_liquid, maass_liquid
 from lsmarm.metrics import dtw, welch
 from lsmarm.readout import RidgeAccumulator, baxter_training_rows
-from lsmarm.results import ResultStore
-from lsmarm.runner import run_trials
 from lsmarm.tasks import shape_path
 
 from .config import LIQUID_SEEDS, SERIAL_LIQUID, Ch5Config
 
 MODES = ("parallel", "serial")
-
-
-def _child_seeds(seed: int, n: int) -> list[int]:
-    return [int(s.generate_state(1, dtype=np.uint32)[0]) for s in np.random.SeedSequence(seed).spawn(n)]
 
 
 # --------------------------------------------------------------------------------------------------
@@ -47,13 +39,14 @@ def _child_seeds(seed: int, n: int) -> list[int]:
 
 @dataclass
 class ShapeSetup:
-    """What every trial of one shape reads: teacher joints (T, 4) rad, bias / range (4,), the shape's
-    XY reference (n, 2) m, the liquids, and (for the author's readouts) their stored weights."""
+    """What every trial of one shape reads: teacher joints (T, 4) rad, the normalisation's bias and
+    span (4,) rad, the shape's XY reference (n, 2) m, the liquids, and (for the author's readouts)
+    their stored weights."""
 
     shape: str
     teacher: np.ndarray
     bias: np.ndarray
-    range_: np.ndarray
+    span: np.ndarray
     reference: np.ndarray
     specs: list
     author_readouts: list | None = None
@@ -75,7 +68,7 @@ def prepare(config: Ch5Config, author_data: str | Path | None = None) -> dict[st
 
             art = load_shape(shape, author_data)
             teacher = art.joints[: config.train_steps]
-            bias, rng_ = art.bias, art.range_
+            bias, span = art.bias, art.range_
             seeds = [s[:5] for s in art.seeds]
             author = art.readouts
         else:
@@ -85,7 +78,7 @@ def prepare(config: Ch5Config, author_data: str | Path | None = None) -> dict[st
                 teacher = load_shape(shape, author_data).joints[: config.train_steps]
             else:
                 teacher = teacher_joints(shape, config.train_steps, config.ik)
-            bias, rng_ = normalisation(teacher)
+            bias, span = normalisation(teacher)
             seeds = LIQUID_SEEDS[shape]
             author = None
         if config.liquids == "thesis":
@@ -93,94 +86,83 @@ def prepare(config: Ch5Config, author_data: str | Path | None = None) -> dict[st
         else:
             gen = np.random.SeedSequence([config.seed, sum(map(ord, shape))]).spawn(config.n_liquids)
             specs = [maass_liquid(rng=np.random.default_rng(g)) for g in gen]
-        out[shape] = ShapeSetup(shape, teacher, np.asarray(bias), np.asarray(rng_), shape_path(shape), specs, author)
+        out[shape] = ShapeSetup(shape, teacher, np.asarray(bias), np.asarray(span), shape_path(shape), specs, author)
     return out
 
 
-# --------------------------------------------------------------------------------------------------
-# trials (top-level functions: they run in worker processes)
+def _noisy_inputs(clean: np.ndarray, code, rng: np.random.Generator) -> np.ndarray:
+    return baxter_index_noise(clean, code, rng)
 
 
-def train_trial(context: dict, condition: dict, trial: int, seed: int) -> dict:
-    """Teacher-force one liquid ``train_trials`` times and fit its Ridge readout."""
-    cfg: Ch5Config = context["config"]
-    setup: ShapeSetup = context["shapes"][condition["shape"]]
-    spec = setup.specs[condition["liquid"]]
-    code = baxter_code()
-    sim = backends.get(cfg.backend)(spec, code, threads=1)
-    clean = code.indices(normalise(setup.teacher, setup.bias, setup.range_))
-    acc = RidgeAccumulator(cfg.alpha)
-    for s in _child_seeds(seed, cfg.train_trials):
-        net_seed, noise_seed = _child_seeds(s, 2)
-        active = baxter_index_noise(clean, code, np.random.default_rng(noise_seed))
-        sim.reset(TrialSetup(seed=net_seed, noise_sigma=cfg.noise_sigma))
-        res = sim.run(active, filtered=True)
-        acc.partial_fit(*baxter_training_rows(res.filtered, setup.teacher, setup.bias, setup.range_))
-    readout, fit = acc.readout()
-    return {"coef": readout.coef_, "intercept": readout.intercept_, "r2": fit["r2"], "rmse": fit["rmse"],
-            "n_rows": np.int64(fit["n_rows"])}
+def _rows(setup: ShapeSetup, filtered: np.ndarray) -> tuple:
+    return baxter_training_rows(filtered, setup.teacher, setup.bias, setup.span)
 
 
-def closed_loop_trial(context: dict, condition: dict, trial: int, seed: int) -> dict:
-    """One parallel or serial test trial; returns commanded joints and the pen tip (FK)."""
-    from lsmarm.robots.baxter import pen_tip
+class Ch5Experiment(Experiment):
+    """Chapter 5 on the experiment layer (see the module docstring)."""
 
-    cfg: Ch5Config = context["config"]
-    shape, mode = condition["shape"], condition["mode"]
-    setup: ShapeSetup = context["shapes"][shape]
-    readouts = context["readouts"][shape]
-    L = len(setup.specs)
-    if mode == "parallel":
-        specs, outs = list(setup.specs), list(readouts)
-    else:
-        k = SERIAL_LIQUID[trial % len(SERIAL_LIQUID)] % L
-        specs, outs = [setup.specs[k]] * L, [readouts[k]] * L
-    task = ClosedLoopTask(code=baxter_code(), readouts=outs, bias=setup.bias, range_=setup.range_,
-                          start=setup.teacher[0], steps=cfg.steps, mode=mode)
-    setups = [TrialSetup(seed=s, noise_sigma=cfg.noise_sigma) for s in _child_seeds(seed, L)]
-    res = backends.get(cfg.backend).closed_loop(specs, task, setups, threads=1)
-    return {"command": res.command, "tip": pen_tip(res.command)}
+    prefix = "ch5"
+    seed_key = "ch5"
+    desc = "ch5"
+    modes = MODES
 
+    def prepare(self) -> None:
+        self.shapes = prepare(self.config, self.author_data)
+        self.code = baxter_code()
 
-# --------------------------------------------------------------------------------------------------
-# the whole experiment
+    def store_name(self) -> str:
+        return experiment_name(self.config)
 
+    def training_conditions(self) -> list[Condition]:
+        return [Condition("train", shape=s, liquid=k) for s in self.config.shapes for k in range(self.config.n_liquids)]
 
-def experiment_name(config: Ch5Config) -> str:
-    """The result folder's name for a configuration: readable parts plus a hash of the whole
-    configuration (and the numerics version), so a changed parameter gets its own folder and the
-    same one resumes."""
-    from lsmarm.results import experiment_name as named
+    def training(self, condition: Condition) -> TeacherForcing:
+        cfg = self.config
+        setup = self.shapes[condition.shape]
+        clean = self.code.indices(normalise(setup.teacher, setup.bias, setup.span))
+        return TeacherForcing(
+            specs=[setup.specs[condition.liquid]], code=self.code, trials=cfg.train_trials,
+            inputs=functools.partial(_noisy_inputs, clean, self.code), rows=functools.partial(_rows, setup),
+            estimator=functools.partial(RidgeAccumulator, cfg.alpha), noise_sigma=cfg.noise_sigma,
+            backend=cfg.backend)
 
-    shapes = "-".join(config.shapes)
-    return named(f"ch5-{shapes}-{config.backend}-{config.liquids}-{config.readouts}", config.to_dict())
+    def given_readouts(self) -> dict:
+        if self.config.readouts != "author":
+            return {}
+        return {c: Readout(*self.shapes[c.shape].author_readouts[c.liquid]) for c in self.training_conditions()}
+
+    def test_conditions(self) -> list[Condition]:
+        return [Condition(shape=s, mode=m) for s in self.config.shapes for m in self.modes]
+
+    def ensemble(self, condition: Condition, trial: int, seed: int) -> Ensemble:
+        cfg = self.config
+        setup = self.shapes[condition.shape]
+        ros = [self.readouts[Condition("train", shape=condition.shape, liquid=k)].pair() for k in range(len(setup.specs))]
+        L = len(setup.specs)
+        if condition.mode == "parallel":
+            specs, outs = list(setup.specs), ros
+        else:
+            k = SERIAL_LIQUID[trial % len(SERIAL_LIQUID)] % L
+            specs, outs = [setup.specs[k]] * L, [ros[k]] * L
+        task = ClosedLoopTask(code=self.code, readouts=outs, bias=setup.bias, range_=setup.span,
+                              start=setup.teacher[0], steps=cfg.steps, mode=condition.mode)
+        return Ensemble(specs, task, noise_sigma=cfg.noise_sigma, backend=cfg.backend)
+
+    def record(self, condition: Condition, trial: int, result) -> dict:
+        from lsmarm.robots.baxter import pen_tip
+
+        return {"command": result.command, "tip": pen_tip(result.command)}
 
 
 def run(config: Ch5Config, out: str | Path = "results", workers: int | None = None, progress: bool = True,
-        author_data: str | Path | None = None) -> dict[str, Any]:
-    """Run (or resume) the chapter; return {config, store, shapes, readouts, fits, tests, seconds}."""
-    t0 = time.perf_counter()
-    shapes = prepare(config, author_data)
-    store = ResultStore(out, experiment_name(config), config.to_dict())
-    context = {"config": config, "shapes": shapes}
-    fits: dict = {}
-    if config.readouts == "ours":
-        conds = {f"train-{s}-L{k}": {"shape": s, "liquid": k} for s in config.shapes for k in range(config.n_liquids)}
-        trained = run_trials(train_trial, store, context, conds, 1, workers=workers, batch_size=1,
-                             progress=progress, root_seed=config.seed, desc="ch5 training", seed_key="ch5")
-        readouts = {s: [(trained[f"train-{s}-L{k}"][0]["coef"], trained[f"train-{s}-L{k}"][0]["intercept"])
-                        for k in range(config.n_liquids)] for s in config.shapes}
-        fits = {s: [trained[f"train-{s}-L{k}"][0] for k in range(config.n_liquids)] for s in config.shapes}
-    else:
-        readouts = {s: shapes[s].author_readouts for s in config.shapes}
-    context["readouts"] = readouts
-    conds = {f"{s}-{m}": {"shape": s, "mode": m} for s in config.shapes for m in MODES}
-    tests = run_trials(closed_loop_trial, store, context, conds, config.test_trials, workers=workers, batch_size=1,
-                       progress=progress, root_seed=config.seed, desc="ch5 tests", seed_key="ch5")
-    seconds = time.perf_counter() - t0
-    store.note(wall_seconds=round(seconds, 2), workers=workers)
-    return {"config": config, "store": store, "shapes": shapes, "readouts": readouts, "fits": fits,
-            "tests": tests, "seconds": seconds}
+        author_data: str | Path | None = None) -> RunResult:
+    """Run (or resume) the chapter."""
+    return Ch5Experiment(config, author_data).run(out, workers, progress)
+
+
+def experiment_name(config: Ch5Config) -> str:
+    """The result folder's name of a configuration (readable parts plus a hash of the whole)."""
+    return config.folder_name(f"ch5-{'-'.join(config.shapes)}-{config.backend}-{config.liquids}-{config.readouts}")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -194,11 +176,11 @@ def start_tip(setup: ShapeSetup) -> np.ndarray:
     return np.asarray(pen_tip(setup.teacher[0]), dtype=np.float64)
 
 
-def analyse(result: dict) -> dict[str, dict]:
+def analyse(result: RunResult) -> dict[str, dict]:
     """Per shape: tips (translated), raw and normalised DTW, Z max-deltas (mm) per mode, Welch test."""
     out = {}
-    for shape, setup in result["shapes"].items():
-        tips = {m: np.stack([r["tip"] for r in result["tests"][f"{shape}-{m}"].values()]) for m in MODES}
+    for shape, setup in result.experiment.shapes.items():
+        tips = {m: result.stack("tip", shape=shape, mode=m) for m in MODES}
         offset = setup.reference[0] - tips["parallel"][0, 0, :2]
         z0 = start_tip(setup)[2]
         raw = {m: np.array([dtw(setup.reference, t[:, :2] + offset) for t in tips[m]]) for m in MODES}
@@ -212,7 +194,7 @@ def analyse(result: dict) -> dict[str, dict]:
     return out
 
 
-def extra_outputs(result: dict, analysis: dict, folder: str | Path, author_data: str | Path | None = None) -> dict:
+def extra_outputs(result: RunResult, analysis: dict, folder: str | Path, author_data: str | Path | None = None) -> dict:
     """MuJoCo replay of every test trial (DTW by replayed tip beside FK), our teacher against the
     author's V-REP joints, and the best parallel square as a Baxter playback CSV."""
     from lsmarm.robots import baxter
@@ -224,9 +206,9 @@ def extra_outputs(result: dict, analysis: dict, folder: str | Path, author_data:
              "replay tip error max / RMS (mm) |", "|---|---|---|---|---|"]
     replay_dtw = {}
     for shape, a in analysis.items():
-        setup = result["shapes"][shape]
+        setup = result.experiment.shapes[shape]
         for m in MODES:
-            cmds = [r["command"] for r in result["tests"][f"{shape}-{m}"].values()]
+            cmds = list(result.stack("command", shape=shape, mode=m))
             reps = [baxter.replay(c) for c in cmds]
             costs = np.array([dtw(setup.reference, r.tip[:, :2] + a["offset"]) for r in reps])
             err = np.concatenate([r.tip_error for r in reps])
@@ -234,7 +216,7 @@ def extra_outputs(result: dict, analysis: dict, folder: str | Path, author_data:
             lines.append(f"| {shape} | {m} | {a['raw'][m].mean():.2f} | {costs.mean():.2f} | "
                          f"{1000 * err.max():.2f} / {1000 * np.sqrt(np.mean(err ** 2)):.2f} |")
     sections.append(("MuJoCo replay", "\n".join(lines)))
-    cfg = result["config"]
+    cfg = result.config
     if cfg.readouts == "ours" and cfg.teacher == "ik":
         try:
             vlines = ["| shape | joint | max |ours - V-REP| (rad) | RMS (rad) |", "|---|---|---|---|"]
@@ -248,7 +230,7 @@ def extra_outputs(result: dict, analysis: dict, folder: str | Path, author_data:
             sections.append(("Teacher against V-REP", f"not compared: {e}"))
     if "square" in analysis:
         best = int(np.argmin(analysis["square"]["raw"]["parallel"]))
-        cmd = list(result["tests"]["square-parallel"].values())[best]["command"]
+        cmd = result.stack("command", shape="square", mode="parallel")[best]
         csv = folder / "baxter_square_parallel_playback.csv"
         baxter.write_playback_csv(csv, cmd)
         sections.append(("Real robot", f"The best parallel square (trial {best}) as a Baxter SDK "

@@ -72,7 +72,7 @@ def fig_triangle_teacher(folder: Path, setup) -> list[Path]:
 def fig_normalisation(folder: Path, setup) -> list[Path]:
     """5.6: a joint before and after the bias/range normalisation that fits the code's range."""
     t = np.arange(setup.teacher.shape[0]) * DT_S
-    norm = normalise(setup.teacher, setup.bias, setup.range_)
+    norm = normalise(setup.teacher, setup.bias, setup.span)
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     for j, name in enumerate(("S0", "S1", "E1", "W1")):
         axes[0].plot(t, setup.teacher[:, j], label=name)
@@ -151,12 +151,12 @@ def fig_z(folder: Path, shape: str, mode: str, a) -> list[Path]:
     return _save(fig, folder, f"fig{num.replace('.', '_')}_{shape}_{mode}_z")
 
 
-def fig_baxter_render(folder: Path, result: dict, a) -> list[Path]:
+def fig_baxter_render(folder: Path, result, a) -> list[Path]:
     """A rendered image of Baxter having drawn the best parallel square (needs offscreen GL)."""
     from lsmarm.robots import render
 
     best = int(np.argmin(a["square"]["raw"]["parallel"]))
-    trial = list(result["tests"]["square-parallel"].values())[best]
+    trial = list(result.test(shape="square", mode="parallel").values())[best]
     img = render.render_baxter(trial["command"][-1], ink=trial["tip"], width=800, height=600)
     fig, ax = plt.subplots(figsize=(8, 6))
     ax.imshow(img)
@@ -165,12 +165,12 @@ def fig_baxter_render(folder: Path, result: dict, a) -> list[Path]:
     return _save(fig, folder, "baxter_square_parallel")
 
 
-def make_all(result: dict, analysis: dict, folder: str | Path) -> tuple[list[Path], list[str]]:
+def make_all(result, analysis: dict, folder: str | Path) -> tuple[list[Path], list[str]]:
     """Every chapter-5 figure this run's shapes allow; returns (paths, warnings)."""
     folder = Path(folder)
     paths: list[Path] = []
     warnings: list[str] = []
-    shapes = result["shapes"]
+    shapes = result.experiment.shapes
     paths += fig_shapes(folder)
     if "triangle" in shapes:
         paths += fig_triangle_teacher(folder, shapes["triangle"])

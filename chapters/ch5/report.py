@@ -12,9 +12,9 @@ from .config import AUTHOR_READOUTS_REIMPLEMENTATION, THESIS_RESULTS
 from .experiment import MODES
 
 
-def rows(result: dict, analysis: dict) -> list[Row]:
+def rows(result, analysis: dict) -> list[Row]:
     """The report's rows: normalised and raw DTW means, Z max-delta and the t-test per shape."""
-    cfg = result["config"]
+    cfg = result.config
     out: list[Row] = []
     for shape, a in analysis.items():
         for m in MODES:
@@ -40,32 +40,32 @@ def rows(result: dict, analysis: dict) -> list[Row]:
     return out
 
 
-def training_section(result: dict) -> str:
+def training_section(result) -> str:
     """Markdown lines with each liquid's training fit (R^2 and RMSE per joint, normalised units)."""
-    if not result["fits"]:
+    fitted = [(c, r.fit) for c, r in result.readouts.items() if r.fit]
+    if not fitted:
         return "The author's stored readouts were used; nothing was trained."
     lines = ["| shape | liquid | rows | R^2 S0 / S1 / E1 / W1 | RMSE S0 / S1 / E1 / W1 |", "|---|---|---|---|---|"]
-    for shape, fits in result["fits"].items():
-        for k, f in enumerate(fits):
-            r2 = " / ".join(f"{v:.4f}" for v in np.ravel(f["r2"]))
-            rm = " / ".join(f"{v:.4f}" for v in np.ravel(f["rmse"]))
-            lines.append(f"| {shape} | {k} | {int(f['n_rows'])} | {r2} | {rm} |")
+    for c, f in fitted:
+        r2 = " / ".join(f"{v:.4f}" for v in np.ravel(f["r2"]))
+        rm = " / ".join(f"{v:.4f}" for v in np.ravel(f["rmse"]))
+        lines.append(f"| {c.shape} | {c.liquid} | {int(f['n_rows'])} | {r2} | {rm} |")
     return "\n".join(lines)
 
 
-def write(result: dict, analysis: dict, folder: str | Path, extra_sections=()) -> tuple[Path, Path]:
+def write(result, analysis: dict, folder: str | Path, extra_sections=()) -> tuple[Path, Path]:
     """Write report.md and report.json for one run."""
-    cfg = result["config"]
-    store = result["store"]
+    cfg = result.config
+    store = result.store
     header = {
         "backend": cfg.backend, "liquids": cfg.liquids, "readouts": cfg.readouts,
         "teacher": "author's readouts' own" if cfg.readouts == "author" else
                    ("author's V-REP joints" if cfg.teacher == "vrep" else f"our IK (pen orientation '{cfg.ik}')"),
-        "shapes": list(cfg.shapes), "training trials per liquid": cfg.train_trials,
+        "shapes": list(cfg.shapes), "training trials per liquid": 0 if cfg.readouts == "author" else cfg.train_trials,
         "test trials per mode": cfg.test_trials, "steps": cfg.steps, "noise sigma (nA)": cfg.noise_sigma,
-        "wall time (s)": round(result["seconds"], 1), "results": str(store.folder),
+        "wall time (s)": round(result.seconds, 1), "results": str(store.folder),
         "git revision": store.manifest.get("git_revision"),
-        "liquid seeds": {s: [sp.meta.get("seeds") for sp in st.specs] for s, st in result["shapes"].items()},
+        "liquid seeds": {s: [sp.meta.get("seeds") for sp in st.specs] for s, st in result.experiment.shapes.items()},
     }
     sections = [("Training fit", training_section(result)),
                 ("How the numbers were computed",

@@ -91,7 +91,7 @@ from ..encoding import PopulationCode
 from ..liquid import LiquidSpec, TrialConstants, trial_constants
 from ..readout import FILTER_TAU_MS, MembraneFilter
 from .hostloop import HostLoop
-from .protocol import Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_ensemble
+from .protocol import Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_ensemble, check_setup
 
 TARGETS = ("auto", "cython", "numpy")
 SUPPORTED_SEMANTICS = ("bee", "exact")
@@ -399,20 +399,14 @@ class _BrianNetwork:
         noise_rows = []
         reset_rows = []
         syn_start = np.concatenate([[0], np.cumsum([s.n_synapses for s in self.specs])])
-        for li, (spec, st) in enumerate(zip(self.specs, setups)):
-            if not isinstance(st, TrialSetup):
-                raise ValueError(f"setups[{li}] must be a TrialSetup, got {type(st).__name__}")
+        checked = [check_setup(st, spec, f"setups[{li}]") for li, (spec, st) in enumerate(zip(self.specs, setups))]
+        for li, (spec, st) in enumerate(zip(self.specs, checked)):
             c = st.constants if st.constants is not None else trial_constants(spec, np.random.default_rng(st.seed))
-            if not isinstance(c, TrialConstants):
-                raise ValueError(f"setups[{li}].constants must be TrialConstants")
             sl = slice(off[li], off[li + 1])
             v[sl], i_off[sl], v_res[sl] = c.v_init, c.i_offset, c.v_reset
-            sg = p.i_noise if st.noise_sigma is None else float(st.noise_sigma)
-            if not sg >= 0:
-                raise ValueError(f"setups[{li}].noise_sigma={st.noise_sigma} is out of range; allowed [0, inf) nA")
-            sigma[sl] = sg
+            sigma[sl] = st.sigma
             if st.damage is not None:
-                d = st.damage.validate(spec)
+                d = st.damage
                 if d.neuron_alive is not None:
                     alive[sl] = np.asarray(d.neuron_alive, dtype=bool)
                 if d.synapse_alive is not None:
@@ -420,15 +414,9 @@ class _BrianNetwork:
                     order = np.argsort(spec.pre, kind="stable")
                     syn_alive[syn_start[li]:syn_start[li + 1]] = m[order]
             if st.noise is not None:
-                a = np.asarray(st.noise, dtype=np.float64)
-                if a.ndim != 2 or a.shape[1] != spec.n or a.shape[0] < 1:
-                    raise ValueError(f"setups[{li}].noise must be shaped (steps, {spec.n}), got {a.shape}")
-                noise_rows.append(a)
+                noise_rows.append(st.noise)
             if rsupplied[li]:
-                a = np.asarray(st.reset_draws, dtype=np.float64)
-                if a.ndim != 2 or a.shape[1] != spec.n or a.shape[0] < 1:
-                    raise ValueError(f"setups[{li}].reset_draws must be shaped (steps, {spec.n}), got {a.shape}")
-                reset_rows.append(a)
+                reset_rows.append(st.reset_draws)
         self._arr("v")[:] = v * 1e-3
         self._arr("i_offset")[:] = i_off * 1e-9
         self._arr("v_next")[:] = v_res * 1e-3
@@ -463,7 +451,7 @@ class _BrianNetwork:
         self._set_timed_arrays(rows, noise, resets)
         self.alive = alive
         # Brian2's generator (noise, reset draws): seeded from every liquid's seed
-        seeds = [int(s.seed) & 0xFFFFFFFF for s in setups]
+        seeds = [int(s.seed) & 0xFFFFFFFF for s in checked]
         self._seed = int(np.random.SeedSequence(seeds).generate_state(1)[0])
         self._seeded = False
         self.step_count = 0
@@ -656,6 +644,11 @@ class Brian2Backend(Backend):
         net.filters[0].update(out["s"])
         return out["s"]
 
+    def read_filter(self) -> np.ndarray:
+        """(N,) membrane-filter read after the last step (zeros before the first)."""
+        self._check_ready()
+        return self._net.filters[0].read()
+
     def run(self, active: np.ndarray, record_v: bool = False, filtered: bool = True) -> TrialResult:
         """A whole open-loop trial of (T, G) active inputs in one ``net.run``."""
         self._check_ready()
@@ -691,7 +684,8 @@ class Brian2Backend(Backend):
                     record_outputs: bool = False, record_spikes: bool = False, **options) -> ClosedLoopResult:
         """One closed-loop trial of an ensemble in one Brian2 network and one ``net.run``; the readout,
         the combination of outputs and the encoding of the next input run in a network operation at
-        the end of every step (see :mod:`lsmarm.backends.protocol`)."""
+        the end of every step (see :mod:`lsmarm.backends.protocol`). Any plant and input map: the
+        host loop steps the plant in the same network operation."""
         _check_options(options)
         specs = check_ensemble(specs, task)
         L = len(specs)
@@ -716,11 +710,11 @@ class Brian2Backend(Backend):
             if outputs is not None:
                 outputs[k] = outs
             if k + 1 < steps:
-                net.set_inputs(loop.active())
+                net.set_inputs(loop.active(k + 1))
 
-        net.set_inputs(loop.active())
+        net.set_inputs(loop.active(0))
         net.run_steps(steps, driver)
-        return ClosedLoopResult(command=loop.command, outputs=outputs, spikes=rasters)
+        return ClosedLoopResult(command=loop.command, outputs=outputs, spikes=rasters, state=loop.states)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -1,10 +1,12 @@
-"""The host side of a closed-loop trial, shared by the backends that run it in Python.
+"""The host side of a closed-loop trial, and the generic host path that runs any plant on any backend.
 
-:class:`HostLoop` is the protocol's closed-loop arithmetic (:mod:`lsmarm.backends.protocol`):
-encoding the fed-back joints, applying the readouts to the filtered states, de-normalising and
-combining the outputs by mode. The Brian2 backend calls it from a network operation once per step,
-the SpiNNaker emulator once per tick (as a host would from live spikes); the native kernel does the
-same arithmetic in C++.
+:class:`HostLoop` is the protocol's closed-loop arithmetic (:mod:`lsmarm.backends.protocol`): the
+input map (by default the fed-back outputs, normalised) encoded on the code's grid, the readouts
+applied to the filtered states, de-normalisation, the combination of outputs by mode, and the
+plant's step. The Brian2 backend calls it from a network operation once per step, the SpiNNaker
+emulator once per tick (as a host would from live spikes), and :func:`run_stepwise` drives any
+backend's ``reset`` / ``step`` / ``read_filter`` with it -- how a new plant is first written and how
+a backend's fast path (the native kernel's C++ Baxter loop) is cross-validated.
 """
 
 from __future__ import annotations
@@ -14,80 +16,107 @@ from typing import Sequence
 import numpy as np
 
 from ..liquid import LiquidSpec
-from .protocol import ClosedLoopTask
+from .protocol import ClosedLoopResult, ClosedLoopTask, FeedbackMap, TrialSetup
 
 
 class HostLoop:
-    """The closed-loop arithmetic of the protocol (mode, readouts, de-normalisation, encoding)."""
+    """The closed-loop arithmetic of the protocol (input map, readouts, de-normalisation, mode, plant)."""
 
     def __init__(self, specs: Sequence[LiquidSpec], task: ClosedLoopTask):
+        checked = task.check(specs)
         self.task = task
-        self.L = L = len(specs)
-        bias = np.asarray(task.bias, dtype=np.float64)
-        rng_ = np.asarray(task.range_, dtype=np.float64)
-        start = np.asarray(task.start, dtype=np.float64)
-        self.J = J = bias.shape[0]
-        if rng_.shape != (J,) or start.shape != (J,):
-            raise ValueError(f"bias, range_ and start must all be shaped ({J},), got {rng_.shape}, {start.shape}")
-        if np.any(rng_ == 0):
-            raise ValueError(f"range_ must be non-zero for every joint, got {rng_}")
-        if task.code.n_groups != J:
-            raise ValueError(f"the code has {task.code.n_groups} groups, the task {J} joints")
-        self.bias, self.rng_ = bias, rng_
-        alive = np.ones(L, dtype=bool) if task.column_alive is None else np.asarray(task.column_alive, dtype=bool)
-        if alive.shape != (L,) or not alive.any():
-            raise ValueError(f"column_alive must be (L,) = ({L},) bool with at least one True, got {alive}")
-        self.alive = alive
-        ro = list(task.readouts)
-        ns = [s.n for s in specs]
-        if task.mode == "monolithic":
-            if len(ro) != 1:
-                raise ValueError(f"mode='monolithic' needs one readout, got {len(ro)}")
-            coef, icpt = (np.asarray(x, dtype=np.float64) for x in ro[0])
-            if coef.shape != (J, sum(ns)) or icpt.shape != (J,):
-                raise ValueError(f"the monolithic readout must be (({J}, {sum(ns)}), ({J},)), "
-                                 f"got ({coef.shape}, {icpt.shape})")
-            self.readouts = [(coef, icpt)]
-        else:
-            if len(ro) != L:
-                raise ValueError(f"mode={task.mode!r} needs one readout per liquid ({L}), got {len(ro)}")
-            self.readouts = []
-            for li, (coef, icpt) in enumerate(ro):
-                coef, icpt = np.asarray(coef, dtype=np.float64), np.asarray(icpt, dtype=np.float64)
-                if coef.shape != (J, ns[li]) or icpt.shape != (J,):
-                    raise ValueError(f"readouts[{li}] must be (({J}, {ns[li]}), ({J},)), got ({coef.shape}, {icpt.shape})")
-                self.readouts.append((coef, icpt))
+        self.L = L = len(list(specs))
+        self.J = J = checked.bias.shape[0]
+        self.bias, self.span, self.alive = checked.bias, checked.span, checked.alive
+        self.readouts = checked.readouts
         self.n_out_rows = 1 if task.mode == "monolithic" else L
         self._grid = np.array([np.asarray(g, dtype=np.float64) for g in task.code.grids])
         self._group_base = np.arange(task.code.n_groups) * task.code.group_size
-        self.command = np.zeros((int(task.steps) + 1, J))
-        self.command[0] = start
-        self.feedback = np.tile(start, (L, 1))
+        self.command = np.zeros((checked.steps + 1, J))
+        self.command[0] = checked.start
+        self.feedback = np.tile(checked.start, (L, 1))
+        self.plant = task.plant
+        self.input_map = task.input_map
+        self.states = None
+        if self.plant is not None:
+            s0 = np.asarray(self.plant.reset(), dtype=np.float64).reshape(-1)
+            self.states = np.zeros((checked.steps + 1, s0.shape[0]))
+            self.states[0] = s0
+            self.state = s0
+        else:
+            self.state = checked.start.copy()
+        if self.input_map is not None:
+            self.input_map.reset(self.state)
+        self._default_map = FeedbackMap(self.bias, self.span)
 
-    def active(self) -> np.ndarray:
-        """(L, G) active input indices encoding each liquid's feedback: the same arithmetic as
-        :meth:`PopulationCode.indices` (argmin |grid - value|, first on ties, NaN silent), vectorised
-        over the liquids."""
-        norm = (self.feedback - self.bias) / self.rng_
+    def values(self, k: int) -> np.ndarray:
+        """(L, G) values each liquid's input groups encode at step k."""
+        if self.input_map is None:
+            return self._default_map.values(k, self.state, self.feedback)
+        return np.stack([np.asarray(self.input_map.values(k, self.state, fb), dtype=np.float64).reshape(-1)
+                         for fb in self.feedback])
+
+    def active(self, k: int = 0) -> np.ndarray:
+        """(L, G) active input indices of step k: the nearest grid point of every value (first on ties,
+        NaN silent; the arithmetic of :meth:`PopulationCode.indices`), vectorised over the liquids."""
+        norm = self.values(k)
         local = np.abs(self._grid[None, :, :] - np.nan_to_num(norm)[:, :, None]).argmin(axis=2)
         return np.where(np.isnan(norm), -1, local + self._group_base)
 
     def step(self, k: int, states: list) -> np.ndarray:
-        """Outputs of step k from the filtered states; sets command[k + 1] and the next feedback."""
+        """Outputs of step k from the filtered states; sets command[k + 1], the next feedback and the
+        plant's state."""
         mode = self.task.mode
         if mode == "monolithic":
             x = np.concatenate([s if a else np.zeros_like(s) for s, a in zip(states, self.alive)])
             coef, icpt = self.readouts[0]
-            out = self.bias + (coef @ x + icpt) * self.rng_
+            out = self.bias + (coef @ x + icpt) * self.span
             outs = out[None, :]
             cmd = out
             self.feedback = np.tile(out, (self.L, 1))
         else:
-            outs = np.stack([self.bias + (c @ s + b) * self.rng_ for (c, b), s in zip(self.readouts, states)])
+            outs = np.stack([self.bias + (c @ s + b) * self.span for (c, b), s in zip(self.readouts, states)])
             cmd = outs[self.alive].mean(axis=0)
             if mode in ("parallel", "modular"):
                 self.feedback = np.tile(cmd, (self.L, 1))
             else:  # single, serial: each liquid fed its own previous output
                 self.feedback = outs.copy()
         self.command[k + 1] = cmd
+        if self.plant is not None:
+            self.state = np.asarray(self.plant.step(k, cmd), dtype=np.float64).reshape(-1)
+            self.states[k + 1] = self.state
+            if not np.all(np.isfinite(self.state)):
+                raise ValueError(f"the plant's state became non-finite at step {k}: {self.state}")
+        else:
+            self.state = cmd
         return outs
+
+
+def run_stepwise(backend_cls, specs: Sequence[LiquidSpec], task: ClosedLoopTask, setups: Sequence[TrialSetup],
+                 record_outputs: bool = False, record_spikes: bool = False, **options) -> ClosedLoopResult:
+    """One closed-loop trial of any task (any plant, any input map) on any backend, step by step: one
+    backend object per liquid, ``reset`` from its setup, then per step ``step`` and ``read_filter``
+    of every liquid and :meth:`HostLoop.step`."""
+    specs = list(specs)
+    setups = list(setups)
+    if len(setups) != len(specs):
+        raise ValueError(f"setups must hold one TrialSetup per liquid ({len(specs)}), got {len(setups)}")
+    loop = HostLoop(specs, task)
+    sims = [backend_cls(s, task.code, **options) for s in specs]
+    for sim, st in zip(sims, setups):
+        sim.reset(st)
+    steps = int(task.steps)
+    outputs = np.zeros((steps, loop.n_out_rows, loop.J)) if record_outputs else None
+    rasters = [np.zeros((steps, s.n), dtype=bool) for s in specs] if record_spikes else None
+    for k in range(steps):
+        act = loop.active(k)
+        states = []
+        for li, sim in enumerate(sims):
+            spk = sim.step(act[li])
+            if rasters is not None:
+                rasters[li][k] = spk
+            states.append(sim.read_filter())
+        outs = loop.step(k, states)
+        if outputs is not None:
+            outputs[k] = outs
+    return ClosedLoopResult(command=loop.command, outputs=outputs, spikes=rasters, state=loop.states)

@@ -4,31 +4,14 @@ Implements :class:`~lsmarm.backends.protocol.Backend` for the three step semanti
 :mod:`lsmarm.params` (``"bee"``, ``"exact"``, ``"spinnaker"``), with whole trials, closed loops and
 batches of trials run in C++ (the GIL released, a thread pool for batches). Units: ms, mV, nA, nF.
 
-Arithmetic. The semantics are those of :mod:`lsmarm.params`; the kernel evaluates them with the
-per-step constants of :func:`step_constants` (multiplications by precomputed ``dt/tau`` factors and
-exact propagators instead of divisions every step), in IEEE float64 without contraction. The
-readable numpy twins in ``tests/reference_steppers.py`` use the same constants and the same order of
-operations, so they agree bit for bit:
-
-- ``bee``: ``ie *= 1 - dt/tau_syn_E``; ``ii *= 1 - dt/tau_syn_I``; deliver the previous step's spikes
-  (ascending pre, synapses in spec order); ``ie += input``; per neuron: spike if ``v >= v_thresh``
-  (``v = v_reset_i``, ``timer = tau_refrac_i``); if ``timer > 0``: ``v = v_reset_i``, else
-  ``v = v + ((ie + ii + i_offset + noise) * (dt/cm) + (v_rest - v) * (dt/tau_m))``; clamp to
-  ``[-v_thresh, v_thresh]``; ``timer = max(timer, 0) - dt``. Transmission delays are ignored; STP is
-  refused. (The kernel keeps the timer as a count of the steps a neuron is still held, counted once
-  per model by that recursion's own double arithmetic: the same holds; a hold of more than 65535
-  steps is refused.)
-- ``exact``: ``v = v_rest + (v - v_rest) Pmm + ie Pme + ii Pmi + (i_offset + noise) Pmc`` (unless held),
-  ``ie *= Pee``, ``ii *= Pii``; spike if ``v > v_thresh``; then (Brian's synapse slot) the spikes of
-  step ``k - d`` are delivered for ``d = dmax .. 0`` (ascending pre, spec order, Tsodyks-Markram at
-  delivery time ``t = k dt`` when ``spec.stp``), then this step's input; spiking neurons reset (to a
-  value redrawn at every spike when ``spec.v_reset_per_spike``, else to ``v_reset_i``) and are held
-  one step. Delays: ``delay_steps(spec.delay, dt, delay_rule)``.
-- ``spinnaker``: float64 model of sPyNNaker's IF_curr_exp tick (FACTS section 7): ring-buffer input
-  ``isyn += rb * init``; if ``timer <= 0``: ``alpha = (ie + ii + i_offset + noise) R + v_rest``,
-  ``v = alpha - exp_TC (alpha - v)``, else ``timer -= 1``; spike if ``v >= v_thresh`` (``v = v_reset_i``,
-  ``timer = ceil(tau_refrac/dt)`` ticks); ``isyn *= decay``. Spikes of tick k land at ``k + max(1, d)``;
-  this step's input lands at ``k + 1``. No clamp, no STP (refused).
+Arithmetic. The step semantics are written once, in :mod:`lsmarm.params` (the order of operations
+of every semantics); the kernel evaluates them with the per-step constants of :func:`step_constants`
+(multiplications by precomputed ``dt/tau`` factors and exact propagators instead of divisions every
+step), in IEEE float64 without contraction, so the numpy reference simulator
+(:mod:`lsmarm.backends.reference`) agrees with it bit for bit. Two implementation details: the
+``bee`` refractory timer is kept as a count of the steps a neuron is still held, counted once per
+model by the timer recursion's own double arithmetic (the same holds; a hold of more than 65535
+steps is refused); the ``spinnaker`` refractory period is ``ceil(tau_refrac/dt)`` ticks.
 
 Randomness: the per-trial constants are those of :func:`lsmarm.liquid.trial_constants` with
 ``numpy.random.default_rng(seed)`` (unless given), drawn by the kernel's copy of numpy's SeedSequence,
@@ -83,12 +66,13 @@ from ..encoding import PopulationCode
 from ..liquid import Damage, LiquidSpec, TrialConstants, constant_ranges, constants_from_draws
 from ..params import check_delay_rule, check_semantics, delay_steps
 from ..readout import FILTER_TAU_MS, filter_decay
-from .protocol import Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_ensemble
+from .hostloop import run_stepwise
+from .protocol import (Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_ensemble, check_seed,
+                       check_setup)
 
 SEMANTICS_CODE = {"bee": 0, "exact": 1, "spinnaker": 2}
 MODE_CODE = {"single": 0, "parallel": 1, "modular": 1, "serial": 2, "monolithic": 3}
 OPTIONS = ("semantics", "delay_rule", "filter_tau", "threads")
-_SEED_MAX = 2 ** 64 - 1
 
 
 # --------------------------------------------------------------------------------------------------
@@ -147,16 +131,6 @@ def kernel_delay_steps(spec: LiquidSpec, semantics: str | None = None, delay_rul
     if sem == "spinnaker":
         d = np.maximum(d, 1)
     return d.astype(np.int64)
-
-
-def check_seed(seed) -> int:
-    """``seed`` as an int in [0, 2**64 - 1], else ``ValueError``."""
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
-        raise ValueError(f"seed must be an integer, got {seed!r}")
-    s = int(seed)
-    if not 0 <= s <= _SEED_MAX:
-        raise ValueError(f"seed={s} is out of range; allowed [0, 2**64 - 1]")
-    return s
 
 
 def draw_noise(seed: int, steps: int, n: int, sigma: float = 1.0) -> np.ndarray:
@@ -287,18 +261,6 @@ def _model(spec: LiquidSpec, code: PopulationCode | None, sem: str, rule: str, t
 # argument checking
 
 
-def _float_rows(a, n: int, name: str) -> np.ndarray:
-    arr = np.asarray(a)
-    if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
-        raise ValueError(f"{name} must be a real float array, got dtype {arr.dtype}")
-    arr = np.ascontiguousarray(arr, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != n or arr.shape[0] < 1:
-        raise ValueError(f"{name} must be shaped (steps >= 1, {n}), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or infinity")
-    return arr
-
-
 def _vector(a, n: int, name: str) -> np.ndarray:
     if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (n,) and a.flags.c_contiguous:
         # the common case, checked without dtype inspection (per-trial call overhead)
@@ -350,40 +312,24 @@ def _drawn_constants(spec: LiquidSpec, seed: int) -> TrialConstants:
 
 
 def _config(model, spec: LiquidSpec, setup: TrialSetup, sem: str, name: str = "setup"):
-    if not isinstance(setup, TrialSetup):
-        raise ValueError(f"{name} must be a TrialSetup, got {type(setup).__name__}")
-    seed = check_seed(setup.seed)
+    st = check_setup(setup, spec, name)
     n = spec.n
-    if setup.constants is None:
-        c = _drawn_constants(spec, seed)
+    if st.constants is None:
+        c = _drawn_constants(spec, st.seed)
         v_init = c.v_init
         i_off = _vector(c.i_offset, n, f"{name}.constants.i_offset")
         v_res = _vector(c.v_reset, n, f"{name}.constants.v_reset")
     else:
-        c = setup.constants
-        if not isinstance(c, TrialConstants):
-            raise ValueError(f"{name}.constants must be TrialConstants, got {type(c).__name__}")
+        c = st.constants
         v_init = _vector(c.v_init, n, f"{name}.constants.v_init")
         i_off = _vector(c.i_offset, n, f"{name}.constants.i_offset")
         v_res = _vector(c.v_reset, n, f"{name}.constants.v_reset")
-    sigma = spec.params.i_noise if setup.noise_sigma is None else setup.noise_sigma
-    try:
-        sigma = float(sigma)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}.noise_sigma must be a number, got {setup.noise_sigma!r}") from None
-    if not (math.isfinite(sigma) and sigma >= 0):
-        raise ValueError(f"{name}.noise_sigma={sigma} is out of range; allowed [0, inf) nA")
-    noise = None if setup.noise is None else _float_rows(setup.noise, n, f"{name}.noise")
-    rd = getattr(setup, "reset_draws", None)
-    resets = None if rd is None else _float_rows(rd, n, f"{name}.reset_draws")
     syn_alive = neu_alive = None
-    if setup.damage is not None:
-        if not isinstance(setup.damage, Damage):
-            raise ValueError(f"{name}.damage must be a Damage, got {type(setup.damage).__name__}")
-        d = setup.damage.validate(spec)
-        syn_alive = _mask(d.synapse_alive, spec.n_synapses, f"{name}.damage.synapse_alive")
-        neu_alive = _mask(d.neuron_alive, n, f"{name}.damage.neuron_alive")
-    return _kernel.LsmTrialConfig(model, v_init, i_off, v_res, seed, sigma, noise, resets, syn_alive, neu_alive)
+    if st.damage is not None:
+        syn_alive = _mask(st.damage.synapse_alive, spec.n_synapses, f"{name}.damage.synapse_alive")
+        neu_alive = _mask(st.damage.neuron_alive, n, f"{name}.damage.neuron_alive")
+    return _kernel.LsmTrialConfig(model, v_init, i_off, v_res, st.seed, st.sigma, st.noise, st.reset_draws,
+                                  syn_alive, neu_alive)
 
 
 def _threads(threads) -> int:
@@ -477,66 +423,41 @@ class NativeBackend(Backend):
                           record_outputs: bool = False, record_spikes: bool = False,
                           **options) -> list[ClosedLoopResult]:
         """Many closed-loop trials of one ensemble and task: ``setups[b]`` holds trial b's TrialSetup
-        per liquid. Runs on ``threads`` C++ workers (None = all cores) with the GIL released; every
-        trial is independent, so the results do not depend on ``threads``."""
+        per liquid. The Baxter joint-position loop (``task.joint_position``) runs in C++ on ``threads``
+        workers (None = all cores) with the GIL released; every trial is independent, so the results
+        do not depend on ``threads``. Any other plant or input map runs step by step through the host
+        path (:func:`lsmarm.backends.hostloop.run_stepwise`), one trial after another."""
         specs = check_ensemble(specs, task)
-        mode = task.mode
-        L = len(specs)
         opts = dict(options)
         th = _threads(threads if threads is not None else opts.pop("threads", None))
         opts.pop("threads", None)
+        setups = [list(t) for t in setups]
+        L = len(specs)
+        for b, trial in enumerate(setups):
+            if len(trial) != L:
+                raise ValueError(f"setups[{b}] must hold one TrialSetup per liquid ({L}), got {len(trial)}")
+        if not task.joint_position:
+            return [run_stepwise(cls, specs, task, trial, record_outputs=record_outputs, record_spikes=record_spikes,
+                                 threads=1, **opts) for trial in setups]
+        checked = task.check(specs)
         code = task.code
-        if not isinstance(code, PopulationCode):
-            raise ValueError(f"task.code must be a PopulationCode, got {type(code).__name__}")
         models = []
         for s in specs:
             sem, rule, tau = _parse_options(s, opts)
             models.append((_model(s, code, sem, rule, tau), sem))
-        J = code.n_groups
         M = code.group_size
         grid = np.array([np.asarray(g, dtype=np.float64) for g in code.grids])
-        if grid.shape != (J, M):
+        if grid.shape != (code.n_groups, M):
             raise ValueError(f"every group of the code must have {M} grid points")
-        bias = _vector(task.bias, J, "task.bias")
-        rng_ = _vector(task.range_, J, "task.range_")
-        if np.any(rng_ == 0):
-            raise ValueError(f"task.range_ must be non-zero for every joint, got {rng_}")
-        start = _vector(task.start, J, "task.start")
-        steps = int(task.steps)
-        alive = np.ones(L, dtype=bool) if task.column_alive is None else _mask(task.column_alive, L, "task.column_alive")
-        if not alive.any():
-            raise ValueError("task.column_alive must keep at least one liquid")
-        ro = list(task.readouts)
-        ns = [s.n for s in specs]
-        if mode == "monolithic":
-            if len(ro) != 1:
-                raise ValueError(f"mode='monolithic' needs one readout over the concatenated states, got {len(ro)}")
-            shapes = [(J, sum(ns))]
-        else:
-            if len(ro) != L:
-                raise ValueError(f"mode={mode!r} needs one readout per liquid ({L}), got {len(ro)}")
-            shapes = [(J, n) for n in ns]
-        coefs, icpts = [], []
-        for r, ((coef, icpt), shp) in enumerate(zip(ro, shapes)):
-            coef = np.ascontiguousarray(coef, dtype=np.float64)
-            icpt = np.asarray(icpt, dtype=np.float64)
-            if coef.shape != shp or icpt.shape != (J,):
-                raise ValueError(f"task.readouts[{r}] must be (coef {shp}, intercept ({J},)), "
-                                 f"got ({coef.shape}, {icpt.shape})")
-            if not (np.all(np.isfinite(coef)) and np.all(np.isfinite(icpt))):
-                raise ValueError(f"task.readouts[{r}] contains NaN or infinity")
-            coefs.append(coef)
-            icpts.append(icpt)
-        setups = [list(t) for t in setups]
+        coefs = [np.ascontiguousarray(c) for c, _ in checked.readouts]
+        icpts = [i for _, i in checked.readouts]
         cfgs = []
         for b, trial in enumerate(setups):
-            if len(trial) != L:
-                raise ValueError(f"setups[{b}] must hold one TrialSetup per liquid ({L}), got {len(trial)}")
             cfgs.append([_config(m, s, st, sem, f"setups[{b}][{li}]")
                          for li, ((m, sem), s, st) in enumerate(zip(models, specs, trial))])
         command, outputs, spikes = _kernel.lsm_closed_loop(
-            [m for m, _ in models], MODE_CODE[mode], grid, coefs, np.array(icpts), bias, rng_, start, steps, alive,
-            cfgs, th, bool(record_outputs), bool(record_spikes))
+            [m for m, _ in models], MODE_CODE[task.mode], grid, coefs, np.array(icpts), checked.bias, checked.span,
+            checked.start, checked.steps, checked.alive, cfgs, th, bool(record_outputs), bool(record_spikes))
         return [ClosedLoopResult(command=command[b], outputs=None if outputs is None else outputs[b],
                                  spikes=None if spikes[b] is None else list(spikes[b]))
                 for b in range(len(cfgs))]

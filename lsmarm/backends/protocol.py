@@ -14,23 +14,31 @@ given; the noise current is either the backend's own generator seeded by ``seed`
 Inputs are the population codes of :mod:`lsmarm.encoding`: per step, one global input index per
 group (-1 = silent); the backend adds the code's projection weights of the active inputs to ``ie``.
 
-Closed loop (chapters 4-7; FACTS section 3) for an ensemble of liquids, each with a readout, in
-``mode``:
+Closed loop = liquids + readouts + an input map + a plant (:class:`ClosedLoopTask`). Step k
+(k = 0 .. steps-1): the input map says what each input group encodes (from the plant's state and the
+fed-back output); every liquid steps; its membrane filter is fed this step's spikes and read at
+``t = k dt``; the readouts give outputs ``bias + (state . coef + intercept) * range``, combined by
+``mode`` into this step's command; the plant steps with the command (``plant.step(k, command)``).
+Without a plant and an input map the task is the Baxter joint-position loop of chapters 4-7 (FACTS
+section 3): the plant's state is the command and the input encodes the fed-back joints
+``(feedback - bias) / range`` -- the loop the native kernel runs in C++; any other plant runs on
+every backend through the host path (:mod:`lsmarm.backends.hostloop`).
+
+Modes, for an ensemble of liquids each with a readout:
 - ``single``: one liquid fed its own previous output.
 - ``parallel`` / ``modular``: every liquid is fed the mean of all outputs of the previous step.
 - ``serial``: each liquid is fed its own previous output (copies of one liquid, differing in noise
   and initial v).
 - ``monolithic``: every liquid is fed the previous output of one readout over the concatenated
   filtered states (liquid order).
-Step k (k = 0 .. steps-1): encode the fed-back joints ``(feedback - bias)/range`` on the code's grid,
-step every liquid, feed this step's spikes to the membrane filter and read it at ``t = k dt``,
-output = ``bias + (state . coef + intercept) * range``, combine. The commanded trajectory is
-``[start, command_0, ..., command_{steps-1}]``, shape (steps + 1, J).
+The commanded trajectory is ``[start, command_0, ..., command_{steps-1}]``, shape (steps + 1, J);
+with a plant, its states ``[reset(), step(0, command_0), ...]`` shape (steps + 1, S).
 """
 
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -40,6 +48,7 @@ from ..encoding import PopulationCode
 from ..liquid import Damage, LiquidSpec, TrialConstants
 
 MODES = ("single", "parallel", "serial", "modular", "monolithic")
+SEED_MAX = 2 ** 64 - 1
 
 
 def check_mode(mode: str) -> str:
@@ -76,15 +85,172 @@ class TrialSetup:
     reset_draws: np.ndarray | None = None
 
 
+def check_seed(seed) -> int:
+    """``seed`` as an int in [0, 2**64 - 1], else ``ValueError``."""
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"seed must be an integer, got {seed!r}")
+    s = int(seed)
+    if not 0 <= s <= SEED_MAX:
+        raise ValueError(f"seed={s} is out of range; allowed [0, 2**64 - 1]")
+    return s
+
+
+def _real_rows(a, n: int, name: str) -> np.ndarray:
+    arr = np.asarray(a)
+    if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise ValueError(f"{name} must be a real float array, got dtype {arr.dtype}")
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != n or arr.shape[0] < 1:
+        raise ValueError(f"{name} must be shaped (steps >= 1, {n}), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or infinity")
+    return arr
+
+
+@dataclass(frozen=True)
+class CheckedSetup:
+    """A :class:`TrialSetup` checked against its spec (:func:`check_setup`): seed int, sigma float nA,
+    noise / reset_draws float64 (steps, N) or None, constants and damage checked or None."""
+
+    seed: int
+    sigma: float
+    noise: np.ndarray | None
+    reset_draws: np.ndarray | None
+    constants: TrialConstants | None
+    damage: Damage | None
+
+
+def check_setup(setup, spec: LiquidSpec, name: str = "setup", reset_draws_used: bool | None = None) -> CheckedSetup:
+    """The one check of a :class:`TrialSetup` against ``spec`` that every backend's reset starts with;
+    errors name the field (``name.noise``, ...) and the allowed values. ``reset_draws_used``: whether
+    the backend's semantics uses reset draws (False refuses supplied ones; None does not check)."""
+    if not isinstance(setup, TrialSetup):
+        raise ValueError(f"{name} must be a TrialSetup, got {type(setup).__name__}")
+    seed = check_seed(setup.seed)
+    n = spec.n
+    sigma = spec.params.i_noise if setup.noise_sigma is None else setup.noise_sigma
+    if isinstance(sigma, (bool, np.bool_)):
+        raise ValueError(f"{name}.noise_sigma must be a number, got {setup.noise_sigma!r}")
+    try:
+        sigma = float(sigma)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}.noise_sigma must be a number, got {setup.noise_sigma!r}") from None
+    if not (math.isfinite(sigma) and sigma >= 0):
+        raise ValueError(f"{name}.noise_sigma={sigma} is out of range; allowed [0, inf) nA")
+    noise = None if setup.noise is None else _real_rows(setup.noise, n, f"{name}.noise")
+    resets = None if setup.reset_draws is None else _real_rows(setup.reset_draws, n, f"{name}.reset_draws")
+    if resets is not None and reset_draws_used is False:
+        raise ValueError(f"{name}.reset_draws are only used by the 'exact' semantics with v_reset_per_spike")
+    c = setup.constants
+    if c is not None:
+        if not isinstance(c, TrialConstants):
+            raise ValueError(f"{name}.constants must be TrialConstants, got {type(c).__name__}")
+        for k in ("v_init", "i_offset", "v_reset"):
+            a = np.asarray(getattr(c, k))
+            if a.dtype == bool or not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
+                raise ValueError(f"{name}.constants.{k} must be a real float array, got dtype {a.dtype}")
+            if a.shape != (n,):
+                raise ValueError(f"{name}.constants.{k} must be shaped ({n},), got {a.shape}")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"{name}.constants.{k} contains NaN or infinity")
+    d = setup.damage
+    if d is not None:
+        if not isinstance(d, Damage):
+            raise ValueError(f"{name}.damage must be a Damage, got {type(d).__name__}")
+        for k, size in (("synapse_alive", spec.n_synapses), ("neuron_alive", n)):
+            m = getattr(d, k)
+            if m is None:
+                continue
+            m = np.asarray(m)
+            if m.dtype != bool:
+                raise ValueError(f"{name}.damage.{k} must be a bool array, got dtype {m.dtype}")
+            if m.shape != (size,):
+                raise ValueError(f"{name}.damage.{k} must be shaped ({size},), got {m.shape}")
+    return CheckedSetup(seed, sigma, noise, resets, c, d)
+
+
+# --------------------------------------------------------------------------------------------------
+# closed loops: plants and input maps
+
+
+class Plant(abc.ABC):
+    """What a closed loop's commands drive (in the spirit of Nengo's ``Process.make_step``).
+
+    ``reset()`` starts a trial and returns the (S,) state; ``step(k, command)`` applies step k's (J,)
+    command and returns the state after it. A plant is stateful: every trial resets it."""
+
+    @abc.abstractmethod
+    def reset(self) -> np.ndarray:
+        """Start a trial; the (S,) initial state."""
+
+    @abc.abstractmethod
+    def step(self, k: int, command: np.ndarray) -> np.ndarray:
+        """Apply step k's command; the (S,) state after it."""
+
+
+class JointPositionPlant(Plant):
+    """The Baxter loop's plant: joints that go where they are commanded (state = command)."""
+
+    def __init__(self, start):
+        self.start = np.asarray(start, dtype=np.float64).copy()
+
+    def reset(self) -> np.ndarray:
+        return self.start.copy()
+
+    def step(self, k: int, command: np.ndarray) -> np.ndarray:
+        return np.array(command, dtype=np.float64)
+
+
+class InputMap(abc.ABC):
+    """What each input group encodes at step k: ``values(k, state, feedback)`` -> (G,) values on the
+    code's grid (its own units; NaN = the group is silent), from the plant's state after step k - 1
+    and the liquid's fed-back output (the command of step k - 1 in modes that share it, ``start``
+    at k = 0). ``reset(state)`` starts a trial (e.g. clears a delay line)."""
+
+    def reset(self, state: np.ndarray) -> None:
+        """Start a trial from the plant's initial state; nothing by default."""
+
+    @abc.abstractmethod
+    def values(self, k: int, state: np.ndarray, feedback: np.ndarray) -> np.ndarray:
+        """(G,) values to encode at step k."""
+
+
+class FeedbackMap(InputMap):
+    """The Baxter loop's input map: the fed-back output, normalised, ``(feedback - bias) / range``."""
+
+    def __init__(self, bias, range_):
+        self.bias = np.asarray(bias, dtype=np.float64)
+        self.span = np.asarray(range_, dtype=np.float64)
+
+    def values(self, k: int, state: np.ndarray, feedback: np.ndarray) -> np.ndarray:
+        return (feedback - self.bias) / self.span
+
+
+@dataclass(frozen=True)
+class CheckedTask:
+    """A :class:`ClosedLoopTask` checked against its liquids (:meth:`ClosedLoopTask.check`): bias,
+    span, start (J,) float64, alive (L,) bool, readouts as float64 (coef, intercept) pairs."""
+
+    bias: np.ndarray
+    span: np.ndarray
+    start: np.ndarray
+    alive: np.ndarray
+    readouts: list
+    steps: int
+
+
 @dataclass
 class ClosedLoopTask:
     """What a closed-loop trial needs besides the liquids.
 
     code: the input population code. readouts: per liquid, (coef (J, N), intercept (J,)) -- for
-    ``monolithic`` one (coef (J, sum N), intercept). bias, range_: (J,) de-normalisation (rad).
-    start: (J,) start joints (rad). steps: number of steps. mode: one of :data:`MODES`.
+    ``monolithic`` one (coef (J, sum N), intercept). bias, range_: (J,) de-normalisation of the
+    outputs (rad for joints). start: (J,) the output fed back before the first step (start joints,
+    or e.g. zero torque). steps: number of steps. mode: one of :data:`MODES`.
     column_alive: (L,) bool, whole liquids disconnected (chapter 7): a dead liquid's output is left
     out of the mean (modular) or its block of the state is zero (monolithic).
+    plant: a :class:`Plant` (None = joint positions, the state is the command). input_map: an
+    :class:`InputMap` (None = :class:`FeedbackMap` of bias and range_).
     """
 
     code: PopulationCode
@@ -95,21 +261,96 @@ class ClosedLoopTask:
     steps: int
     mode: str = "parallel"
     column_alive: np.ndarray | None = None
+    plant: Plant | None = None
+    input_map: InputMap | None = None
 
     def __post_init__(self) -> None:
         check_mode(self.mode)
-        if int(self.steps) < 1:
-            raise ValueError(f"steps={self.steps} is out of range; allowed [1, inf)")
+        if isinstance(self.steps, (bool, np.bool_)) or not isinstance(self.steps, (int, np.integer)) or int(self.steps) < 1:
+            raise ValueError(f"steps={self.steps!r} is out of range; allowed integers in [1, inf)")
+        if self.plant is not None and not isinstance(self.plant, Plant):
+            raise ValueError(f"plant must be a Plant, got {type(self.plant).__name__}")
+        if self.input_map is not None and not isinstance(self.input_map, InputMap):
+            raise ValueError(f"input_map must be an InputMap, got {type(self.input_map).__name__}")
+
+    @property
+    def joint_position(self) -> bool:
+        """True for the Baxter loop (no plant or a :class:`JointPositionPlant`, the default input map):
+        the loop a backend may run on a fast path of its own."""
+        return isinstance(self.plant, (type(None), JointPositionPlant)) and self.input_map is None
+
+    def check(self, specs: Sequence[LiquidSpec]) -> CheckedTask:
+        """The one check of the task against its liquids (every backend's closed loop starts with it)."""
+        from ..encoding import PopulationCode as _Code
+
+        specs = check_ensemble(specs, self)
+        L = len(specs)
+        if not isinstance(self.code, _Code):
+            raise ValueError(f"task.code must be a PopulationCode, got {type(self.code).__name__}")
+        J = len(np.atleast_1d(np.asarray(self.bias)))
+        arrays = []
+        for name in ("bias", "range_", "start"):
+            a = np.asarray(getattr(self, name))
+            if a.dtype == bool or not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
+                raise ValueError(f"task.{name} must be a real float array, got dtype {a.dtype}")
+            a = np.ascontiguousarray(a, dtype=np.float64)
+            if a.shape != (J,):
+                raise ValueError(f"task.bias, task.range_ and task.start must all be shaped ({J},); "
+                                 f"task.{name} is {a.shape}")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"task.{name} contains NaN or infinity")
+            arrays.append(a)
+        bias, span, start = arrays
+        if np.any(span == 0):
+            raise ValueError(f"task.range_ must be non-zero for every output, got {span}")
+        if self.input_map is None and self.code.n_groups != J:
+            raise ValueError(f"the code has {self.code.n_groups} groups, the task {J} outputs (the default input "
+                             "map encodes each fed-back output in its own group)")
+        if self.column_alive is None:
+            alive = np.ones(L, dtype=bool)
+        else:
+            alive = np.asarray(self.column_alive)
+            if alive.dtype != bool or alive.shape != (L,):
+                raise ValueError(f"task.column_alive must be ({L},) bool, got {alive.dtype} {alive.shape}")
+            alive = np.ascontiguousarray(alive)
+        if not alive.any():
+            raise ValueError("task.column_alive must keep at least one liquid")
+        ro = list(self.readouts)
+        ns = [s.n for s in specs]
+        if self.mode == "monolithic":
+            if len(ro) != 1:
+                raise ValueError(f"mode='monolithic' needs one readout over the concatenated states, got {len(ro)}")
+            shapes = [(J, sum(ns))]
+        else:
+            if len(ro) != L:
+                raise ValueError(f"mode={self.mode!r} needs one readout per liquid ({L}), got {len(ro)}")
+            shapes = [(J, n) for n in ns]
+        readouts = []
+        for r, ((coef, icpt), shp) in enumerate(zip(ro, shapes)):
+            # memory order kept: numpy's matrix-vector product sums in an order that depends on it
+            coef = np.asarray(coef, dtype=np.float64)
+            icpt = np.asarray(icpt, dtype=np.float64)
+            if coef.shape != shp or icpt.shape != (J,):
+                raise ValueError(f"task.readouts[{r}] must be (coef {shp}, intercept ({J},)), "
+                                 f"got ({coef.shape}, {icpt.shape})")
+            if not (np.all(np.isfinite(coef)) and np.all(np.isfinite(icpt))):
+                raise ValueError(f"task.readouts[{r}] contains NaN or infinity")
+            readouts.append((coef, icpt))
+        return CheckedTask(bias, span, start, alive, readouts, int(self.steps))
 
 
 @dataclass
 class ClosedLoopResult:
-    """command: (steps + 1, J) commanded joints (rad); outputs: (steps, L, J) per-liquid outputs
-    when asked (or None); spikes: per liquid (steps, N) rasters when asked (or None)."""
+    """command: (steps + 1, J) commands (rad for joints); outputs: (steps, L, J) per-liquid outputs
+    when asked (or None); spikes: per liquid (steps, N) rasters when asked (or None); state:
+    (steps + 1, S) plant states when the task has a plant (or None); extras: what a backend adds
+    (the emulator: ``counters`` per liquid, ``inputs`` (steps, L, G) when asked)."""
 
     command: np.ndarray
     outputs: np.ndarray | None = None
     spikes: list | None = field(default=None)
+    state: np.ndarray | None = None
+    extras: dict = field(default_factory=dict)
 
 
 class Backend(abc.ABC):
@@ -139,6 +380,11 @@ class Backend(abc.ABC):
     @abc.abstractmethod
     def step(self, active: np.ndarray) -> np.ndarray:
         """Advance one step with the (G,) active input indices (-1 = silent); return (N,) bool spikes."""
+
+    @abc.abstractmethod
+    def read_filter(self) -> np.ndarray:
+        """(N,) membrane-filter read after the last step (zeros before the first): what a readout of a
+        step-wise closed loop reads."""
 
     @abc.abstractmethod
     def run(self, active: np.ndarray, record_v: bool = False, filtered: bool = True) -> TrialResult:

@@ -21,6 +21,7 @@ from importlib import resources
 
 import numpy as np
 
+from ..backends.protocol import InputMap, Plant
 from ..tasks import ARM_LINES, arm_line
 
 L1 = 0.5
@@ -311,3 +312,60 @@ def workspace(n: int = 61) -> np.ndarray:
     t2 = np.linspace(*THETA2_RANGE, int(n))
     g = np.stack(np.meshgrid(t1, t2, indexing="ij"), axis=-1).reshape(-1, 2)
     return forward_kinematics(g)
+
+
+# ----------------------------------------------------------------------------------- closed loop
+
+
+class TorquePlant(Plant):
+    """The arm driven by torques in a closed loop (thesis section 3.2; FACTS sections 2 and 9): state
+    (q1, q2, q1', q2') in rad and rad/s; each step's (2,) torque (N m) is held for one step of
+    ``dt_ms`` and integrated by ``substeps`` RK4 steps (as :func:`simulate`). The step-0 command
+    never drives the arm (the author's test loop integrates from k = 1), so ``step(0, .)`` returns
+    the initial state."""
+
+    def __init__(self, q0, qd0=(0.0, 0.0), dt_ms: float = DT_MS, substeps: int = 8):
+        self.q0, self.qd0 = _pair("q0", q0), _pair("qd0", qd0)
+        if self.q0.shape != (2,) or self.qd0.shape != (2,):
+            raise ValueError(f"q0 and qd0 must be (2,), got {self.q0.shape} and {self.qd0.shape}")
+        self.dt_ms = _check_dt(dt_ms)
+        if isinstance(substeps, bool) or int(substeps) != substeps or int(substeps) < 1:
+            raise ValueError(f"substeps={substeps!r} is out of range; allowed integers in [1, inf)")
+        self.h = self.dt_ms * 1e-3 / int(substeps)
+        self.substeps = int(substeps)
+
+    def reset(self) -> np.ndarray:
+        self.q, self.qd = self.q0.copy(), self.qd0.copy()
+        return np.concatenate([self.q, self.qd])
+
+    def step(self, k: int, command) -> np.ndarray:
+        if k > 0:
+            tau = np.asarray(command, dtype=np.float64)
+            for _ in range(self.substeps):
+                self.q, self.qd = _rk4_step(self.q, self.qd, tau, self.h)
+        return np.concatenate([self.q, self.qd])
+
+
+class ReachInputMap(InputMap):
+    """Chapter 3's inputs at step k (FACTS sections 2 and 9), in the order of :func:`lsmarm.encoding.arm2dof_code`'s
+    groups: the target ``targets[k]`` (x_dest, y_dest; the last row repeats past the end), the joints
+    ``theta(k - delay)`` (silent, NaN, for k < delay; theta(j) is the plant's state before step j's
+    torque acts, theta(0) the start), and the fed-back previous torque (0 at k = 0: the task's start)."""
+
+    def __init__(self, targets, delay_steps: int):
+        self.targets = np.asarray(targets, dtype=np.float64)
+        if self.targets.ndim != 2 or self.targets.shape[1] != 2 or self.targets.shape[0] < 1:
+            raise ValueError(f"targets must be shaped (steps >= 1, 2), got {self.targets.shape}")
+        if isinstance(delay_steps, bool) or int(delay_steps) != delay_steps or int(delay_steps) < 0:
+            raise ValueError(f"delay_steps={delay_steps!r} is out of range; allowed integers in [0, inf)")
+        self.delay = int(delay_steps)
+
+    def reset(self, state) -> None:
+        self.history = [np.asarray(state, dtype=np.float64)[:2].copy()]
+
+    def values(self, k: int, state, feedback) -> np.ndarray:
+        if len(self.history) < k + 1:  # the state before step k's torque acts, once per step
+            self.history.append(np.asarray(state, dtype=np.float64)[:2].copy())
+        xy = self.targets[min(k, self.targets.shape[0] - 1)]
+        theta = self.history[k - self.delay] if k >= self.delay else np.full(2, np.nan)
+        return np.concatenate([xy, theta, np.asarray(feedback, dtype=np.float64)])

@@ -1,6 +1,6 @@
 """Equivalence suite fixtures: the backends under test (``--backends``, default native,brian2),
 runs cached for the session (a Brian2 network compiles once and is reused), and the numpy reference
-steppers of ``tests/reference_steppers.py`` when present."""
+steppers of :mod:`lsmarm.backends.reference`."""
 
 from __future__ import annotations
 
@@ -48,5 +48,7 @@ def cached(key, fn):
 
 @pytest.fixture(scope="session")
 def reference():
-    """The numpy reference steppers module, or skip."""
-    return pytest.importorskip("tests.reference_steppers")
+    """The numpy reference simulator's module."""
+    import lsmarm.backends.reference as ref
+
+    return ref

@@ -1,5 +1,5 @@
 """Adapter from an equivalence :class:`~lsmarm.equivalence.Case` to the numpy reference steppers of
-``tests/reference_steppers.py`` (the readable twins of the kernel's arithmetic)."""
+:mod:`lsmarm.backends.reference` (the readable twins of the kernel's arithmetic)."""
 
 from __future__ import annotations
 

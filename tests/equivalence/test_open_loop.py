@@ -1,6 +1,6 @@
 """Issue 4 parts 1 and 2: single neurons and full 600-neuron liquids, open loop, shared noise.
 
-Every backend is compared with the numpy reference stepper (when ``tests/reference_steppers.py`` is
+Every backend is compared with the numpy reference stepper (when :mod:`lsmarm.backends.reference` is
 present) and with every other selected backend: identical spike steps, v within 1e-9 V (1e-6 mV).
 The differences that remain are operation order only (Brian2 in SI units with symbolically
 simplified expressions, the kernel in ms/mV/nA with precomputed propagators); see lsmarm.equivalence.

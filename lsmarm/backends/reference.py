@@ -1,8 +1,9 @@
-"""Slow, readable numpy steppers of the step semantics of :mod:`lsmarm.params`: the references the
-native kernel (and other backends) are checked against, spike for spike and bit for bit.
+"""The numpy reference simulator (backend ``reference``): slow, readable steppers of the step
+semantics of :mod:`lsmarm.params`, the references the native kernel (and other backends) are checked
+against, spike for spike and bit for bit (as Nengo keeps a reference simulator beside its fast ones).
 
 They use the per-step constants of :func:`lsmarm.backends.native.step_constants` and the order of
-operations written in :mod:`lsmarm.backends.native`'s docstring; nothing here calls the kernel.
+operations written in :mod:`lsmarm.params`; no step of the network calls the kernel.
 Randomness is always supplied: ``noise`` (steps, N) nA and, for the ``exact`` semantics with a reset
 redrawn at every spike, ``reset_draws`` (steps, N) mV (row k is used in step k; past the end the last
 row repeats). :func:`lsmarm.backends.native.draw_noise` / ``draw_resets`` give the kernel's own draws.
@@ -12,8 +13,13 @@ API:
   delay_rule=None)`` with ``.step(active) -> (N,) bool spikes`` and the state ``.v``, ``.ie``, ``.ii``.
 - ``step_trial(spec, code, active, constants, noise, ...) -> (spikes (T, N) bool, v (T, N) mV)``.
 - ``closed_loop_reference(specs, task, constants, noises, ...) -> (command, outputs, spikes)``: the
-  protocol's closed loop with :class:`lsmarm.encoding.PopulationCode` encoding,
-  :class:`lsmarm.readout.MembraneFilter` and numpy readouts.
+  protocol's Baxter closed loop with :class:`lsmarm.encoding.PopulationCode` encoding,
+  :class:`lsmarm.readout.MembraneFilter` and numpy readouts, written out on its own (not through
+  :class:`~lsmarm.backends.hostloop.HostLoop`, which it checks).
+- :class:`ReferenceBackend`: the steppers behind the backend protocol. Where a setup supplies no
+  noise (or reset draws) it takes the native kernel's counter-based draws for the trial's seed
+  (:func:`lsmarm.backends.native.draw_noise`), so ``reference`` and ``native`` give the same trial
+  for the same seed; its closed loop is the generic host path (any plant).
 """
 
 from __future__ import annotations
@@ -23,11 +29,12 @@ from typing import Sequence
 
 import numpy as np
 
-from lsmarm.backends.native import kernel_delay_steps, refractory, step_constants
-from lsmarm.backends.protocol import ClosedLoopTask
-from lsmarm.encoding import PopulationCode
-from lsmarm.liquid import Damage, LiquidSpec, TrialConstants
-from lsmarm.readout import FILTER_TAU_MS, MembraneFilter
+from ..encoding import PopulationCode
+from ..liquid import Damage, LiquidSpec, TrialConstants, trial_constants
+from ..readout import FILTER_TAU_MS, MembraneFilter
+from .hostloop import run_stepwise
+from .native import draw_noise, draw_resets, kernel_delay_steps, refractory, step_constants
+from .protocol import Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_ensemble, check_setup
 
 
 class ReferenceStepper:
@@ -250,7 +257,7 @@ def closed_loop_reference(specs: Sequence[LiquidSpec], task: ClosedLoopTask, con
                 for i, (s, c, nz) in enumerate(zip(specs, constants, noises))]
     filters = [MembraneFilter(s.n, dt=s.params.dt, tau=FILTER_TAU_MS) for s in specs]
     bias = np.asarray(task.bias, dtype=np.float64)
-    rng_ = np.asarray(task.range_, dtype=np.float64)
+    span = np.asarray(task.range_, dtype=np.float64)
     alive = np.ones(L, dtype=bool) if task.column_alive is None else np.asarray(task.column_alive, dtype=bool)
     steps = int(task.steps)
     J = bias.shape[0]
@@ -263,22 +270,112 @@ def closed_loop_reference(specs: Sequence[LiquidSpec], task: ClosedLoopTask, con
     for k in range(steps):
         states = []
         for li in range(L):
-            active = code.indices(((feedback[li] - bias) / rng_)[None, :])[0]
+            active = code.indices(((feedback[li] - bias) / span)[None, :])[0]
             spk = steppers[li].step(active)
             rasters[li][k] = spk
             states.append(filters[li].update(spk))
         if mode == "monolithic":
             x = np.concatenate([s if a else np.zeros_like(s) for s, a in zip(states, alive)])
             coef, icpt = task.readouts[0]
-            out = bias + (np.asarray(coef) @ x + np.asarray(icpt)) * rng_
+            out = bias + (np.asarray(coef) @ x + np.asarray(icpt)) * span
             outputs[k, 0] = out
             cmd = out
             feedback = np.tile(out, (L, 1))
         else:
-            outs = np.stack([bias + (np.asarray(c) @ s + np.asarray(b)) * rng_
+            outs = np.stack([bias + (np.asarray(c) @ s + np.asarray(b)) * span
                              for (c, b), s in zip(task.readouts, states)])
             outputs[k] = outs
             cmd = outs[alive].mean(axis=0)
             feedback = np.tile(cmd, (L, 1)) if mode in ("parallel", "modular") else outs.copy()
         command[k + 1] = cmd
     return command, outputs, rasters
+
+
+OPTIONS = ("semantics", "delay_rule", "filter_tau", "threads")
+
+
+class ReferenceBackend(Backend):
+    """The numpy steppers behind the protocol (see the module docstring). options: ``semantics``,
+    ``delay_rule`` (overrides of the spec's), ``filter_tau`` (ms), ``threads`` (accepted, unused)."""
+
+    name = "reference"
+
+    def __init__(self, spec: LiquidSpec, code: PopulationCode | None = None, **options):
+        unknown = set(options) - set(OPTIONS)
+        if unknown:
+            raise ValueError(f"unknown option(s) {sorted(unknown)}; allowed: {OPTIONS}")
+        super().__init__(spec, code, **options)
+        self.semantics = options.get("semantics") or spec.semantics
+        self.delay_rule = options.get("delay_rule")
+        self.filter_tau = float(options.get("filter_tau", FILTER_TAU_MS))
+        if spec.stp and self.semantics != "exact":
+            raise ValueError(f"spec.stp=True is only simulated by the 'exact' semantics, not {self.semantics!r}")
+        self._stepper = None
+
+    def reset(self, setup: TrialSetup) -> None:
+        spec = self.spec
+        st = check_setup(setup, spec)
+        c = st.constants if st.constants is not None else trial_constants(spec, np.random.default_rng(st.seed))
+        self._seed, self._sigma = st.seed, st.sigma
+        self._own_noise = st.noise is None
+        noise = st.noise if st.noise is not None else draw_noise(st.seed, 64, spec.n, st.sigma)
+        redraw = bool(spec.v_reset_per_spike) and self.semantics == "exact"
+        self._own_resets = redraw and st.reset_draws is None
+        resets = st.reset_draws
+        if self._own_resets:
+            resets = draw_resets(st.seed, 64, spec.n, spec.params.v_reset)
+        self._stepper = ReferenceStepper(spec, self.code, c, noise, self.semantics, st.damage, resets, self.delay_rule)
+        self._filter = MembraneFilter(spec.n, dt=spec.params.dt, tau=self.filter_tau)
+        self._ready = True
+
+    def _extend(self) -> None:
+        """Grow the kernel-drawn noise / reset rows so that row k exists (the draws are a pure function
+        of (seed, step, neuron), so a longer draw starts with the same rows)."""
+        s = self._stepper
+        if self._own_noise and s.k >= s.noise.shape[0]:
+            s.noise = draw_noise(self._seed, 2 * s.noise.shape[0], self.spec.n, self._sigma)
+        if self._own_resets and s.k >= s.reset_draws.shape[0]:
+            s.reset_draws = draw_resets(self._seed, 2 * s.reset_draws.shape[0], self.spec.n, self.spec.params.v_reset)
+
+    def step(self, active: np.ndarray) -> np.ndarray:
+        self._check_ready()
+        G = self.code.n_groups if self.code is not None else 0
+        a = np.asarray(active)
+        if a.dtype == bool or not np.issubdtype(a.dtype, np.integer) or a.shape != (G,):
+            raise ValueError(f"active must be a ({G},) integer array of input indices, got {a.dtype} {a.shape}")
+        self._extend()
+        spk = self._stepper.step(a)
+        self._filter.update(spk)
+        return spk
+
+    def read_filter(self) -> np.ndarray:
+        self._check_ready()
+        return self._filter.read()
+
+    @property
+    def v(self) -> np.ndarray:
+        """(N,) membrane voltages (mV) now."""
+        return self._stepper.v.copy()
+
+    def run(self, active: np.ndarray, record_v: bool = False, filtered: bool = True) -> TrialResult:
+        self._check_ready()
+        a = np.asarray(active)
+        T = a.shape[0] if a.ndim == 2 else 0
+        N = self.spec.n
+        spikes = np.zeros((T, N), dtype=bool)
+        filt = np.zeros((T, N)) if filtered else None
+        v = np.zeros((T, N)) if record_v else None
+        for k in range(T):
+            spikes[k] = self.step(a[k])
+            if filtered:
+                filt[k] = self._filter.x
+            if record_v:
+                v[k] = self._stepper.v
+        return TrialResult(spikes=spikes, filtered=filt, v=v)
+
+    @classmethod
+    def closed_loop(cls, specs: Sequence[LiquidSpec], task: ClosedLoopTask, setups: Sequence[TrialSetup],
+                    record_outputs: bool = False, record_spikes: bool = False, **options) -> ClosedLoopResult:
+        """Any closed loop, through the generic host path."""
+        specs = check_ensemble(specs, task)
+        return run_stepwise(cls, specs, task, setups, record_outputs, record_spikes, **options)

@@ -1,0 +1,45 @@
+"""Chapter 5's outputs of a run: figures, report, MuJoCo replay (what ``make chapter5`` writes)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from lsmarm.experiment import Outputs, RunResult
+
+from .config import Ch5Config
+
+
+def folder(config: Ch5Config, preset: str, base: str | None = None) -> Path:
+    """figures/ch5 (figures/demo for the demo), with a sub-folder for the author's readouts or the
+    V-REP teacher."""
+    out = Path(base or ("figures/demo" if preset == "demo" else "figures/ch5"))
+    if config.readouts == "author":
+        return out / "author-readouts"
+    if config.teacher == "vrep":
+        return out / "vrep-teacher"
+    return out
+
+
+def outputs(result: RunResult, folder: Path, figures: bool = True) -> Outputs:
+    """Analyse the run, write the figures (unless ``figures`` is False) and the report."""
+    from . import experiment, report
+    from . import figures as figs
+
+    analysis = experiment.analyse(result)
+    extra = experiment.extra_outputs(result, analysis, folder, result.experiment.author_data)
+    sections = list(extra.get("sections", []))
+    res = Outputs()
+    if figures:
+        paths, warnings = figs.make_all(result, analysis, folder)
+        if warnings:
+            sections.append(("Warnings", "\n".join(f"- {w}" for w in warnings)))
+        res.files += paths
+        res.lines.append(f"{len(paths)} figure files in {folder}/")
+    md, js = report.write(result, analysis, folder, sections)
+    res.files += [md, js]
+    for shape, a in analysis.items():
+        for m in experiment.MODES:
+            res.lines.append(f"{shape:9s} {m:8s}: raw DTW mean {a['raw'][m].mean():7.2f} m, normalised "
+                             f"{a['norm'][m].mean():.2f}, Z max-delta {a['z_max_delta_mm'][m].max():.2f} mm")
+    res.lines.append(f"report: {md} (and {js.name})")
+    return res
