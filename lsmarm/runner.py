@@ -45,6 +45,14 @@ def child_seeds(seed: int, n: int) -> list[int]:
     return [int(s.generate_state(1, dtype=np.uint32)[0]) for s in np.random.SeedSequence(int(seed)).spawn(int(n))]
 
 
+def spawn_generators(entropy, n: int) -> list[np.random.Generator]:
+    """``n`` independent generators from ``entropy`` (an int or a sequence of ints):
+    ``default_rng(g)`` for ``g`` in ``SeedSequence(entropy).spawn(n)`` (e.g. fresh random liquids)."""
+    if int(n) < 0:
+        raise ValueError(f"n={n} is out of range; allowed [0, inf)")
+    return [np.random.default_rng(g) for g in np.random.SeedSequence(entropy).spawn(int(n))]
+
+
 def default_workers() -> int:
     """The number of cores this process may use."""
     try:

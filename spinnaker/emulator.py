@@ -50,7 +50,7 @@ from typing import Sequence
 import numpy as np
 
 from lsmarm.encoding import PopulationCode
-from lsmarm.liquid import LiquidSpec, TrialConstants, trial_constants
+from lsmarm.liquid import LiquidSpec, trial_constants
 from lsmarm.backends.protocol import (Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup,
                                       check_ensemble, check_setup)
 from lsmarm.backends.hostloop import HostLoop

@@ -26,6 +26,7 @@ from lsmarm.experiment import Condition, Ensemble, Experiment, Readout, RunResul
 from lsmarm.liquid import bee_liquid, maass_liquid
 from lsmarm.metrics import dtw, welch
 from lsmarm.readout import RidgeAccumulator, baxter_training_rows
+from lsmarm.runner import spawn_generators
 from lsmarm.tasks import shape_path
 
 from .config import LIQUID_SEEDS, SERIAL_LIQUID, Ch5Config
@@ -84,8 +85,8 @@ def prepare(config: Ch5Config, author_data: str | Path | None = None) -> dict[st
         if config.liquids == "thesis":
             specs = [bee_liquid(s) for s in seeds[: config.n_liquids]]
         else:
-            gen = np.random.SeedSequence([config.seed, sum(map(ord, shape))]).spawn(config.n_liquids)
-            specs = [maass_liquid(rng=np.random.default_rng(g)) for g in gen]
+            gens = spawn_generators([config.seed, sum(map(ord, shape))], config.n_liquids)
+            specs = [maass_liquid(rng=g) for g in gens]
         out[shape] = ShapeSetup(shape, teacher, np.asarray(bias), np.asarray(span), shape_path(shape), specs, author)
     return out
 

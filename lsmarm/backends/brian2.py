@@ -88,7 +88,7 @@ from typing import Sequence
 import numpy as np
 
 from ..encoding import PopulationCode
-from ..liquid import LiquidSpec, TrialConstants, trial_constants
+from ..liquid import LiquidSpec, trial_constants
 from ..readout import FILTER_TAU_MS, MembraneFilter
 from .hostloop import HostLoop
 from .protocol import Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_ensemble, check_setup
@@ -380,7 +380,6 @@ class _BrianNetwork:
         if len(setups) != len(self.specs):
             raise ValueError(f"setups must have one TrialSetup per liquid ({len(self.specs)}), got {len(setups)}")
         self.net.restore("built")
-        p = self.spec0.params
         off = self.layout.offset
         v = np.empty(self.n_total)
         i_off = np.empty(self.n_total)

@@ -63,7 +63,7 @@ import numpy as np
 
 from .. import _kernel
 from ..encoding import PopulationCode
-from ..liquid import Damage, LiquidSpec, TrialConstants, constant_ranges, constants_from_draws
+from ..liquid import LiquidSpec, TrialConstants, constant_ranges, constants_from_draws
 from ..params import check_delay_rule, check_semantics, delay_steps
 from ..readout import FILTER_TAU_MS, filter_decay
 from .hostloop import run_stepwise

@@ -30,5 +30,6 @@ def blas_signature() -> list:
     a fitted readout's last bits depend on it."""
     from threadpoolctl import threadpool_info
 
-    return sorted([i.get("internal_api"), i.get("version"), i.get("architecture")]
-                  for i in threadpool_info() if i.get("user_api") == "blas")
+    seen = {(i.get("internal_api"), i.get("version"), i.get("architecture"))
+            for i in threadpool_info() if i.get("user_api") == "blas"}  # numpy's and scipy's copies alike
+    return sorted(list(x) for x in seen)

@@ -1,0 +1,235 @@
+"""The experiment layer (lsmarm.experiment): declared configurations, conditions, chapter 5's results
+against those written before the layer existed, and closed loops with a plant on every backend."""
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lsmarm import backends
+from lsmarm.backends import ClosedLoopTask, TrialSetup
+from lsmarm.backends.hostloop import run_stepwise
+from lsmarm.experiment import ChapterConfig, Condition, param
+from lsmarm.runner import child_seeds
+
+from .helpers.digests import blas_signature, digests
+
+BASELINE = json.loads((Path(__file__).parent / "data" / "regression_baseline.json").read_text())
+
+
+@dataclass(frozen=True)
+class _Cfg(ChapterConfig):
+    n: int = param(3, "how many", low=1, high=10)
+    sigma: float = param(1.0, "noise", unit="nA", low=0.0, high=5.0, low_open=True)
+    mode: str = param("a", "which", choices=("a", "b"))
+    shapes: tuple = param(("square",), "shapes", choices=("square", "circle"))
+    flag: bool = param(False, "a switch")
+
+    def check(self):
+        if self.mode == "b" and self.n > 5:
+            raise ValueError("mode='b' needs n <= 5")
+
+
+@pytest.mark.parametrize("kw, msg", [
+    ({"n": 0}, r"n=0 is out of range; allowed integers in \[1, 10\]"),
+    ({"n": 2.5}, r"n=2.5 is out of range"),
+    ({"n": True}, r"n=True must be a number"),
+    ({"n": "3"}, r"n='3' must be a number"),
+    ({"sigma": 0.0}, r"sigma=0.0 is out of range; allowed \(0, 5\] nA"),
+    ({"sigma": float("nan")}, r"sigma=nan is out of range"),
+    ({"sigma": float("inf")}, r"sigma=inf is out of range"),
+    ({"mode": "c"}, r"mode='c' is not allowed; choose one of \('a', 'b'\)"),
+    ({"shapes": ("hexagon",)}, r"shapes=\['hexagon'\] has unknown shapes \['hexagon'\]"),
+    ({"shapes": "square"}, r"shapes='square' must be a sequence"),
+    ({"shapes": ()}, r"must hold at least 1"),
+    ({"shapes": ("square", "square")}, r"repeats an element"),
+    ({"flag": 1}, r"flag=1 must be True or False"),
+    ({"mode": "b", "n": 6}, r"mode='b' needs n <= 5"),
+])
+def test_declared_fields_refuse_bad_values_by_name(kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        _Cfg(**kw)
+
+
+def test_declared_fields_convert_and_round_trip():
+    c = _Cfg(n=np.int64(4), sigma=2, shapes=["circle", "square"])
+    assert type(c.n) is int and type(c.sigma) is float and c.shapes == ("circle", "square")
+    assert c.to_dict() == {"n": 4, "sigma": 2.0, "mode": "a", "shapes": ["circle", "square"], "flag": False}
+    assert c.replace(n=5).n == 5
+    with pytest.raises(ValueError, match=r"unknown configuration field\(s\) \['m'\]"):
+        c.replace(m=1)
+    with pytest.raises(ValueError, match="n=11"):
+        c.replace(n=11)
+    assert c.folder_name("x") == _Cfg(n=4, sigma=2.0, shapes=("circle", "square")).folder_name("x")
+    assert c.folder_name("x") != c.replace(flag=True).folder_name("x")
+    assert [name for name, _, _ in _Cfg.params()] == ["n", "sigma", "mode", "shapes", "flag"]
+
+
+def test_a_declaration_with_a_bad_default_is_refused():
+    with pytest.raises(ValueError, match="default=0 is out of range"):
+        param(0, "x", low=1)
+
+
+def test_condition_names():
+    assert Condition("train", shape="square", liquid=3).name == "train-square-L3"
+    assert Condition(shape="square", mode="parallel").name == "square-parallel"
+    assert Condition(shape="square", mode="modular", tags=(("noise", 1.5),)).name == "square-modular-noise-1.5"
+    assert Condition(shape="square", mode="modular", level=25.0).name == "square-modular-25"
+    assert Condition(tags=(("set", "B"),)).tag("set") == "B"
+    with pytest.raises(ValueError, match="stage='tests'"):
+        Condition("tests")
+
+
+def test_child_seeds_are_seed_sequence_spawns():
+    assert child_seeds(7, 3) == [int(s.generate_state(1, dtype=np.uint32)[0])
+                                 for s in np.random.SeedSequence(7).spawn(3)]
+    assert child_seeds(7, 0) == []
+
+
+def test_chapter5_gives_the_results_written_before_the_experiment_layer(tmp_path):
+    """Three reduced chapter-5 runs (trained readouts on two shape sets, and the author's readouts when
+    the author's data is here) store, bit for bit, what chapters/ch5/experiment.py stored before it was
+    rewritten on the experiment layer (tests/data/regression_baseline.json). Trained readouts come out
+    of BLAS, so those runs are compared only on the BLAS kernel that wrote the baseline."""
+    import os
+
+    from chapters.ch5 import experiment
+    from chapters.ch5.config import Ch5Config
+
+    configs = []
+    if blas_signature() == BASELINE["blas"]:
+        configs += [Ch5Config(shapes=("square",), train_trials=2, test_trials=2, steps=60, n_liquids=2),
+                    Ch5Config(shapes=("triangle", "circle"), train_trials=3, test_trials=3, steps=120, n_liquids=3,
+                              seed=5)]
+    author = os.environ.get("LSMARM_AUTHOR_DATA")
+    if author and Path(author).exists():
+        configs.append(Ch5Config(shapes=("square",), readouts="author", test_trials=2, steps=100))
+    if not configs:
+        pytest.skip(f"nothing comparable here: the baseline's readouts were fitted by BLAS {BASELINE['blas']} "
+                    f"(this machine: {blas_signature()}) and the author's data is absent")
+    for cfg in configs:
+        experiment.run(cfg, out=tmp_path, workers=1, progress=False, author_data=author)
+    got = digests(tmp_path)
+    prefixes = {k.split("/")[0] for k in got}
+    want = {k: v for k, v in BASELINE["ch5"].items() if k.split("/")[0] in prefixes}
+    assert len(want) >= 10 and got.keys() == want.keys()
+    assert got == want
+
+
+# --------------------------------------------------------------------------------------------------
+# closed loops with a plant
+
+
+def _torque_task(steps=150, seed=3):
+    from lsmarm.encoding import arm2dof_code
+    from lsmarm.robots.planar2dof import FACTS_TORQUE_RANGE, ReachInputMap, TorquePlant, teacher
+
+    lo = [FACTS_TORQUE_RANGE["tau1"][0], FACTS_TORQUE_RANGE["tau2"][0]]
+    hi = [FACTS_TORQUE_RANGE["tau1"][1], FACTS_TORQUE_RANGE["tau2"][1]]
+    code = arm2dof_code(lo, hi)
+    tch = teacher(1, 500.0)
+    rng = np.random.default_rng(seed)
+    readout = (rng.normal(0.0, 0.05, (2, 600)), np.zeros(2))
+    return ClosedLoopTask(code=code, readouts=[readout], bias=np.zeros(2), range_=np.ones(2), start=np.zeros(2),
+                          steps=steps, mode="single", plant=TorquePlant(tch.q[0]),
+                          input_map=ReachInputMap(np.tile(tch.xy[-1], (steps, 1)), delay_steps=100))
+
+
+def _shared_setup(spec, steps, seed=21):
+    from lsmarm.backends.native import draw_noise, draw_resets
+    from lsmarm.liquid import trial_constants
+
+    return TrialSetup(seed=seed, noise=draw_noise(seed, steps, spec.n, spec.params.i_noise),
+                      reset_draws=draw_resets(seed, steps, spec.n, spec.params.v_reset),
+                      constants=trial_constants(spec, np.random.default_rng(seed)))
+
+
+@pytest.fixture(scope="module")
+def chapter3_loops():
+    from lsmarm.equivalence import chapter3_spec
+
+    spec = chapter3_spec()
+    steps = 150
+    out = {}
+    for name in ("native", "reference", "brian2"):
+        out[name] = backends.get(name).closed_loop([spec], _torque_task(steps), [_shared_setup(spec, steps)],
+                                                   record_outputs=True, record_spikes=True)
+    return out
+
+
+def test_torque_plant_loop_runs_through_the_host_path(chapter3_loops):
+    """A Python-written planar-arm torque plant with chapter 3's inputs (targets, delayed joints, the
+    fed-back torque) closes the loop on the native kernel through the generic host path."""
+    r = chapter3_loops["native"]
+    assert r.command.shape == (151, 2) and r.state.shape == (151, 4)
+    assert np.array_equal(r.command[0], [0.0, 0.0])
+    assert np.array_equal(r.state[1], r.state[0])  # the step-0 torque never drives the arm
+    assert np.abs(r.state[-1, :2] - r.state[0, :2]).max() > 1e-3  # the arm moved
+    assert 5 < r.spikes[0].mean() / 0.002 < 200  # Hz: the liquid is alive
+    np.testing.assert_allclose(r.outputs[:, 0], r.command[1:], rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("other", ["brian2", "reference"])
+def test_torque_plant_loop_is_spike_identical_across_backends(chapter3_loops, other):
+    """With shared noise and reset draws, Brian2 and the numpy reference give the native host path's
+    spikes, torques and arm states exactly (STP on, exact integration)."""
+    a, b = chapter3_loops["native"], chapter3_loops[other]
+    assert np.array_equal(a.spikes[0], b.spikes[0])
+    assert np.array_equal(a.command, b.command)
+    assert np.array_equal(a.state, b.state)
+
+
+def test_torque_plant_matches_the_arm_simulator():
+    from lsmarm.robots.planar2dof import TorquePlant, simulate
+
+    rng = np.random.default_rng(0)
+    tau = rng.normal(0, 2, (30, 2))
+    plant = TorquePlant([0.3, 1.2])
+    states = [plant.reset()] + [plant.step(k, tau[k]) for k in range(30)]
+    q, qd = simulate([0.3, 1.2], [0, 0], tau[1:])  # step 0 does not drive the arm
+    assert np.array_equal(np.array(states)[1:, :2], q)
+    assert np.array_equal(np.array(states)[1:, 2:], qd)
+
+
+def test_reach_input_map_silences_the_joints_for_the_delay():
+    from lsmarm.robots.planar2dof import ReachInputMap
+
+    m = ReachInputMap(np.array([[0.1, 0.2]]), delay_steps=2)
+    s0 = np.array([0.5, 1.0, 0.0, 0.0])
+    m.reset(s0)
+    v0 = m.values(0, s0, np.zeros(2))
+    assert np.array_equal(v0[:2], [0.1, 0.2]) and np.isnan(v0[2:4]).all() and np.array_equal(v0[4:], [0, 0])
+    m.values(1, s0 + 1, np.ones(2))
+    v2 = m.values(2, s0 + 2, np.ones(2))
+    assert np.array_equal(v2[2:4], s0[:2])  # theta(0) at k = 2
+    assert np.array_equal(m.values(3, s0 + 3, np.ones(2))[2:4], s0[:2] + 1)
+
+
+def test_baxter_host_path_matches_the_kernels_fast_path():
+    """The native kernel's C++ Baxter loop and the generic host path give the same spikes (the
+    readout's dot product sums in another order: commands agree to rounding)."""
+    from lsmarm.equivalence import closed_loop_task, square_spec
+
+    spec = square_spec()
+    task = closed_loop_task(200, "parallel", 2)
+    setups = [TrialSetup(seed=5), TrialSetup(seed=6)]
+    NB = backends.get("native")
+    fast = NB.closed_loop([spec, spec], task, setups, record_spikes=True)
+    host = run_stepwise(NB, [spec, spec], task, setups, record_spikes=True)
+    for a, b in zip(fast.spikes, host.spikes):
+        assert np.array_equal(a, b)
+    np.testing.assert_allclose(fast.command, host.command, rtol=0, atol=1e-12)
+
+
+def test_bad_plant_and_input_map_are_refused():
+    from lsmarm.encoding import baxter_code
+
+    kw = dict(code=baxter_code(), readouts=[], bias=np.zeros(4), range_=np.ones(4), start=np.zeros(4), steps=3)
+    with pytest.raises(ValueError, match="plant must be a Plant"):
+        ClosedLoopTask(plant=object(), **kw)
+    with pytest.raises(ValueError, match="input_map must be an InputMap"):
+        ClosedLoopTask(input_map=lambda k, s, f: s, **kw)
+    with pytest.raises(ValueError, match="steps=0"):
+        ClosedLoopTask(**{**kw, "steps": 0})
