@@ -178,6 +178,20 @@ class ChapterConfig:
             raise ValueError(f"unknown configuration field(s) {unknown}; allowed {sorted(names)}")
         return dataclasses.replace(self, **changes)
 
+    def variant(self, base: "ChapterConfig", ignore: Sequence[str] = ()) -> str:
+        """A readable name of how this configuration differs from ``base`` (``""`` when it does not):
+        ``ik-vertical_seed-3``; fields in ``ignore`` are left out. Chapters put a variant's figures and
+        report in a folder of this name, so they never overwrite the thesis run's."""
+        a, b = self.to_dict(), base.to_dict()
+        parts = []
+        for k in a:
+            if k in ignore or a[k] == b.get(k):
+                continue
+            v = a[k]
+            v = "+".join(map(str, v)) if isinstance(v, list) else str(v)
+            parts.append(f"{k.replace('_', '-')}-{v}")
+        return "_".join(parts)
+
     def folder_name(self, prefix: str) -> str:
         """The result folder of this configuration: ``prefix`` plus a hash of the whole configuration
         (and the numerics version), so a changed parameter gets its own folder and the same one resumes."""

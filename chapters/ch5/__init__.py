@@ -6,7 +6,7 @@
 from lsmarm.experiment import Chapter
 
 from . import outputs as _outputs
-from .config import DEMO, THESIS, Ch5Config
+from .config import Ch5Config
 
 
 def _experiment(config, author_data=None):
@@ -19,5 +19,5 @@ CHAPTER = Chapter(
     prog="python -m chapters.ch5",
     description="Chapter 5 of the thesis: parallel vs serial ensembles of liquids drawing shapes with Baxter "
                 "(report and figures in figures/ch5/).",
-    config=Ch5Config, presets={"thesis": THESIS, "demo": DEMO}, experiment=_experiment,
+    config=Ch5Config, presets=_outputs.PRESETS, experiment=_experiment,
     outputs=_outputs.outputs, folder=_outputs.folder)

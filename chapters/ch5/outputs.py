@@ -6,18 +6,22 @@ from pathlib import Path
 
 from lsmarm.experiment import Outputs, RunResult
 
-from .config import Ch5Config
+from .config import DEMO, THESIS, Ch5Config
+
+PRESETS = {"thesis": THESIS, "demo": DEMO}
 
 
 def folder(config: Ch5Config, preset: str, base: str | None = None) -> Path:
     """figures/ch5 (figures/demo for the demo), with a sub-folder for the author's readouts or the
-    V-REP teacher."""
+    V-REP teacher, and one named after any other change to the preset (``ik-vertical_seed-3``), so
+    a variant never overwrites the thesis run's report."""
     out = Path(base or ("figures/demo" if preset == "demo" else "figures/ch5"))
     if config.readouts == "author":
-        return out / "author-readouts"
-    if config.teacher == "vrep":
-        return out / "vrep-teacher"
-    return out
+        out = out / "author-readouts"
+    elif config.teacher == "vrep":
+        out = out / "vrep-teacher"
+    variant = config.variant(PRESETS[preset], ignore=("readouts", "teacher"))
+    return out / variant if variant and base is None else out
 
 
 def outputs(result: RunResult, folder: Path, figures: bool = True) -> Outputs:

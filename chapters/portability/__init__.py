@@ -26,4 +26,5 @@ CHAPTER = Chapter(
                 "bee, (b) native spinnaker semantics, (c) the emulator with (b)'s readouts, (d) the emulator "
                 "retrained (report in figures/spinnaker/).",
     config=PortabilityConfig, presets={"study": STUDY}, experiment=_experiment, outputs=_outputs,
-    folder=lambda config, preset, base=None: Path(base or "figures/spinnaker"))
+    folder=lambda config, preset, base=None: Path(base) if base else
+    Path("figures/spinnaker") / config.variant(STUDY))

@@ -87,6 +87,8 @@ class TrialSetup:
 
 def check_seed(seed) -> int:
     """``seed`` as an int in [0, 2**64 - 1], else ``ValueError``."""
+    if type(seed) is int and 0 <= seed <= SEED_MAX:
+        return seed
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
         raise ValueError(f"seed must be an integer, got {seed!r}")
     s = int(seed)
@@ -105,6 +107,19 @@ def _real_rows(a, n: int, name: str) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or infinity")
     return arr
+
+
+def _real_vector(a, n: int, name: str) -> np.ndarray:
+    if not (type(a) is np.ndarray and a.dtype == np.float64):  # the common case without dtype inspection
+        a = np.asarray(a)
+        if a.dtype == bool or not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
+            raise ValueError(f"{name} must be a real float array, got dtype {a.dtype}")
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    if a.shape != (n,):
+        raise ValueError(f"task.bias, task.range_ and task.start must all be shaped ({n},); {name} is {a.shape}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name} contains NaN or infinity")
+    return a
 
 
 @dataclass(frozen=True)
@@ -129,12 +144,13 @@ def check_setup(setup, spec: LiquidSpec, name: str = "setup", reset_draws_used: 
     seed = check_seed(setup.seed)
     n = spec.n
     sigma = spec.params.i_noise if setup.noise_sigma is None else setup.noise_sigma
-    if isinstance(sigma, (bool, np.bool_)):
-        raise ValueError(f"{name}.noise_sigma must be a number, got {setup.noise_sigma!r}")
-    try:
-        sigma = float(sigma)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}.noise_sigma must be a number, got {setup.noise_sigma!r}") from None
+    if type(sigma) is not float:
+        if isinstance(sigma, (bool, np.bool_)):
+            raise ValueError(f"{name}.noise_sigma must be a number, got {setup.noise_sigma!r}")
+        try:
+            sigma = float(sigma)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name}.noise_sigma must be a number, got {setup.noise_sigma!r}") from None
     if not (math.isfinite(sigma) and sigma >= 0):
         raise ValueError(f"{name}.noise_sigma={sigma} is out of range; allowed [0, inf) nA")
     noise = None if setup.noise is None else _real_rows(setup.noise, n, f"{name}.noise")
@@ -281,27 +297,13 @@ class ClosedLoopTask:
 
     def check(self, specs: Sequence[LiquidSpec]) -> CheckedTask:
         """The one check of the task against its liquids (every backend's closed loop starts with it)."""
-        from ..encoding import PopulationCode as _Code
-
         specs = check_ensemble(specs, self)
         L = len(specs)
-        if not isinstance(self.code, _Code):
+        if not isinstance(self.code, PopulationCode):
             raise ValueError(f"task.code must be a PopulationCode, got {type(self.code).__name__}")
         J = len(np.atleast_1d(np.asarray(self.bias)))
-        arrays = []
-        for name in ("bias", "range_", "start"):
-            a = np.asarray(getattr(self, name))
-            if a.dtype == bool or not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
-                raise ValueError(f"task.{name} must be a real float array, got dtype {a.dtype}")
-            a = np.ascontiguousarray(a, dtype=np.float64)
-            if a.shape != (J,):
-                raise ValueError(f"task.bias, task.range_ and task.start must all be shaped ({J},); "
-                                 f"task.{name} is {a.shape}")
-            if not np.all(np.isfinite(a)):
-                raise ValueError(f"task.{name} contains NaN or infinity")
-            arrays.append(a)
-        bias, span, start = arrays
-        if np.any(span == 0):
+        bias, span, start = (_real_vector(getattr(self, k), J, f"task.{k}") for k in ("bias", "range_", "start"))
+        if (span == 0).any():
             raise ValueError(f"task.range_ must be non-zero for every output, got {span}")
         if self.input_map is None and self.code.n_groups != J:
             raise ValueError(f"the code has {self.code.n_groups} groups, the task {J} outputs (the default input "
@@ -333,7 +335,7 @@ class ClosedLoopTask:
             if coef.shape != shp or icpt.shape != (J,):
                 raise ValueError(f"task.readouts[{r}] must be (coef {shp}, intercept ({J},)), "
                                  f"got ({coef.shape}, {icpt.shape})")
-            if not (np.all(np.isfinite(coef)) and np.all(np.isfinite(icpt))):
+            if not (np.isfinite(coef).all() and np.isfinite(icpt).all()):
                 raise ValueError(f"task.readouts[{r}] contains NaN or infinity")
             readouts.append((coef, icpt))
         return CheckedTask(bias, span, start, alive, readouts, int(self.steps))
