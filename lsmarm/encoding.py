@@ -163,17 +163,17 @@ def normalisation(theta: np.ndarray, bias_index: int = 1) -> tuple[np.ndarray, n
     return theta[bias_index].copy(), np.ptp(theta, axis=0)
 
 
-def normalise(theta: np.ndarray, bias: np.ndarray, rng_: np.ndarray) -> np.ndarray:
+def normalise(theta: np.ndarray, bias: np.ndarray, span: np.ndarray) -> np.ndarray:
     """(theta - bias) / range (dimensionless)."""
-    rng_ = np.asarray(rng_, dtype=np.float64)
-    if np.any(rng_ <= 0):
-        raise ValueError(f"range must be > 0 for every joint, got {rng_}")
-    return (np.asarray(theta) - bias) / rng_
+    span = np.asarray(span, dtype=np.float64)
+    if np.any(span <= 0):
+        raise ValueError(f"range must be > 0 for every joint, got {span}")
+    return (np.asarray(theta) - bias) / span
 
 
-def denormalise(value: np.ndarray, bias: np.ndarray, rng_: np.ndarray) -> np.ndarray:
+def denormalise(value: np.ndarray, bias: np.ndarray, span: np.ndarray) -> np.ndarray:
     """bias + value * range (rad)."""
-    return np.asarray(bias) + np.asarray(value) * np.asarray(rng_)
+    return np.asarray(bias) + np.asarray(value) * np.asarray(span)
 
 
 # ----- training index noise -----
@@ -181,7 +181,8 @@ def denormalise(value: np.ndarray, bias: np.ndarray, rng_: np.ndarray) -> np.nda
 
 def baxter_index_noise(indices: np.ndarray, code: PopulationCode, rng: np.random.Generator) -> np.ndarray:
     """Chapters 4-7 training noise: from the second step, index += int(N(0, 1)) per group, applied only
-    where the result stays inside the group (FACTS section 3)."""
+    where the result stays inside the group (the author's IJCNN2016
+    BEE_Simulator_ArmControl_VREP_LSM_DATA-GENERATOR.ipynb)."""
     out = np.array(indices, dtype=np.int64, copy=True)
     shift = np.trunc(rng.standard_normal(out.shape)).astype(np.int64)
     shift[0] = 0

@@ -155,7 +155,9 @@ def square_teacher() -> np.ndarray:
 
 @functools.lru_cache(maxsize=None)
 def square_spec() -> LiquidSpec:
-    """Chapter-5 square liquid 0 (FACTS section 1)."""
+    """Chapter-5 square liquid 0: the author's seeds (IJCNN2016
+    BaxterArm_VREP_simulation_data/square/liqseeds.gzpickle) built as Bee builds a liquid (github
+    ricardodeazambuja/Bee, BEE/src/BEE.c)."""
     return bee_liquid(SQUARE_LIQUID0)
 
 
@@ -166,8 +168,9 @@ def chapter3_spec() -> LiquidSpec:
 
 
 def chapter3_active(code: PopulationCode, steps: int = 250) -> np.ndarray:
-    """Chapter-3 input of line 1 (FACTS section 2): destination every step, joints silent for 100
-    steps then theta(k - 100), the teacher torque tau(k - 1) (0 at k = 0)."""
+    """Chapter-3 input of line 1 (thesis section 3.2.3; the author's IJCNN2017
+    2DofArm_simulation-Main.ipynb): destination every step, joints silent for 100 steps (the 200 ms
+    proprioceptive delay) then theta(k - 100), the teacher torque tau(k - 1) (0 at k = 0)."""
     from .robots.planar2dof import teacher
 
     tch = teacher(1, 500.0)
@@ -190,17 +193,17 @@ def liquid_case(semantics: str, steps: int | None = None, seed: int = 2024) -> C
         steps = 1000 if steps is None else steps
         spec, code = square_spec(), baxter_code()
         teach = square_teacher()
-        bias, rng_ = normalisation(teach)
-        clean = code.indices(normalise(teach, bias, rng_))
+        bias, span = normalisation(teach)
+        clean = code.indices(normalise(teach, bias, span))
         active = baxter_index_noise(clean, code, np.random.default_rng(seed + 1))[:steps]
         resets = None
     elif semantics == "exact":
         steps = 250 if steps is None else steps
         spec = chapter3_spec()
-        from .robots.planar2dof import FACTS_TORQUE_RANGE
+        from .robots.planar2dof import AUTHOR_TORQUE_RANGE
 
-        code = arm2dof_code([FACTS_TORQUE_RANGE["tau1"][0], FACTS_TORQUE_RANGE["tau2"][0]],
-                            [FACTS_TORQUE_RANGE["tau1"][1], FACTS_TORQUE_RANGE["tau2"][1]])
+        code = arm2dof_code([AUTHOR_TORQUE_RANGE["tau1"][0], AUTHOR_TORQUE_RANGE["tau2"][0]],
+                            [AUTHOR_TORQUE_RANGE["tau1"][1], AUTHOR_TORQUE_RANGE["tau2"][1]])
         active = chapter3_active(code, steps)
         resets = rng.uniform(*spec.params.v_reset, (steps, spec.n))
     else:
@@ -237,30 +240,31 @@ def compare_results(a: TrialResult, b: TrialResult) -> dict:
 @functools.lru_cache(maxsize=None)
 def trained_square_readout(trials: int = 5, backend: str = "brian2", seed: int = 7) -> tuple:
     """(coef (4, 600), intercept (4,), bias, range_) of a Ridge(1) readout trained on ``trials``
-    teacher-forced square trials of liquid 0 with index noise (FACTS section 3), on ``backend``."""
+    teacher-forced square trials of liquid 0 with index noise (thesis section 5.2.5; the author's IJCNN2016
+    BEE_Simulator_ArmControl_VREP_LSM_LINEAR_REGRESSION.ipynb), on ``backend``."""
     spec, code = square_spec(), baxter_code()
     teach = square_teacher()
-    bias, rng_ = normalisation(teach)
-    clean = code.indices(normalise(teach, bias, rng_))
+    bias, span = normalisation(teach)
+    clean = code.indices(normalise(teach, bias, span))
     sim = make_backend(backend, spec, code)
     acc = RidgeAccumulator(1.0)
     for t in range(trials):
         sim.reset(TrialSetup(seed=seed + 100 * t))
         active = baxter_index_noise(clean, code, np.random.default_rng(seed + 100 * t + 1))
         res = sim.run(active, filtered=True)
-        acc.partial_fit(*baxter_training_rows(res.filtered, teach, bias, rng_))
+        acc.partial_fit(*baxter_training_rows(res.filtered, teach, bias, span))
     r, _ = acc.readout()
-    return r.coef_, r.intercept_, bias, rng_
+    return r.coef_, r.intercept_, bias, span
 
 
 def closed_loop_task(steps: int = 1000, mode: str = "single", n_liquids: int = 1) -> ClosedLoopTask:
     """The closed-loop square task with the trained readout (copies of it for ``n_liquids``; for
     ``monolithic`` one readout over the concatenated states, the copies' mean)."""
-    coef, icpt, bias, rng_ = trained_square_readout()
+    coef, icpt, bias, span = trained_square_readout()
     readouts = [(coef, icpt)] * n_liquids
     if mode == "monolithic":
         readouts = [(np.tile(coef, (1, n_liquids)) / n_liquids, icpt)]
-    return ClosedLoopTask(code=baxter_code(), readouts=readouts, bias=bias, range_=rng_,
+    return ClosedLoopTask(code=baxter_code(), readouts=readouts, bias=bias, range_=span,
                           start=square_teacher()[0], steps=steps, mode=mode)
 
 
@@ -309,7 +313,7 @@ def isi_cv(spikes: np.ndarray) -> float:
 
 def square_dtw(command: np.ndarray) -> float:
     """DTW cost (m) of the pen-tip XY of a commanded joint trajectory against the square, after
-    translating the tip path to start at the square's first point (FACTS section 6)."""
+    translating the tip path to start at the square's first point (thesis sections 2.3.7 and 5.2.7)."""
     from .metrics import dtw
     from .robots.baxter import pen_tip
     from .tasks import shape_path

@@ -5,12 +5,13 @@ it the same way (the semantics are written down once, in :mod:`lsmarm.params`).
 
 Builders:
 - :func:`bee_liquid` re-creates the author's chapter 4-7 liquids bit for bit from their five seeds
-  (FACTS section 1); :func:`bee_constants` gives their per-neuron constants.
-- :func:`brian_era_liquid` re-creates the chapter-3 liquid (FACTS section 2).
+  (github ricardodeazambuja/Bee, BEE/src/BEE.c); :func:`bee_constants` gives their per-neuron constants.
+- :func:`brian_era_liquid` re-creates the chapter-3 liquid (thesis section 3.2.3; the author's IJCNN2017
+  simulation_2DoF_Arm_md.py and lsm_connections_probability.py; stored as output_L_L_RDC2.pickle).
 - :func:`maass_liquid` is the general builder for new experiments.
 
-Damage (chapter 7; FACTS section 3) is a set of pure functions returning masks; a :class:`Damage`
-bundles them for a backend's ``reset``.
+Damage (thesis sections 7.2.2-7.2.5; the author's IJCNN2017-2 DATA-TESTER-*-Decimated_* notebooks) is a
+set of pure functions returning masks; a :class:`Damage` bundles them for a backend's ``reset``.
 """
 
 from __future__ import annotations
@@ -273,7 +274,8 @@ def bee_shuffle(seed: int) -> np.ndarray:
 
 def bee_liquid(seeds: Sequence[int], threads: int = 5, params: LIFParams = BEE_PARAMS,
                conn: ConnectionParams | None = None) -> LiquidSpec:
-    """Re-create one of the author's Bee liquids from its five seeds (FACTS section 1).
+    """Re-create one of the author's Bee liquids from its five seeds (github ricardodeazambuja/Bee,
+    BEE/src/BEE.c).
 
     seeds: [R0..R4] (R1 i_offset/v_reset, R2 E/I choice, R3 connections; R0 initial v and R4 noise
     are per-trial). threads: Bee's worker threads (the experiments used 5; the liquid depends on it).
@@ -352,7 +354,8 @@ def bee_initial_v(seed: int, threads: int = 5, params: LIFParams = BEE_PARAMS) -
 def brian_era_liquid(seed: int = 93200, params: LIFParams = BRIAN_ERA_PARAMS,
                      conn: ConnectionParams | None = None, stp: bool = True,
                      delay_rule: str = "truncate") -> LiquidSpec:
-    """Re-create the chapter-3 liquid (FACTS section 2) from its structure seed.
+    """Re-create the chapter-3 liquid (thesis section 3.2.3; the author's IJCNN2017 simulation_2DoF_Arm_md.py
+    and lsm_connections_probability.py) from its structure seed.
 
     One RandomState: 120 inhibitory neurons popped from [0..599]; then for every ordered pair (i, j)
     in row-major order U, D, F ~ |N(mean, mean/2)|, W ~ |N(A, A/2)| (negative from inhibitory pre)

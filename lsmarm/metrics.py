@@ -1,4 +1,5 @@
-"""Metrics the thesis reports: NCE (Eq. 3.2-3.4), error distance over time, DTW (FACTS section 6),
+"""Metrics the thesis reports: NCE (Eq. 3.2-3.4), error distance over time, DTW (thesis section
+2.3.7; the author's C DTW, github ricardodeazambuja/DTW, dtw_python/src/dtw_python.c),
 Welch's t-test, Z max-delta and summary statistics with confidence intervals. Lengths in metres."""
 
 from __future__ import annotations
@@ -44,8 +45,8 @@ def nce(ideal, test) -> float:
 
 
 def dtw(a, b) -> float:
-    """DTW cost (FACTS section 6): sum of Euclidean distances along the optimal warping path between
-    two (n, d) and (m, d) paths, unnormalised (m). Runs in the native kernel."""
+    """DTW cost (thesis section 2.3.7; the author's DTW repository): sum of Euclidean distances along the
+    optimal warping path between two (n, d) and (m, d) paths, unnormalised (m). Runs in the native kernel."""
     return float(_kernel.dtw(_as_path("a", a), _as_path("b", b)))
 
 

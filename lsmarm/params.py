@@ -1,7 +1,9 @@
 """Model parameters: LIF neurons (PyNN names and units), liquid connectivity, STP, delays, step semantics.
 
 Units: ms, mV, nA, nF (so nA / nF = mV / ms). Defaults are the thesis's (Tables 2.1 and 2.2) with the
-numbers its code used where text and code differ (../shared/reference/FACTS.md sections 1-3).
+numbers its code used where text and code differ (the author's published code: the Bee simulator,
+github ricardodeazambuja/Bee, BEE/src/BEE.c, for chapters 4-7; the IJCNN2017 repository's Brian 1.4
+scripts for chapter 3).
 
 Step semantics (the one place every backend reads them from):
 
@@ -30,7 +32,8 @@ Step semantics (the one place every backend reads them from):
     Transmission delays in whole steps (Brian 1.4 truncation by default, ``int(d/dt)``, so 0 steps at
     2 ms; Brian2 rounding ``int(d/dt + 0.5)`` as an option); optional Tsodyks-Markram STP.
 
-``"spinnaker"`` -- float64 model of sPyNNaker's IF_curr_exp tick (FACTS section 7). Tick k:
+``"spinnaker"`` -- float64 model of sPyNNaker 7.4.1's IF_curr_exp tick (neural_modelling c_main.c,
+    neuron_impl_standard.h, neuron_model_lif_impl.h, exp_synapse_utils.h; see :mod:`spinnaker`). Tick k:
     1. ring-buffer input: ``isyn += rb * init`` (``init = (tau_syn/dt)(1 - exp(-dt/tau_syn))``);
     2. if ``timer <= 0``: ``alpha = (ie + ii + i_offset + noise) R + v_rest`` (``R = tau_m/cm``),
        ``v = alpha - exp(-dt/tau_m) (alpha - v)``; else ``timer -= 1``;
@@ -223,7 +226,9 @@ def delay_steps(delay_ms, dt: float, rule: str = "truncate"):
 
 
 BEE_PARAMS = LIFParams()
-"""Chapters 4-7 (FACTS section 1)."""
+"""Chapters 4-7: Bee's neuron as the author ran it (github ricardodeazambuja/Bee, BEE/src/BEE.c; thesis
+section 5.2.2)."""
 
 BRIAN_ERA_PARAMS = LIFParams(v_reset=(13.8, 14.5))
-"""Chapter 3 (FACTS section 2): reset redrawn from U[13.8, 14.5] mV at every spike."""
+"""Chapter 3 (thesis section 3.2.3; the author's IJCNN2017 scripts): reset redrawn from U[13.8, 14.5] mV
+at every spike."""

@@ -1,8 +1,9 @@
 """Readouts: the membrane low-pass filter over spikes and linear estimators on the filtered states.
 
-Filter (FACTS section 1; tau 30 ms): per neuron a value ``m`` and the time ``t_last`` of its last
-spike; on a spike at time t: ``m = m exp(-(t - t_last)/tau) + 1; t_last = t``; read at time t:
-``m exp(-(t - t_last)/tau)``. Step k is at time ``t = k dt`` (ms). A neuron that never spiked reads 0.
+Filter (thesis section 5.2.4; the author's IJCNN2016 membrane_lowpass_md.py; tau 30 ms): per neuron a
+value ``m`` and the time ``t_last`` of its last spike; on a spike at time t:
+``m = m exp(-(t - t_last)/tau) + 1; t_last = t``; read at time t: ``m exp(-(t - t_last)/tau)``.
+Step k is at time ``t = k dt`` (ms). A neuron that never spiked reads 0.
 We evaluate it recursively, as one multiply per neuron and step: ``x_k = x_(k-1) e + s_k`` with
 ``e = exp(-dt/tau)`` (:func:`filter_decay`) and ``s_k`` = 1 where the neuron spiked in step k, else 0.
 In exact arithmetic this is the formula above; in float64 the two differ by a few units in the last
@@ -179,7 +180,8 @@ def monolithic_design(states: Sequence[np.ndarray]) -> np.ndarray:
 
 def baxter_training_rows(filtered: np.ndarray, theta: np.ndarray, bias: np.ndarray,
                          range_: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Chapters 4-7 training rows of one teacher-forced trial (FACTS section 3).
+    """Chapters 4-7 training rows of one teacher-forced trial (thesis section 5.2.5; the author's IJCNN2016
+    BEE_Simulator_ArmControl_VREP_LSM_LINEAR_REGRESSION.ipynb).
 
     filtered: (T, N) states after each step; theta: (T, J) teacher joints (rad). Returns X (T-1, N)
     with row 0 all zeros and row i the state after step i, and y = (theta[1:] - bias)/range."""

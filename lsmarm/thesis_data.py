@@ -1,9 +1,11 @@
 """The author's published chapter-5 and chapter-6 artifacts, read from a path at run time.
 
-The files (see ``../shared/author-data/README.md``) are Python-2 pickles and ``.npy`` arrays. They
-are never copied into this repository: give their folder with ``--author-data PATH`` or the
-environment variable ``LSMARM_AUTHOR_DATA``. Pickles are read with a restricted unpickler that
-accepts only numpy arrays, numpy scalars, lists, tuples and numbers, and refuses anything else.
+The files come from the author's repositories github ricardodeazambuja/IJCNN2016 and ICONIP2016
+(their BaxterArm_VREP_simulation_data/ folders), laid out as ``IJCNN2016/{shape}/`` and
+``ICONIP2016/square/``; they are Python-2 pickles and ``.npy`` arrays. They are never copied into
+this repository: give their folder with ``--author-data PATH`` or the environment variable
+``LSMARM_AUTHOR_DATA``. Pickles are read with a restricted unpickler that accepts only numpy arrays,
+numpy scalars, lists, tuples and numbers, and refuses anything else.
 """
 
 from __future__ import annotations

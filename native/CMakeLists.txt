@@ -14,7 +14,7 @@ find_package(Threads REQUIRED)
 file(GLOB KERNEL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 pybind11_add_module(_kernel ${KERNEL_SOURCES})
 # Bitwise agreement with the numpy/Brian2 references needs IEEE float64 without contraction
-# (FACTS section 8): no FMA contraction, no -ffast-math.
+# (lsmarm.backends.native): no FMA contraction, no -ffast-math.
 target_compile_options(_kernel PRIVATE -O3 -ffp-contract=off -fno-fast-math -Wall)
 target_link_libraries(_kernel PRIVATE Threads::Threads)
 install(TARGETS _kernel DESTINATION lsmarm)

@@ -1,4 +1,4 @@
-// Dynamic time warping with Euclidean local cost (FACTS section 6):
+// Dynamic time warping with Euclidean local cost (the author's DTW repository, dtw_python/src/dtw_python.c):
 //   A[i,j] = d(a_i, b_j) + min(A[i-1,j-1], A[i-1,j], A[i,j-1]),  cost = A[n-1, m-1].
 // Two rolling rows, O(n m) time, O(m) memory; the GIL is released for the loop.
 #include <pybind11/pybind11.h>

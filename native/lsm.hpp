@@ -157,7 +157,7 @@ struct Model {
     bool tref_typed = false;
     double tref_e = 0.0, tref_i = 0.0;
     avec<uint8_t> inh_bits;
-    // bee: the refractory hold as a count of steps. The timer recursion of FACTS section 1 (on a spike
+    // bee: the refractory hold as a count of steps. The timer recursion of the bee semantics (lsmarm.params; on a spike
     // timer = tref; held while timer > 0; timer = (held ? timer : 0) - dt) holds a neuron for exactly
     // hold(tref) steps from its spike on, hold(tref) = how many of tref, tref - dt, (tref - dt) - dt, ...
     // (double arithmetic, as the recursion computes them) are > 0; so the bee loops keep a uint16

@@ -342,7 +342,7 @@ void Trial::deliver_list(const int32_t *list, int64_t cnt, int d) {
 void Trial::deliver_stp(int64_t s0, int64_t s1, double *tgt, double tnow) {
     const Model &m = *M;
     for (int64_t s = s0; s < s1; ++s) {
-        // Tsodyks-Markram, evaluated at delivery (FACTS sections 2 and 8)
+        // Tsodyks-Markram, evaluated at delivery (thesis section 2.3.7, Table 2.2; Brian Synapses semantics)
         const double dtl = tnow - slast[s];
         const double Uu = m.U[s];
         double u = Uu + (su[s] - Uu) * std::exp(-dtl / m.F[s]);
@@ -848,7 +848,7 @@ void Trial::collect_spikes() {
     spikes.cnt = cnt;
 }
 
-// "bee" (FACTS section 1), with the constants de = 1 - dt/tau_syn_E, di = 1 - dt/tau_syn_I,
+// "bee" (lsmarm.params; the author's Bee simulator, BEE/src/BEE.c), with the constants de = 1 - dt/tau_syn_E, di = 1 - dt/tau_syn_I,
 // kc = dt/cm, km = dt/tau_m:
 //   ie *= de; ii *= di; deliver previous spikes; ie += input;
 //   per neuron: spike if v >= v_thresh (v = v_reset_i, timer = tau_refrac_i); if timer > 0 v = v_reset_i
@@ -919,7 +919,7 @@ void Trial::step_exact(const int64_t *active, const double *nz) {
     for (int32_t i : spikes) pt[i] = 1.0;
 }
 
-// "spinnaker" (float64 model of sPyNNaker IF_curr_exp; FACTS section 7): c = [exp_TC, R, init_e,
+// "spinnaker" (float64 model of sPyNNaker 7.4.1 IF_curr_exp; lsmarm.params): c = [exp_TC, R, init_e,
 // init_i, decay_e, decay_i]; tref in ticks:
 //   per neuron: isyn += ring[k] * init; if timer <= 0: I = ie + ii + i_offset + noise,
 //   alpha = I R + v_rest, v = alpha - exp_TC (alpha - v) else timer -= 1; spike if v >= v_thresh

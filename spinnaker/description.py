@@ -1,22 +1,26 @@
 """A SpiNNaker-style fixed-point network description (format ``lsmarm.spinnaker-description``, v1).
 
-Everything below follows sPyNNaker 7.4.1 as ../shared/reference/SPINNAKER.md reads it (section
-numbers in brackets). Units: ms, mV, nA, nF; raw fixed-point values are integers.
+Everything below follows sPyNNaker 7.4.1 (PyPI ``spynnaker==1!7.4.1``; SpiNNakerManchester/sPyNNaker,
+C code under neural_modelling/), SpiNNFrontEndCommon 7.4.1 and spinn_common 7.4.1; each part names the
+source files it follows. Units: ms, mV, nA, nF; raw fixed-point values are integers.
 
-Fixed point [1]
+Fixed point (spinn_common include/stdfix-full-iso.h, sPyNNaker src/common/maths-util.h; host side
+SpiNNFrontEndCommon spinn_front_end_common/interface/ds/data_type.py, ``DataType.S1615``)
     s16.15 (``REAL``/``accum``): raw int32, value = raw / 2^15, range [-65536, 65535.99997].
     u0.32 (``UFRACT``): raw uint32, value = raw / 2^32. The host converts a parameter with
     ``int(round(Decimal(str(v)) * 2^15))`` (round half to even) and refuses values out of range;
     :func:`to_s1615` does the same. Chip arithmetic (:func:`mul_k`, :func:`kdivk`, :func:`expk`, ...)
     is ported bit for bit: multiplies truncate toward -inf and wrap, adds wrap.
 
-Derived constants [2] (computed by the chip at start-up; here by :func:`chip_constants`)
+Derived constants (neuron_model_lif_impl.h, synapse_types/exp_synapse_utils.h; computed by the chip at
+start-up; here by :func:`chip_constants`)
     ``ts = kdivui(time_step, 1)``, ``R = kdivk(tau_m, c_m)``, ``exp_TC = expk(-kdivk(ts, tau_m))``
     (s16.15), ``T_refract = lif_ceil_accum(kdivk(tau_refrac, ts))`` (ticks), per synapse type
     ``decay = expulr(-kdivk(ts, tau_syn))`` (u0.32), ``init = decay_s1615_to_u032(kdivk(tau_syn, ts),
     0xFFFFFFFF - decay)`` (u0.32).
 
-Cores and synaptic words [3]
+Cores and synaptic words (synapse_row.h; spynnaker/pyNN/models/neuron/synapse_dynamics/
+synapse_dynamics_static.py; 256 neurons per core from spynnaker/pyNN/utilities/constants.py)
     Each population is split into cores of at most ``neurons_per_core`` (default 256) neurons,
     ``core c`` holding the slice ``[c * npc, min(n, (c + 1) * npc))``. A projection is stored per
     (source core, target core) block as rows of 32-bit words, one row per source neuron:
@@ -30,7 +34,7 @@ Cores and synaptic words [3]
     neurons form the ``excitatory`` projection (type 0) and those of inhibitory neurons the
     ``inhibitory`` one (type 1); a weight whose sign disagrees with its projection is refused.
 
-Weight shift [3]
+Weight shift (spynnaker/pyNN/models/neuron/population_vertex.py)
     Per target population and synapse type: ``shift = max(0, ceil(log2(W)))`` plus 1 if
     ``2^shift <= W`` (sPyNNaker's rule) for ``W`` the maximum expected summed weight per tick. By
     default ``W`` is the worst case over the population's neurons: the sum of |w| of all incoming
@@ -39,7 +43,8 @@ Weight shift [3]
     buffers cannot saturate. ``max_expected_summed_weight=(exc, inh)`` overrides it, as sPyNNaker's
     ``additional_parameters={"max_expected_summed_weight": [exc, inh]}`` does.
 
-Delays [3]
+Delays (population_vertex.py; spynnaker/pyNN/models/neural_projections/connectors/
+from_list_connector.py; synapse_io.py)
     ``delay_ticks = max(1, rint(d / dt))`` (FromListConnector rounds, then clips to the minimum
     delay of one tick); ``slots = 2^ceil(log2(max delay))`` must not exceed
     ``2^(14 - idx_bits - 1)`` (32 ticks at 256 neurons per core): longer delays need sPyNNaker's delay
@@ -78,7 +83,7 @@ VERSION = 1
 S1615_SCALE = 1 << 15
 S1615_MIN = -65536.0
 S1615_MAX = (2 ** 31 - 1) / S1615_SCALE
-U032_ONE = 0xFFFFFFFF  # 1.0ulr read as the largest u0.32 value (SPINNAKER.md section 2)
+U032_ONE = 0xFFFFFFFF  # exp_synapse_utils.h's 1.0ulr read as the largest u0.32 value (ISO TR 18037 rule)
 MAX_RING_BUFFER_BITS = 14
 TYPE_BITS = 1
 EXC, INH = 0, 1

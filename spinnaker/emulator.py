@@ -2,7 +2,8 @@
 
 The emulator runs a :class:`~spinnaker.description.Description` (its raw s16.15 parameters, derived
 constants and 32-bit synaptic words), not the float LiquidSpec. One tick ``t`` of a liquid
-population, in the order of SPINNAKER.md section 2 (all values raw integers)::
+population, in the order of sPyNNaker 7.4.1's c_main.c, neuron_impl_standard.h, neuron_model_lif_impl.h
+and synapses.c (all values raw integers)::
 
     slot = t & (slots - 1)
     for type in (exc, inh), every neuron:                          # process_ring_buffers

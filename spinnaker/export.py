@@ -300,10 +300,10 @@ def _derived_report(spec: LiquidSpec, der: dict, dt: float) -> dict:
 def _add_readouts(man, arrays, report, specs, readouts, bias, range_, start, mode):
     readouts = list(readouts)
     bias = np.asarray(bias, dtype=np.float64).reshape(-1)
-    rng_ = np.asarray(range_, dtype=np.float64).reshape(-1)
+    span = np.asarray(range_, dtype=np.float64).reshape(-1)
     J = bias.size
-    if rng_.shape != (J,):
-        raise ValueError(f"range_ must be shaped ({J},) like bias, got {rng_.shape}")
+    if span.shape != (J,):
+        raise ValueError(f"range_ must be shaped ({J},) like bias, got {span.shape}")
     mode = mode or ("monolithic" if len(readouts) == 1 and len(specs) > 1 else "parallel")
     ns = [s.n for s in specs]
     n_in = []
@@ -325,9 +325,9 @@ def _add_readouts(man, arrays, report, specs, readouts, bias, range_, start, mod
                                              "coef_max_abs": float(np.abs(coef).max())}
         n_in.append(int(want))
     arrays["readout.bias"] = D.to_s1615(bias, "bias")
-    arrays["readout.range"] = D.to_s1615(rng_, "range_")
+    arrays["readout.range"] = D.to_s1615(span, "range_")
     arrays["readout.bias_f64"] = bias
-    arrays["readout.range_f64"] = rng_
+    arrays["readout.range_f64"] = span
     man["readout"] = {"mode": mode, "n_readouts": len(readouts), "n_outputs": J, "n_inputs": n_in,
                       "filter": {"kind": "membrane low-pass", "tau_ms": 30.0},
                       "start_rad": None if start is None else np.asarray(start, float).tolist(),

@@ -32,7 +32,8 @@ def brian_era_spec():
 
 @pytest.fixture(scope="session")
 def author_data():
-    """The author's published data folder, or skip (set LSMARM_AUTHOR_DATA)."""
+    """The author's published data folder, or skip: LSMARM_AUTHOR_DATA, else ../shared/author-data beside
+    the repository when it exists (the path the Makefile and CI pass; README.md)."""
     p = os.environ.get("LSMARM_AUTHOR_DATA")
     if not p:
         guess = Path(__file__).resolve().parents[2] / "shared" / "author-data"

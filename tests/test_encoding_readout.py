@@ -88,7 +88,8 @@ def test_filter_against_closed_form():
 
 
 def _closed_form(spikes, dt, tau):
-    """FACTS section 1's formula as the author's code evaluates it (m, t_last, exp of the age)."""
+    """The filter as the author's code evaluates it (m, t_last, exp of the age; IJCNN2016
+    membrane_lowpass_md.py)."""
     T, N = spikes.shape
     m, t_last, out = np.zeros(N), np.full(N, -np.inf), np.empty((T, N))
     for k in range(T):

@@ -124,10 +124,10 @@ def test_chapter5_gives_the_results_written_before_the_experiment_layer(tmp_path
 
 def _torque_task(steps=150, seed=3):
     from lsmarm.encoding import arm2dof_code
-    from lsmarm.robots.planar2dof import FACTS_TORQUE_RANGE, ReachInputMap, TorquePlant, teacher
+    from lsmarm.robots.planar2dof import AUTHOR_TORQUE_RANGE, ReachInputMap, TorquePlant, teacher
 
-    lo = [FACTS_TORQUE_RANGE["tau1"][0], FACTS_TORQUE_RANGE["tau2"][0]]
-    hi = [FACTS_TORQUE_RANGE["tau1"][1], FACTS_TORQUE_RANGE["tau2"][1]]
+    lo = [AUTHOR_TORQUE_RANGE["tau1"][0], AUTHOR_TORQUE_RANGE["tau2"][0]]
+    hi = [AUTHOR_TORQUE_RANGE["tau1"][1], AUTHOR_TORQUE_RANGE["tau2"][1]]
     code = arm2dof_code(lo, hi)
     tch = teacher(1, 500.0)
     rng = np.random.default_rng(seed)

@@ -71,10 +71,10 @@ def test_bee_matches_reference_1000_steps(bee_spec, code):
 
 @pytest.mark.parametrize("dt, tref", [(0.1, (0.4, 0.2)), (0.5, (3.0, 1.0)), (2.0, (0.0, 5.9))])
 def test_bee_refractory_holds_as_the_timer(bee_spec, code, dt, tref):
-    """The bee loops count a neuron's hold in steps (Model::hold_e) where FACTS section 1 decrements a
-    double timer; the counts are the timer's own: 0.4 - 0.1 - 0.1 - 0.1 - 0.1 is 2.8e-17 > 0 in
-    doubles, so a 0.4 ms refractory period at dt = 0.1 ms holds for 5 steps, not 4. Every ISA, against the
-    numpy reference's timer, with and without dead neurons."""
+    """The bee loops count a neuron's hold in steps (Model::hold_e) where the ``"bee"`` step of
+    lsmarm.params decrements a double timer; the counts are the timer's own: 0.4 - 0.1 - 0.1 - 0.1 - 0.1
+    is 2.8e-17 > 0 in doubles, so a 0.4 ms refractory period at dt = 0.1 ms holds for 5 steps, not 4.
+    Every ISA, against the numpy reference's timer, with and without dead neurons."""
     import dataclasses
 
     p = dataclasses.replace(bee_spec.params, dt=dt, tau_refrac_E=tref[0], tau_refrac_I=tref[1])
@@ -408,7 +408,7 @@ def test_trial_constants_drawn_by_the_kernel_are_numpys(bee_spec, brian_era_spec
 
 
 # --------------------------------------------------------------------------------------------------
-# damage (FACTS section 3)
+# damage (thesis sections 7.2.2-7.2.5)
 
 
 def test_damage_neurons_and_synapses(bee_spec, code):

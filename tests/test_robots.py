@@ -1,10 +1,9 @@
-"""Robots: the chapter-3 planar arm and Baxter's left arm (issue 5)."""
+"""Robots: the chapter-3 planar arm and Baxter's left arm (issue 5). The author-data tests use the
+shared ``author_data`` fixture (tests/conftest.py; LSMARM_AUTHOR_DATA)."""
 
 from __future__ import annotations
 
-import os
 from importlib import resources
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -13,14 +12,6 @@ import pytest
 from lsmarm.metrics import nce
 from lsmarm.robots import baxter, planar2dof as p2
 from lsmarm.tasks import ARM_LINES, SHAPES, baxter_line, shape_path
-
-
-@pytest.fixture(scope="module")
-def author_data():
-    d = os.environ.get("LSMARM_AUTHOR_DATA", "/work/shared/author-data")
-    if not (Path(d) / "IJCNN2016").is_dir():
-        pytest.skip(f"author data not found at {d}")
-    return d
 
 
 # ------------------------------------------------------------------------------ planar arm
@@ -92,7 +83,7 @@ def test_planar_teacher_torques_reproduce_lines(mt_ms):
 
 def test_planar_torque_ranges_match_facts():
     ours = p2.torque_ranges((500.0,))
-    for k, (lo, hi) in p2.FACTS_TORQUE_RANGE.items():
+    for k, (lo, hi) in p2.AUTHOR_TORQUE_RANGE.items():
         assert abs(ours[k][0] - lo) < 0.01 and abs(ours[k][1] - hi) < 0.01, (k, ours[k])
 
 
@@ -164,7 +155,7 @@ def test_line_ik_and_start_orientation_ranges():
     # holding the start pose's tilt (as V-REP did) gives the author's joint ranges over the square
     rep = baxter.ik_report(baxter.shape_joints("square", "start"), shape_path("square", relative=True),
                            baxter.SQUARE_START)
-    for k, (lo, hi) in baxter.FACTS_SQUARE_RANGES.items():
+    for k, (lo, hi) in baxter.AUTHOR_SQUARE_RANGES.items():
         assert abs(rep["ranges"][k][0] - lo) < 0.015 and abs(rep["ranges"][k][1] - hi) < 0.015, k
 
 

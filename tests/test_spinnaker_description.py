@@ -29,7 +29,7 @@ def folder(tmp_path_factory, square_spec):
 
 
 def test_host_conversion_half_even_and_range():
-    assert D.to_s1615(0.1) == 3277  # SPINNAKER.md section 1: 0.1 ms -> 3277/32768
+    assert D.to_s1615(0.1) == 3277  # FEC DataType.S1615.encode_as_int (half even): 0.1 ms -> 3277/32768
     assert D.to_s1615(2.0) == 65536
     # exact ties go to even, as Decimal rounding does
     assert list(D.to_s1615([0.5 / 32768, 1.5 / 32768, 2.5 / 32768, -0.5 / 32768])) == [0, 2, 2, 0]
@@ -62,12 +62,14 @@ def test_chip_arithmetic_truncates_and_wraps():
 
 
 def test_weight_shift_rule():
-    assert D.weight_shift(8) == 4 and D.weight_shift(4) == 3  # SPINNAKER.md: [8, 4] -> [4, 3]
+    # sPyNNaker population_vertex.py's rule: max_expected_summed_weight [8, 4] -> shifts [4, 3]
+    assert D.weight_shift(8) == 4 and D.weight_shift(4) == 3
     assert D.weight_shift(0.3) == 0 and D.weight_shift(0) == 0 and D.weight_shift(5) == 3
 
 
 def test_words_roundtrip_and_example():
-    # SPINNAKER.md section 3: w = 0.3 nA, delay 2, shift 4, target 1 -> 0x02660401 (idx 8, delay bits 5)
+    # synapse_dynamics_static.py's word layout: w = 0.3 nA, delay 2, shift 4, target 1 -> 0x02660401
+    # (idx 8, delay bits 5)
     wf = np.rint(0.3 * 2 ** (15 - 4))
     w = D.encode_words([wf], [2], [0], [1], 8, 5)
     assert int(w[0]) == 0x02660401

@@ -70,15 +70,15 @@ def test_hand_computed_ticks(core_cls):
     assert spk is not None and core.counters()["spikes"].sum() == 1
 
 
-def _readouts(specs, code, theta, bias, rng_):
+def _readouts(specs, code, theta, bias, span):
     out = []
     for s in specs:
         b = SpinnakerBackend(s, code)
         acc = RidgeAccumulator(1.0)
         for k in range(2):
             b.reset(TrialSetup(seed=100 + k))
-            r = b.run(code.indices(normalise(theta, bias, rng_)))
-            acc.partial_fit(*baxter_training_rows(r.filtered, theta, bias, rng_))
+            r = b.run(code.indices(normalise(theta, bias, span)))
+            acc.partial_fit(*baxter_training_rows(r.filtered, theta, bias, span))
         ro, _ = acc.readout()
         out.append((ro.coef_, ro.intercept_))
     return out
@@ -90,14 +90,14 @@ def square_pair():
     code = baxter_code()
     t = np.arange(1000) * 0.002
     theta = np.stack([0.3 * np.sin(2 * np.pi * t / 2 + p) for p in range(4)], 1)
-    bias, rng_ = normalisation(theta)
-    return specs, code, theta, bias, rng_, _readouts(specs, code, theta, bias, rng_)
+    bias, span = normalisation(theta)
+    return specs, code, theta, bias, span, _readouts(specs, code, theta, bias, span)
 
 
 def test_numpy_and_native_agree_bit_for_bit_closed_loop(square_pair):
     """A 2000-tick parallel closed-loop trial of two liquids: commands, spikes and counters identical."""
-    specs, code, theta, bias, rng_, ros = square_pair
-    task = ClosedLoopTask(code=code, readouts=ros, bias=bias, range_=rng_, start=theta[0], steps=2000, mode="parallel")
+    specs, code, theta, bias, span, ros = square_pair
+    task = ClosedLoopTask(code=code, readouts=ros, bias=bias, range_=span, start=theta[0], steps=2000, mode="parallel")
     setups = [TrialSetup(seed=11), TrialSetup(seed=12)]
     a = SpinnakerBackend.closed_loop(specs, task, setups, record_spikes=True, core="native")
     b = SpinnakerBackend.closed_loop(specs, task, setups, record_spikes=True, core="numpy")

@@ -1,4 +1,5 @@
-"""Chapter 5 configuration: the thesis's numbers (thesis section 5.2; FACTS sections 1, 3, 4, 6).
+"""Chapter 5 configuration: the thesis's numbers (thesis section 5.2) and the author's IJCNN2016 code
+and data where the text leaves them out (methods: chapters/ch5/README.md).
 
 ``THESIS_RESULTS`` are the values the thesis reports, typed from its text so the report can put
 ours beside them; nothing of ours is ever taken from here.
@@ -19,16 +20,19 @@ LIQUID_SEEDS = {
     "circle": [[6232, 8718, 814, 1159, 1765], [29, 236, 3704, 5331, 3596], [2635, 6893, 6930, 844, 627],
                [4693, 214, 132, 3070, 1139], [6384, 2478, 89, 8327, 5817]],
 }
-"""The author's liquid seeds [R0..R4] per shape (FACTS section 1); R1-R3 define each liquid."""
+"""The author's liquid seeds [R0..R4] per shape (IJCNN2016 BaxterArm_VREP_simulation_data/{shape}/
+liqseeds.gzpickle); R1-R3 define each liquid."""
 
 SERIAL_LIQUID = [0, 0, 1, 1, 2, 2, 3, 3, 4, 4]
-"""Serial trial k uses copies of liquid SERIAL_LIQUID[k % 10] (FACTS section 3)."""
+"""Serial trial k uses copies of liquid SERIAL_LIQUID[k % 10] (thesis section 5.2.7: each liquid twice; the
+order of the author's IJCNN2016 BEE_Simulator_ArmControl_VREP_LSM_DATA-TESTER.ipynb, "true_serial")."""
 
 THESIS_RESULTS = {
     # normalised DTW means (thesis Figures 5.19-5.21)
     "dtw_norm": {"square": {"parallel": 0.20, "serial": 0.56}, "circle": {"parallel": 0.08, "serial": 0.50},
                  "triangle": {"parallel": 0.05, "serial": 0.58}},
-    # raw DTW means in metres (the author's stored results; FACTS section 6)
+    # raw DTW means in metres (the author's stored V-REP results, IJCNN2016
+    # BaxterArm_VREP_simulation_data/{shape}/baxter_xyz_dtw_{parallel,true_serial}.pickle)
     "dtw_raw": {"square": {"parallel": 29.35, "serial": 82.92}, "triangle": {"parallel": 8.53, "serial": 95.52},
                 "circle": {"parallel": 10.33, "serial": 65.93}},
     # Z max-delta in mm (thesis section 5.3.4)
@@ -39,8 +43,8 @@ THESIS_RESULTS = {
 }
 
 AUTHOR_READOUTS_REIMPLEMENTATION = {
-    # raw DTW means (m) an independent re-implementation measured with the author's readouts
-    # (../shared/author-data/README.md), 10 trials each
+    # raw DTW means (m) an independent re-implementation of the author's pipeline (Bee step order,
+    # the author's IJCNN2016 readouts, tip by forward kinematics instead of V-REP) measured, 10 trials each
     "square": {"parallel": 21.6, "serial": 67.2}, "triangle": {"parallel": 17.5, "serial": 106.9},
     "circle": {"parallel": 5.5, "serial": 78.7},
 }

@@ -69,7 +69,8 @@ def write(result, analysis: dict, folder: str | Path, extra_sections=()) -> tupl
     }
     sections = [("Training fit", training_section(result)),
                 ("How the numbers were computed",
-                 "Tip by forward kinematics of the commanded joints. DTW (FACTS section 6): all trials of a "
+                 "Tip by forward kinematics of the commanded joints. DTW (thesis sections 2.3.7 and 5.2.7; the "
+                 "author's IJCNN2016_figures_generator.ipynb): all trials of a "
                  "shape translated by one offset so parallel trial 0 starts at the shape's first point; cost of "
                  "the shape's XY points against the pen's XY; normalised by the largest of the shape's trials. "
                  "Z max-delta: largest |z - z_start| over all trials of a mode (mm). Verdict: `agrees` when "

@@ -92,7 +92,7 @@ def write_report(result: RunResult, folder: str | Path) -> tuple[Path, Path]:
     if quick:
         L += ["**Quick run** (reduced training and trial counts): not the study's numbers.", ""]
     n = len(next(iter(rows.values()))["dtw"])
-    L += [f"{n} closed-loop trials of 2000 steps per row; raw DTW in metres (FACTS section 6).", "",
+    L += [f"{n} closed-loop trials of 2000 steps per row; raw DTW in metres (thesis section 2.3.7).", "",
           "| row | mean DTW (m) | 95 % interval | median |", "|---|---|---|---|"]
     for r in rows:
         s = an["summary"][r]

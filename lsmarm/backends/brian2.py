@@ -9,7 +9,8 @@ A Brian2 time step has the slots ``start, groups, thresholds, synapses, resets, 
 ``before_``/``after_`` variants); objects in a slot run by ``order``, then by name. Every liquid of an
 ensemble is one block of a single ``NeuronGroup`` (so one compiled code serves any number of liquids).
 
-``"bee"`` (``method='euler'``), Brian step k = Bee step k, line by line (FACTS section 1)::
+``"bee"`` (``method='euler'``), Brian step k = Bee step k, line by line (Bee's step as in github
+ricardodeazambuja/Bee, BEE/src/BEE.c, and :mod:`lsmarm.params`)::
 
     slot / order              object                         Bee line
     start          0  liquid thresholder  v >= v_thresh     4. spike check on v as step k-1 left it
@@ -30,7 +31,8 @@ ensemble is one block of a single ``NeuronGroup`` (so one compiled code serves a
                                           timer = clip(timer, 0, inf) - dt   4. clamp, timer
     end            0  network_operation   read step k's spikes, filter, readout, set the next inputs
 
-The hold needs the explicit timer: Brian's own refractoriness holds nothing at dt = 2 ms (FACTS 8).
+The hold needs the explicit timer: Brian's own refractoriness holds nothing at dt = 2 ms (Brian2's
+``not_refractory = timestep(t - lastspike, dt) >= timestep(refractory, dt)``, brian2/groups/neurongroup.py).
 The kernel (:mod:`lsmarm.backends.native`), line by line next to it: ``ie *= 1 - dt/tau_syn_E;
 ii *= 1 - dt/tau_syn_I`` (slot start/2); deliver the previous step's spikes, ascending pre, spec order
 (synapses/0); ``ie += input`` (synapses/1); spike if ``v >= v_thresh`` (start/0, moved ahead of the
@@ -38,7 +40,10 @@ decay: it reads only v, which lines 1-3 do not touch); ``v = v_reset_i, timer = 
 (start/1); held: ``v = v_reset_i`` else ``v += (ie + ii + i_offset + noise) dt/cm + (v_rest - v)
 dt/tau_m`` (after_synapses/0-1); clamp, ``timer = max(timer, 0) - dt`` (after_synapses/2).
 
-``"exact"`` (``method='exact'``), the chapter-3 Brian 1.4 rules made explicit (FACTS sections 2, 8)::
+``"exact"`` (``method='exact'``), the chapter-3 Brian 1.4 rules made explicit (thesis
+section 3.2.3; Brian 1.4.4's brian/stateupdater.py LinearStateUpdater, brian/reset.py StringReset and
+brian/synapses/synapticvariable.py, delays stored as int(delay/dt); the author's IJCNN2017
+simulation_2DoF_Arm_md.py)::
 
     start          0  run_regularly       i_noise = sigma randn()  or  noise_ta(t, i)
     start          1  run_regularly       v_next = lo + (hi - lo) rand()  or  reset_ta(t, i)
@@ -60,7 +65,8 @@ unless held (groups/0, Brian2's exact solution of the same linear system), ``ie 
 ``d = dmax .. 0`` (synapses/0: Brian2's queue holds them in that push order), then this step's input
 (synapses/1); reset to the redrawn value and hold one step (resets/0, then groups of the next step).
 
-Tsodyks-Markram (thesis Listing 2.1 in Brian2 syntax, FACTS 2 and 8; u = U, x = 1 at the start)::
+Tsodyks-Markram (thesis Listing 2.1 and Table 2.2 in Brian2 syntax; the author's IJCNN2017
+lsm_dynamical_synapses_v1.py; u = U, x = 1 at the start)::
 
     u = U + (u - U) exp(-(t - t_last)/tau_f);  x = 1 + (x - 1) exp(-(t - t_last)/tau_d)
     ie_post += w u x   (ii_post from inhibitory neurons);  x *= 1 - u;  u += U (1 - u);  t_last = t

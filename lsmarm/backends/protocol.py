@@ -19,8 +19,8 @@ Closed loop = liquids + readouts + an input map + a plant (:class:`ClosedLoopTas
 fed-back output); every liquid steps; its membrane filter is fed this step's spikes and read at
 ``t = k dt``; the readouts give outputs ``bias + (state . coef + intercept) * range``, combined by
 ``mode`` into this step's command; the plant steps with the command (``plant.step(k, command)``).
-Without a plant and an input map the task is the Baxter joint-position loop of chapters 4-7 (FACTS
-section 3): the plant's state is the command and the input encodes the fed-back joints
+Without a plant and an input map the task is the Baxter joint-position loop of chapters 4-7 (thesis
+sections 5.2.1 and 5.2.4): the plant's state is the command and the input encodes the fed-back joints
 ``(feedback - bias) / range`` -- the loop the native kernel runs in C++; any other plant runs on
 every backend through the host path (:mod:`lsmarm.backends.hostloop`).
 

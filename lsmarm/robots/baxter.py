@@ -1,4 +1,7 @@
-"""Baxter's left arm with a felt pen over a table, in the thesis's V-REP world frame (FACTS sections 4-5).
+"""Baxter's left arm with a felt pen over a table, in the thesis's V-REP world frame (thesis sections 2.3.4
+and 5.2.6; kinematics from the Baxter URDF of baxter_common 1.2.0, baxter_description/urdf/baxter.urdf;
+world frame and pen offset fitted to the author's forward kinematics, IJCNN2017-2
+ForwardKinematicsWithoutVREP.ipynb).
 
 Units: m, rad, s at the MuJoCo level, times in ms at the interface (dt = 2 ms).
 
@@ -70,14 +73,17 @@ UNTUCK = np.array([-0.08, -1.0, -1.19, 1.94, 0.67, 1.03, -0.50])
 RIGHT_UNTUCK = np.array([0.08, -1.0, 1.19, 1.94, -0.67, 1.03, 0.50])
 """SDK untuck pose of the right arm (rad, SDK order), held in exported playback files."""
 SQUARE_START = np.array([-0.59881723, -0.64028174, 2.04201794, 0.20936458])
-"""Square and triangle start joints (S0, S1, E1, W1) in rad, FACTS section 4."""
+"""Square and triangle start joints (S0, S1, E1, W1) in rad (the author's IJCNN2016
+BaxterArm_VREP_simulation_data/triangle/starting_joint_pos.npy)."""
 CIRCLE_START = np.array([-0.94075072, -0.58277339, 1.7745688, 0.41333145])
-"""Circle start joints (S0, S1, E1, W1) in rad, FACTS section 4."""
+"""Circle start joints (S0, S1, E1, W1) in rad: the start of the author's V-REP circle trajectory
+(IJCNN2016 BaxterArm_VREP_simulation_data/circle/XY_movement_circle.npy, to 2e-7 rad)."""
 START_JOINTS = {"square": SQUARE_START, "triangle": SQUARE_START, "circle": CIRCLE_START}
 
-FACTS_SQUARE_RANGES = {"s0": (-0.969, -0.599), "s1": (-0.642, -0.484), "e1": (1.467, 2.057),
+AUTHOR_SQUARE_RANGES = {"s0": (-0.969, -0.599), "s1": (-0.642, -0.484), "e1": (1.467, 2.057),
                        "w1": (0.190, 0.622)}
-"""Joint ranges over the author's square (rad), FACTS section 4, for comparison."""
+"""Joint ranges over the author's square (rad; min and max of the author's IJCNN2016
+BaxterArm_VREP_simulation_data/square/XY_movement_square.npy), for comparison."""
 
 ORIENTATIONS = ("vertical", "start")
 

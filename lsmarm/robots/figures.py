@@ -131,7 +131,7 @@ def fig_planar_teacher(out: Path, mt_ms: float) -> list[Path]:
     for k in range(2):
         axes[0, k].set(ylabel=rf"$\theta_{k + 1}$ (rad)")
         axes[1, k].set(ylabel=rf"$\tau_{k + 1}$ (N m)", xlabel="time (ms)")
-        lo, hi = p2.FACTS_TORQUE_RANGE[f"tau{k + 1}"]
+        lo, hi = p2.AUTHOR_TORQUE_RANGE[f"tau{k + 1}"]
         if mt_ms == 500.0:
             for v in (lo, hi):
                 axes[1, k].axhline(v, color="0.5", ls=":", lw=1)
@@ -182,7 +182,7 @@ def main(argv=None) -> int:
     for mt in p2.MOVEMENT_TIMES_MS:
         written += fig_planar_teacher(out, mt)
     report["planar_torque_ranges_Nm"] = {f"{int(mt)}ms": p2.torque_ranges((mt,)) for mt in p2.MOVEMENT_TIMES_MS}
-    report["facts_torque_ranges_Nm"] = p2.FACTS_TORQUE_RANGE
+    report["facts_torque_ranges_Nm"] = p2.AUTHOR_TORQUE_RANGE
     report["baxter_square_start_tip_m"] = baxter.pen_tip(baxter.SQUARE_START).tolist()
     report["ik"], report["vrep"], report["replay"] = {}, {}, {}
     for name in SHAPES:

@@ -1,14 +1,17 @@
-"""The chapter-3 planar 2-DOF arm: analytic model, MuJoCo model and teacher data (FACTS section 2).
+"""The chapter-3 planar 2-DOF arm: analytic model, MuJoCo model and teacher data (thesis sections
+3.2.1-3.2.2; the author's IJCNN2017 repository, simulation_2DoF_Arm_physics.py).
 
 Units: m, kg, kg m^2, rad, rad/s, N m; times in ms at the interface (dt = 2 ms), seconds inside the
 integrators. The arm moves in the horizontal plane with the shoulder at (0, 0); no gravity, no friction.
 
-Dynamics (thesis Eq. 3.x, FACTS section 2): tau = M(q) q'' + C(q, q') with
+Dynamics (thesis section 3.2.1; the author's IJCNN2017 simulation_2DoF_Arm_physics.py, twojointarm):
+tau = M(q) q'' + C(q, q') with
 M11 = I1 + I2 + m1 lc1^2 + m2 (l1^2 + lc2^2 + 2 l1 lc2 cos q2), M12 = M21 = I2 + m2 (lc2^2 + l1 lc2 cos q2),
 M22 = I2 + m2 lc2^2, C1 = -m2 l1 lc2 sin q2 (q2'^2 + 2 q1' q2'), C2 = m2 l1 lc2 q1'^2 sin q2.
 
-Teacher data (the author's procedure): Cartesian minimum jerk -> IK -> joints -> two copies of the last
-sample appended -> forward differences for velocity and acceleration -> inverse dynamics torques.
+Teacher data (the author's procedure, IJCNN2017 2DofArm_simulation_data_generator_and_physics.ipynb):
+Cartesian minimum jerk -> IK -> joints -> two copies of the last sample appended -> forward differences
+for velocity and acceleration -> inverse dynamics torques.
 The analytic model has no joint limits; the MuJoCo model has the encoding ranges as hinge limits
 (thesis Figure 3.3), which the teacher trajectories never reach.
 """
@@ -50,8 +53,9 @@ DT_MS = 2.0
 MOVEMENT_TIMES_MS = (500.0, 1000.0, 2000.0)
 """Movement times of the thesis's experiment groups (ms)."""
 
-FACTS_TORQUE_RANGE = {"tau1": (-11.93, 9.93), "tau2": (-2.30, 3.35)}
-"""Torque ranges seen in the author's training (N m), FACTS section 2, for comparison."""
+AUTHOR_TORQUE_RANGE = {"tau1": (-11.93, 9.93), "tau2": (-2.30, 3.35)}
+"""Torque ranges seen in the author's training (N m; IJCNN2017 2DofArm_simulation_linear_regression.ipynb),
+for comparison."""
 
 
 
@@ -86,7 +90,8 @@ def elbow_position(q) -> np.ndarray:
 
 
 def inverse_kinematics(xy) -> np.ndarray:
-    """Joint angles (n, 2) rad for a hand path ``xy`` (n, 2) m, elbow angle in [0, pi] (FACTS section 2).
+    """Joint angles (n, 2) rad for a hand path ``xy`` (n, 2) m, elbow angle in [0, pi] (the author's
+    IJCNN2017 simulation_2DoF_Arm_physics.py, hand_to_joints).
 
     a2 = arccos((x^2 + y^2 - l1^2 - l2^2) / (2 l1 l2)), a1 = atan2(y, x) - atan2(l2 sin a2, l1 + l2 cos a2),
     both unwrapped along the path so the joints are continuous. Raises ValueError naming the first
@@ -122,7 +127,8 @@ def mass_matrix(q) -> np.ndarray:
 
 
 def coriolis(q, qd) -> np.ndarray:
-    """Coriolis and centrifugal torques C(q, q') (..., 2) in N m (FACTS section 2)."""
+    """Coriolis and centrifugal torques C(q, q') (..., 2) in N m (thesis section 3.2.1; the author's IJCNN2017
+    simulation_2DoF_Arm_physics.py)."""
     q, qd = _pair("q", q), _pair("qd", qd)
     h = M2 * L1 * LC2 * np.sin(q[..., 1])
     c1 = -h * (qd[..., 1] ** 2 + 2 * qd[..., 0] * qd[..., 1])
@@ -268,7 +274,8 @@ class Teacher:
 
 
 def teacher(number: int, mt_ms: float = 500.0, dt_ms: float = DT_MS) -> Teacher:
-    """Teacher data for chapter-3 line ``number`` (1-4) with movement time ``mt_ms`` (FACTS section 2)."""
+    """Teacher data for chapter-3 line ``number`` (1-4) with movement time ``mt_ms`` (thesis
+    section 3.2.2)."""
     dt_ms = _check_dt(dt_ms)
     xy = arm_line(number, mt_ms, dt_ms)
     q = inverse_kinematics(xy)
@@ -283,7 +290,7 @@ def teacher(number: int, mt_ms: float = 500.0, dt_ms: float = DT_MS) -> Teacher:
 
 def torque_ranges(mt_ms_values=(500.0,), dt_ms: float = DT_MS) -> dict[str, tuple[float, float]]:
     """Min and max (N m) of tau1 and tau2 over the teacher torques of all four lines and the given
-    movement times, to compare with ``FACTS_TORQUE_RANGE``."""
+    movement times, to compare with ``AUTHOR_TORQUE_RANGE``."""
     taus = np.concatenate([teacher(n, mt, dt_ms).tau for mt in mt_ms_values for n in ARM_LINES])
     return {"tau1": (float(taus[:, 0].min()), float(taus[:, 0].max())),
             "tau2": (float(taus[:, 1].min()), float(taus[:, 1].max()))}
@@ -318,7 +325,8 @@ def workspace(n: int = 61) -> np.ndarray:
 
 
 class TorquePlant(Plant):
-    """The arm driven by torques in a closed loop (thesis section 3.2; FACTS sections 2 and 9): state
+    """The arm driven by torques in a closed loop (thesis section 3.2; the author's IJCNN2017
+    2DofArm_simulation_testing_learned_readouts-*.ipynb test loop): state
     (q1, q2, q1', q2') in rad and rad/s; each step's (2,) torque (N m) is held for one step of
     ``dt_ms`` and integrated by ``substeps`` RK4 steps (as :func:`simulate`). The step-0 command
     never drives the arm (the author's test loop integrates from k = 1), so ``step(0, .)`` returns
@@ -347,10 +355,11 @@ class TorquePlant(Plant):
 
 
 class ReachInputMap(InputMap):
-    """Chapter 3's inputs at step k (FACTS sections 2 and 9), in the order of :func:`lsmarm.encoding.arm2dof_code`'s
-    groups: the target ``targets[k]`` (x_dest, y_dest; the last row repeats past the end), the joints
-    ``theta(k - delay)`` (silent, NaN, for k < delay; theta(j) is the plant's state before step j's
-    torque acts, theta(0) the start), and the fed-back previous torque (0 at k = 0: the task's start)."""
+    """Chapter 3's inputs at step k (thesis sections 3.2.2-3.2.3; the author's IJCNN2017 test notebooks),
+    in the order of :func:`lsmarm.encoding.arm2dof_code`'s groups: the target ``targets[k]`` (x_dest,
+    y_dest; the last row repeats past the end), the joints ``theta(k - delay)`` (silent, NaN, for
+    k < delay; theta(j) is the plant's state before step j's torque acts, theta(0) the start), and the
+    fed-back previous torque (0 at k = 0: the task's start)."""
 
     def __init__(self, targets, delay_steps: int):
         self.targets = np.asarray(targets, dtype=np.float64)

@@ -1,4 +1,6 @@
-"""Chapter 5-7 shapes as pen-tip paths relative to the start point (FACTS section 4), metres.
+"""Chapter 5-7 shapes as pen-tip paths relative to the start point (thesis section 5.2.3; the author's
+IJCNN2016 BEE_Simulator_ArmControl_VREP_trajectories-generator_v1-{SQUARE,TRIANGLE,CIRCLE}.ipynb),
+metres.
 
 A unit figure is divided by 6 and every sample rounded to 4 decimals (as the author's data is); each side is an independent
 minimum-jerk movement at dt = 2 ms. The figure is centred on (0, 0) as the author's data stores it

@@ -1,4 +1,5 @@
-"""Minimum-jerk movements (thesis Eq. 3.1; FACTS sections 2 and 4). Positions in m, times in ms."""
+"""Minimum-jerk movements (thesis sections 3.2.2 and 5.2.3, after Flash and Hogan 1985; the author's
+IJCNN2017 simulation_2DoF_Arm_physics.py). Positions in m, times in ms."""
 
 from __future__ import annotations
 

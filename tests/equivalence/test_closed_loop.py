@@ -1,6 +1,7 @@
 """Issue 4 part 3: a closed-loop square trial with a trained readout and shared noise gives the same
 joint trajectory on every backend (identical rasters; commands within 1e-9 rad -- the readout's dot
-product is summed in a different order by the kernel and by numpy, FACTS/native docstring)."""
+product is summed in a different order by the kernel and by numpy, see the :mod:`lsmarm.backends.native`
+docstring)."""
 
 from __future__ import annotations
 

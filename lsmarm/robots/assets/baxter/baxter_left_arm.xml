@@ -1,4 +1,4 @@
-<!-- Baxter's left arm with a felt pen, from the URDF of baxter_common 1.2.0 (FACTS section 5).
+<!-- Baxter's left arm with a felt pen, from the URDF of baxter_common 1.2.0 (baxter_description/urdf/baxter.urdf).
      Frame of this file: the URDF torso frame (scene.xml places the torso in the thesis's world).
      Body positions and quaternions (w x y z) as in the URDF joint origins; every joint is a hinge about
      its local z with damping 0.7 and the URDF limits; masses, centres of mass and full inertia tensors

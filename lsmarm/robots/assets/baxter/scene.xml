@@ -1,9 +1,10 @@
-<!-- Baxter's left arm in the thesis's V-REP world (FACTS section 5): the URDF torso frame at world
+<!-- Baxter's left arm in the thesis's V-REP world (frame fitted to the author's forward kinematics,
+     IJCNN2017-2 ForwardKinematicsWithoutVREP.ipynb; see lsmarm/robots/baxter.py): the URDF torso frame at world
      (0, -0.2003, 0.9244) m, rotated +90 degrees about world z, joint angles used as they are; the robot
      faces +y. A table whose top is at the pen height of the thesis (Z original 739.93 mm), a floor and
      lights. Names from baxter_left_arm.xml get the prefix "left_" (joints left_s0 ... left_w2, site
      left_pen_tip). Keyframes: the SDK's untuck pose, the square/triangle start and the circle start
-     (E0 = W0 = W2 = 0), FACTS sections 4 and 5. -->
+     (E0 = W0 = W2 = 0), as in lsmarm/robots/baxter.py. -->
 <mujoco model="baxter_left_arm_scene">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.001" integrator="implicitfast" gravity="0 0 -9.81"/>

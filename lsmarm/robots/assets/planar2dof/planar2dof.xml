@@ -1,4 +1,4 @@
-<!-- Chapter-3 planar 2-DOF arm (FACTS section 2): two hinges about world z in the horizontal plane,
+<!-- Chapter-3 planar 2-DOF arm (thesis section 3.2.1; the author's IJCNN2017 simulation_2DoF_Arm_physics.py): two hinges about world z in the horizontal plane,
      l1 = l2 = 0.5 m, centres of mass at 0.25 m, m1 = m2 = 1 kg, I1 = I2 = 0.03 kg m^2 about z,
      torque motors (gear 1, unlimited), no gravity, no friction, no damping, no armature.
      Joint ranges are the thesis's encoding ranges (Figure 3.3): theta1 in [-pi/6, pi], theta2 in [0, pi]. -->
