@@ -68,7 +68,7 @@ from ..params import check_delay_rule, check_semantics, delay_steps
 from ..readout import FILTER_TAU_MS, filter_decay
 from .hostloop import run_stepwise
 from .protocol import (Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_ensemble, check_seed,
-                       check_setup)
+                       check_setup, real_vector)
 
 SEMANTICS_CODE = {"bee": 0, "exact": 1, "spinnaker": 2}
 MODE_CODE = {"single": 0, "parallel": 1, "modular": 1, "serial": 2, "monolithic": 3}
@@ -261,23 +261,6 @@ def _model(spec: LiquidSpec, code: PopulationCode | None, sem: str, rule: str, t
 # argument checking
 
 
-def _vector(a, n: int, name: str) -> np.ndarray:
-    if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (n,) and a.flags.c_contiguous:
-        # the common case, checked without dtype inspection (per-trial call overhead)
-        if not np.isfinite(a).all():
-            raise ValueError(f"{name} contains NaN or infinity")
-        return a
-    arr = np.asarray(a)
-    if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
-        raise ValueError(f"{name} must be a real float array, got dtype {arr.dtype}")
-    arr = np.ascontiguousarray(arr, dtype=np.float64)
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must be shaped ({n},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or infinity")
-    return arr
-
-
 def _mask(a, n: int, name: str) -> np.ndarray | None:
     if a is None:
         return None
@@ -317,13 +300,13 @@ def _config(model, spec: LiquidSpec, setup: TrialSetup, sem: str, name: str = "s
     if st.constants is None:
         c = _drawn_constants(spec, st.seed)
         v_init = c.v_init
-        i_off = _vector(c.i_offset, n, f"{name}.constants.i_offset")
-        v_res = _vector(c.v_reset, n, f"{name}.constants.v_reset")
+        i_off = real_vector(c.i_offset, n, f"{name}.constants.i_offset")
+        v_res = real_vector(c.v_reset, n, f"{name}.constants.v_reset")
     else:
         c = st.constants
-        v_init = _vector(c.v_init, n, f"{name}.constants.v_init")
-        i_off = _vector(c.i_offset, n, f"{name}.constants.i_offset")
-        v_res = _vector(c.v_reset, n, f"{name}.constants.v_reset")
+        v_init = real_vector(c.v_init, n, f"{name}.constants.v_init")
+        i_off = real_vector(c.i_offset, n, f"{name}.constants.i_offset")
+        v_res = real_vector(c.v_reset, n, f"{name}.constants.v_reset")
     syn_alive = neu_alive = None
     if st.damage is not None:
         syn_alive = _mask(st.damage.synapse_alive, spec.n_synapses, f"{name}.damage.synapse_alive")

@@ -109,17 +109,22 @@ def _real_rows(a, n: int, name: str) -> np.ndarray:
     return arr
 
 
-def _real_vector(a, n: int, name: str) -> np.ndarray:
-    if not (type(a) is np.ndarray and a.dtype == np.float64):  # the common case without dtype inspection
-        a = np.asarray(a)
-        if a.dtype == bool or not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
-            raise ValueError(f"{name} must be a real float array, got dtype {a.dtype}")
-    a = np.ascontiguousarray(a, dtype=np.float64)
-    if a.shape != (n,):
-        raise ValueError(f"task.bias, task.range_ and task.start must all be shaped ({n},); {name} is {a.shape}")
-    if not np.isfinite(a).all():
+def real_vector(a, n: int, name: str) -> np.ndarray:
+    """``a`` as a C-contiguous float64 (n,) array of finite values, else ``ValueError`` naming ``name``."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (n,) and a.flags.c_contiguous:
+        # the common case, checked without dtype inspection (per-trial call overhead)
+        if not np.isfinite(a).all():
+            raise ValueError(f"{name} contains NaN or infinity")
+        return a
+    arr = np.asarray(a)
+    if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise ValueError(f"{name} must be a real float array, got dtype {arr.dtype}")
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must be shaped ({n},), got {arr.shape}")
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name} contains NaN or infinity")
-    return a
+    return arr
 
 
 @dataclass(frozen=True)
@@ -302,7 +307,7 @@ class ClosedLoopTask:
         if not isinstance(self.code, PopulationCode):
             raise ValueError(f"task.code must be a PopulationCode, got {type(self.code).__name__}")
         J = len(np.atleast_1d(np.asarray(self.bias)))
-        bias, span, start = (_real_vector(getattr(self, k), J, f"task.{k}") for k in ("bias", "range_", "start"))
+        bias, span, start = (real_vector(getattr(self, k), J, f"task.{k}") for k in ("bias", "range_", "start"))
         if (span == 0).any():
             raise ValueError(f"task.range_ must be non-zero for every output, got {span}")
         if self.input_map is None and self.code.n_groups != J:
