@@ -474,10 +474,12 @@ def _help(default: Any, p: Param) -> str:
 
 @dataclass
 class Outputs:
-    """What a chapter's ``outputs`` function gives back: lines to print and files written."""
+    """What a chapter's ``outputs`` function gives back: lines to print, files written and the report's
+    rows (a chapter's combine function reads the rows of several root seeds)."""
 
     lines: list = field(default_factory=list)
     files: list = field(default_factory=list)
+    rows: list = field(default_factory=list)
 
 
 @dataclass
@@ -496,6 +498,8 @@ class Chapter:
     experiment: Callable
     outputs: Callable
     folder: Callable
+    combine: Callable | None = None
+    """combine({seed: Outputs}, folder) -> Outputs: what ``--seeds`` writes after running every seed."""
 
     def parser(self) -> argparse.ArgumentParser:
         ap = argparse.ArgumentParser(prog=self.prog, description=self.description,
@@ -526,6 +530,10 @@ class Chapter:
         run.add_argument("--no-figures", action="store_true", help="skip the figures (the report is still written)")
         run.add_argument("--author-data", default=None, help="the author's data folder (or set LSMARM_AUTHOR_DATA)")
         run.add_argument("--quiet", action="store_true", help="no progress bars")
+        if any(n == "seed" for n, _, _ in self.config.params()):
+            run.add_argument("--seeds", default=None, metavar="S1,S2,...",
+                             help="run the whole chapter once per root seed (overrides --seed) and write each "
+                                  "conclusion's verdict per seed")
         return ap
 
     def config_from(self, args: argparse.Namespace) -> tuple[str, ChapterConfig]:
@@ -549,6 +557,17 @@ class Chapter:
         args = self.parser().parse_args(argv)
         try:
             preset, cfg = self.config_from(args)
+            seeds = None
+            if getattr(args, "seeds", None):
+                try:
+                    seeds = [int(x) for x in str(args.seeds).split(",") if x.strip()]
+                except ValueError:
+                    raise ValueError(f"--seeds {args.seeds!r} must be comma-separated integers") from None
+                if not seeds or len(set(seeds)) != len(seeds):
+                    raise ValueError(f"--seeds {args.seeds!r} must name at least one seed, each once")
+                configs = [cfg.replace(seed=s) for s in seeds]
+            else:
+                configs = [cfg]
             workers = check_workers(args.workers)
             out = Path(args.out)
             if out.exists() and not out.is_dir():
@@ -557,21 +576,32 @@ class Chapter:
             print(f"error: {e}", file=sys.stderr)
             return 2
         t0 = time.perf_counter()
-        try:
-            exp = self.experiment(cfg, args.author_data)
-            result = exp.run(out=out, workers=workers, progress=not args.quiet)
-        except (ValueError, FileNotFoundError) as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
-        except KeyboardInterrupt:
-            print(f"\ninterrupted: finished trials are stored under {out}/; run the same command again to "
-                  "resume", file=sys.stderr)
-            return 130
-        folder = Path(self.folder(cfg, preset, args.figures))
-        res = self.outputs(result, folder, figures=not args.no_figures)
-        for line in res.lines:
-            print(line)
-        print(f"results: {result.store.folder}; {time.perf_counter() - t0:.1f} s")
+        done = {}
+        for c in configs:
+            try:
+                exp = self.experiment(c, args.author_data)
+                result = exp.run(out=out, workers=workers, progress=not args.quiet)
+            except (ValueError, FileNotFoundError) as e:
+                print(f"error: {e}", file=sys.stderr)
+                return 2
+            except KeyboardInterrupt:
+                print(f"\ninterrupted: finished trials are stored under {out}/; run the same command again to "
+                      "resume", file=sys.stderr)
+                return 130
+            folder = Path(self.folder(c, preset, args.figures))
+            if seeds is not None and args.figures and c.seed != self.presets[preset].seed:
+                folder = folder / f"seed-{c.seed}"  # (without --figures the folder names the seed already)
+            res = self.outputs(result, folder, figures=not args.no_figures)
+            if seeds is not None:
+                print(f"== root seed {c.seed}")
+            for line in res.lines:
+                print(line)
+            print(f"results: {result.store.folder}; {time.perf_counter() - t0:.1f} s")
+            done[c.seed if seeds is not None else None] = res
+        if seeds is not None and self.combine is not None:
+            base = Path(self.folder(cfg.replace(seed=self.presets[preset].seed), preset, args.figures))
+            for line in self.combine(done, base).lines:
+                print(line)
         return 0
 
 

@@ -60,7 +60,7 @@ def test_help_is_generated_from_the_config(capsys):
 
 
 def test_tiny_run_end_to_end(tmp_path):
-    cfg = Ch5Config(shapes=("square",), train_trials=2, test_trials=2, steps=60, n_liquids=2)
+    cfg = Ch5Config(shapes=("square",), train_trials=2, test_trials=2, large_trials=4, steps=60, n_liquids=2)
     res = experiment.run(cfg, out=tmp_path / "r", workers=1, progress=False)
     a = experiment.analyse(res)["square"]
     for m in ("parallel", "serial"):
@@ -71,8 +71,10 @@ def test_tiny_run_end_to_end(tmp_path):
     assert res.readout(liquid=1).coef.shape == (4, 600)
     md, js = report.write(res, experiment.analyse(res), tmp_path / "fig")
     rows = json.loads(js.read_text())["rows"]
-    assert {"quantity", "thesis", "ours", "ci_low", "ci_high", "verdict"} <= set(rows[0])
+    assert {"quantity", "thesis", "ours", "median", "interval", "percentile", "verdict"} <= set(rows[0])
     assert "square parallel: normalised DTW mean" in md.read_text()
+    assert a["n"] == 2 and a["N"] == 4 and a["raw_all"]["parallel"].shape == (4,)
+    assert np.array_equal(a["raw"]["parallel"], a["raw_all"]["parallel"][:2])
     # resuming the same configuration runs nothing new and gives the same numbers
     res2 = experiment.run(cfg, out=tmp_path / "r", workers=1, progress=False)
     b = experiment.analyse(res2)["square"]
@@ -81,7 +83,7 @@ def test_tiny_run_end_to_end(tmp_path):
 
 @pytest.mark.slow
 def test_reduced_chapter_parallel_beats_serial_on_the_square(tmp_path):
-    cfg = Ch5Config(shapes=("square",), train_trials=20, test_trials=6)
+    cfg = Ch5Config(shapes=("square",), train_trials=20, test_trials=6, large_trials=0)
     res = experiment.run(cfg, out=tmp_path, workers=2, progress=False)
     a = experiment.analyse(res)["square"]
     assert a["raw"]["parallel"].mean() < a["raw"]["serial"].mean()
@@ -91,11 +93,14 @@ def test_author_readouts_on_our_liquids_reproduce_the_pipeline(tmp_path, author_
     """The author's trained readouts, run on our re-created liquids with our kernel, draw the square:
     the most direct check that liquid, encoding, filter and readout application are the thesis's.
     (Random readouts never get below ~100 m; the independent re-implementation measured 21.6 / 67.2.)"""
-    cfg = Ch5Config(shapes=("square",), readouts="author", test_trials=6)
+    cfg = Ch5Config(shapes=("square",), readouts="author", test_trials=6, large_trials=0)
     res = experiment.run(cfg, out=tmp_path, workers=1, progress=False, author_data=author_data)
     a = experiment.analyse(res)["square"]
-    assert a["raw"]["parallel"].mean() < 45.0
-    assert a["raw"]["parallel"].mean() < a["raw"]["serial"].mean()
+    # measured 25.52 m (trials 17.2-29.1 m) and serial 93.05 m with this code; no BLAS runs here and the
+    # kernel gives the same bits on every instruction set, so the +-0.5 m margin only absorbs libm's exp
+    assert 25.02 < a["raw"]["parallel"].mean() < 26.02
+    assert a["raw"]["parallel"].max() < 30.0
+    assert 92.5 < a["raw"]["serial"].mean() < 93.6
 
 
 def test_changed_parameters_get_their_own_result_folder():

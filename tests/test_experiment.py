@@ -100,12 +100,13 @@ def test_chapter5_gives_the_results_written_before_the_experiment_layer(tmp_path
 
     configs = []
     if blas_signature() == BASELINE["blas"]:
-        configs += [Ch5Config(shapes=("square",), train_trials=2, test_trials=2, steps=60, n_liquids=2),
+        configs += [Ch5Config(shapes=("square",), train_trials=2, test_trials=2, steps=60, n_liquids=2,
+                              large_trials=0),
                     Ch5Config(shapes=("triangle", "circle"), train_trials=3, test_trials=3, steps=120, n_liquids=3,
-                              seed=5)]
+                              seed=5, large_trials=0)]
     author = os.environ.get("LSMARM_AUTHOR_DATA")
     if author and Path(author).exists():
-        configs.append(Ch5Config(shapes=("square",), readouts="author", test_trials=2, steps=100))
+        configs.append(Ch5Config(shapes=("square",), readouts="author", test_trials=2, steps=100, large_trials=0))
     if not configs:
         pytest.skip(f"nothing comparable here: the baseline's readouts were fitted by BLAS {BASELINE['blas']} "
                     f"(this machine: {blas_signature()}) and the author's data is absent")

@@ -20,4 +20,4 @@ CHAPTER = Chapter(
     description="Chapter 5 of the thesis: parallel vs serial ensembles of liquids drawing shapes with Baxter "
                 "(report and figures in figures/ch5/).",
     config=Ch5Config, presets=_outputs.PRESETS, experiment=_experiment,
-    outputs=_outputs.outputs, folder=_outputs.folder)
+    outputs=_outputs.outputs, folder=_outputs.folder, combine=_outputs.combine)

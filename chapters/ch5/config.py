@@ -32,15 +32,36 @@ THESIS_RESULTS = {
     "dtw_norm": {"square": {"parallel": 0.20, "serial": 0.56}, "circle": {"parallel": 0.08, "serial": 0.50},
                  "triangle": {"parallel": 0.05, "serial": 0.58}},
     # raw DTW means in metres (the author's stored V-REP results, IJCNN2016
-    # BaxterArm_VREP_simulation_data/{shape}/baxter_xyz_dtw_{parallel,true_serial}.pickle)
+    # BaxterArm_VREP_simulation_data/{shape}/baxter_xyz_dtw_{parallel,true_serial}.pickle; the circle's
+    # serial mean is 65.9248)
     "dtw_raw": {"square": {"parallel": 29.35, "serial": 82.92}, "triangle": {"parallel": 8.53, "serial": 95.52},
-                "circle": {"parallel": 10.33, "serial": 65.93}},
-    # Z max-delta in mm (thesis section 5.3.4)
-    "z_max_delta_mm": {"square": {"parallel": 1.12, "serial": 7.92}, "circle": {"parallel": 2.10, "serial": 5.09},
+                "circle": {"parallel": 10.33, "serial": 65.92}},
+    # Z max-delta in mm (thesis section 5.3.4); the circle's parallel value contradicts the caption of
+    # Figure 5.24 (Z original 739.62, max 739.99, min 739.07 mm: a max-delta of 0.55 mm)
+    "z_max_delta_mm": {"square": {"parallel": 1.12, "serial": 7.92},
+                       "circle": {"parallel": {"text (section 5.3.4)": 2.10, "Figure 5.24 caption": 0.55},
+                                  "serial": 5.09},
                        "triangle": {"parallel": 0.71, "serial": 6.35}},
-    # Z original in mm (thesis Figures 5.22-5.27)
+    # Z original, maximum and minimum in mm (captions of thesis Figures 5.22-5.27)
     "z_original_mm": {"square": 739.93, "circle": 739.62, "triangle": 739.93},
+    "z_max_mm": {"square": {"parallel": 740.74, "serial": 740.64}, "circle": {"parallel": 739.99, "serial": 741.44},
+                 "triangle": {"parallel": 740.49, "serial": 740.25}},
+    "z_min_mm": {"square": {"parallel": 738.81, "serial": 732.01}, "circle": {"parallel": 739.07, "serial": 734.53},
+                 "triangle": {"parallel": 739.22, "serial": 733.58}},
+    "z_figure": {("square", "parallel"): "5.22", ("square", "serial"): "5.23", ("circle", "parallel"): "5.24",
+                 ("circle", "serial"): "5.25", ("triangle", "parallel"): "5.26", ("triangle", "serial"): "5.27"},
 }
+"""The numbers the thesis reports (typed from its text; nothing of ours is ever taken from here)."""
+
+GOOD_DTW_M = 20.0
+"""A trial is *good* (it draws the shape) when its raw DTW is under 20 m: the good trials of every
+shape and mode cost 2-15 m, the ones that leave the shape 50 m or more (thesis Figures 5.19-5.21)."""
+STUCK_DTW_M = 50.0
+"""A parallel trial is *stuck* (thesis section 5.3.2: it "got stuck in a constant value") when its raw
+DTW is 50 m or more."""
+COVERAGE_MM = 20.0
+"""A point of the shape is *reached* when the pen passes within 20 mm of it (the coverage of a trial is
+the fraction of the shape's points it reaches)."""
 
 AUTHOR_READOUTS_REIMPLEMENTATION = {
     # raw DTW means (m) an independent re-implementation of the author's pipeline (Bee step order,
@@ -63,8 +84,10 @@ class Ch5Config(ChapterConfig):
 
     shapes: tuple = param(SHAPES, "shapes to draw", choices=SHAPES)
     train_trials: int = param(100, "teacher-forced training trials per liquid", low=1, high=10000)
-    test_trials: int = param(10, "parallel and serial closed-loop test trials per shape", low=2, high=10000,
-                             flag="--trials")
+    test_trials: int = param(10, "parallel and serial closed-loop test trials per shape (the thesis-sized "
+                             "sample the figures show)", low=2, high=10000, flag="--trials")
+    large_trials: int = param(100, "trials per shape and mode of the large run the verdicts resample (its "
+                              "first test_trials are the thesis-sized sample; 0 = none)", low=0, high=100000)
     steps: int = param(2000, "closed-loop steps per test trial (2 ms each)", low=1, high=100000)
     train_steps: int = param(1000, "teacher samples used for training", low=10, high=1000)
     noise_sigma: float = param(1.0, "noise current sigma", unit="nA", low=0.0, high=100.0, flag="--noise")
@@ -81,9 +104,12 @@ class Ch5Config(ChapterConfig):
                          choices=TEACHERS)
 
     def check(self) -> None:
+        if 0 < self.large_trials < 2 * self.test_trials:
+            raise ValueError(f"large_trials={self.large_trials} must be 0 or at least twice test_trials="
+                             f"{self.test_trials} (the verdicts draw test_trials-sized samples from it)")
         if self.readouts == "author" and (self.liquids != "thesis" or self.n_liquids != 5):
             raise ValueError("readouts='author' needs liquids='thesis' and n_liquids=5 (the author's liquids)")
 
 
 THESIS = Ch5Config()
-DEMO = Ch5Config(shapes=("square",), train_trials=20, test_trials=5)
+DEMO = Ch5Config(shapes=("square",), train_trials=20, test_trials=5, large_trials=20)

@@ -29,7 +29,7 @@ from lsmarm.readout import RidgeAccumulator, baxter_training_rows
 from lsmarm.runner import spawn_generators
 from lsmarm.tasks import shape_path
 
-from .config import LIQUID_SEEDS, SERIAL_LIQUID, Ch5Config
+from .config import COVERAGE_MM, LIQUID_SEEDS, SERIAL_LIQUID, Ch5Config
 
 MODES = ("parallel", "serial")
 
@@ -135,6 +135,9 @@ class Ch5Experiment(Experiment):
     def test_conditions(self) -> list[Condition]:
         return [Condition(shape=s, mode=m) for s in self.config.shapes for m in self.modes]
 
+    def test_trials(self, condition: Condition) -> int:
+        return test_trials(self.config)
+
     def ensemble(self, condition: Condition, trial: int, seed: int) -> Ensemble:
         cfg = self.config
         setup = self.shapes[condition.shape]
@@ -177,20 +180,47 @@ def start_tip(setup: ShapeSetup) -> np.ndarray:
     return np.asarray(pen_tip(setup.teacher[0]), dtype=np.float64)
 
 
+def test_trials(config: Ch5Config) -> int:
+    """Trials per shape and mode: the large run (its first ``test_trials`` are the thesis-sized sample)."""
+    return max(config.test_trials, config.large_trials)
+
+
+def coverage(tip_xy: np.ndarray, reference: np.ndarray, tol_mm: float = COVERAGE_MM) -> float:
+    """The fraction of the shape's points the pen passes within ``tol_mm`` of (XY, m)."""
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(tip_xy).query(reference)
+    return float(np.mean(d <= tol_mm / 1000.0))
+
+
 def analyse(result: RunResult) -> dict[str, dict]:
-    """Per shape: tips (translated), raw and normalised DTW, Z max-deltas (mm) per mode, Welch test."""
+    """Per shape and mode, over every stored trial (the large run; ``n`` = the thesis-sized sample):
+    the tips translated by the shape's offset, raw DTW (m), the drawing-phase DTW (the pen's first
+    len(shape) samples only, m), Z max-delta, maximum and minimum (mm), coverage; the thesis-sized
+    sample's normalised DTW and Welch test."""
+    cfg = result.config
+    n = cfg.test_trials
     out = {}
     for shape, setup in result.experiment.shapes.items():
         tips = {m: result.stack("tip", shape=shape, mode=m) for m in MODES}
         offset = setup.reference[0] - tips["parallel"][0, 0, :2]
         z0 = start_tip(setup)[2]
-        raw = {m: np.array([dtw(setup.reference, t[:, :2] + offset) for t in tips[m]]) for m in MODES}
-        top = max(raw[m].max() for m in MODES)
+        ref = setup.reference
+        T = ref.shape[0]
+        raw = {m: np.array([dtw(ref, t[:, :2] + offset) for t in tips[m]]) for m in MODES}
+        draw = {m: np.array([dtw(ref, t[:T, :2] + offset) for t in tips[m]]) for m in MODES}
+        top = max(raw[m][:n].max() for m in MODES)
         zdelta = {m: 1000.0 * np.abs(tips[m][:, :, 2] - z0).max(axis=1) for m in MODES}
         out[shape] = {
-            "tips": tips, "offset": offset, "z0": z0, "raw": raw,
-            "norm": {m: raw[m] / top for m in MODES}, "z_max_delta_mm": zdelta,
-            "welch": welch(raw["parallel"], raw["serial"]),
+            "n": n, "N": int(tips["parallel"].shape[0]), "tips": {m: tips[m][:n] for m in MODES},
+            "tips_all": tips, "offset": offset, "z0": z0,
+            "raw_all": raw, "raw": {m: raw[m][:n] for m in MODES}, "draw_all": draw,
+            "norm": {m: raw[m][:n] / top for m in MODES},
+            "z_max_delta_mm_all": zdelta, "z_max_delta_mm": {m: zdelta[m][:n] for m in MODES},
+            "z_max_mm_all": {m: 1000.0 * tips[m][:, :, 2].max(axis=1) for m in MODES},
+            "z_min_mm_all": {m: 1000.0 * tips[m][:, :, 2].min(axis=1) for m in MODES},
+            "coverage_all": {m: np.array([coverage(t[:, :2] + offset, ref) for t in tips[m]]) for m in MODES},
+            "welch": welch(raw["parallel"][:n], raw["serial"][:n]),
         }
     return out
 
@@ -209,7 +239,7 @@ def extra_outputs(result: RunResult, analysis: dict, folder: str | Path, author_
     for shape, a in analysis.items():
         setup = result.experiment.shapes[shape]
         for m in MODES:
-            cmds = list(result.stack("command", shape=shape, mode=m))
+            cmds = list(result.stack("command", shape=shape, mode=m)[: a["n"]])
             reps = [baxter.replay(c) for c in cmds]
             costs = np.array([dtw(setup.reference, r.tip[:, :2] + a["offset"]) for r in reps])
             err = np.concatenate([r.tip_error for r in reps])

@@ -46,10 +46,11 @@ def fig_shapes(folder: Path) -> list[Path]:
     """5.4: the three shapes (m)."""
     fig, ax = plt.subplots(figsize=(5, 5))
     for s in ("square", "circle", "triangle"):
-        p = shape_path(s)
-        ax.plot(p[:, 0], p[:, 1], color=COLOURS[s], label=s)
-    ax.set(xlabel="X (m)", ylabel="Y (m)", title="Figure 5.4: shapes taught to the robot", aspect="equal")
-    ax.legend()
+        p = shape_path(s)[::5]  # every fifth sample (10 ms apart): the dots' spacing shows the velocity profile
+        ax.plot(p[:, 0], p[:, 1], ".", ms=3, color=COLOURS[s], label=s)
+    ax.set(xlabel="X (m)", ylabel="Y (m)", title="Figure 5.4: shapes taught to the robot (every 10 ms)",
+           aspect="equal")
+    ax.legend(loc="center")
     return _save(fig, folder, "fig5_4_shapes")
 
 
@@ -70,17 +71,19 @@ def fig_triangle_teacher(folder: Path, setup) -> list[Path]:
 
 
 def fig_normalisation(folder: Path, setup) -> list[Path]:
-    """5.6: a joint before and after the bias/range normalisation that fits the code's range."""
+    """5.6: the triangle's joints before normalisation (rad) and as the input neurons that encode them
+    (indices 0-149 of each joint's grid), as the thesis's Figure 5.6 shows them."""
+    from lsmarm.encoding import baxter_code
+
+    code = baxter_code()
     t = np.arange(setup.teacher.shape[0]) * DT_S
-    norm = normalise(setup.teacher, setup.bias, setup.span)
+    idx = code.indices(normalise(setup.teacher, setup.bias, setup.span)) % code.group_size
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     for j, name in enumerate(("S0", "S1", "E1", "W1")):
         axes[0].plot(t, setup.teacher[:, j], label=name)
-        axes[1].plot(t, norm[:, j], label=name)
+        axes[1].plot(t, idx[:, j], label=name)
     axes[0].set(xlabel="time (s)", ylabel="joint angle (rad)", title="raw")
-    axes[1].set(xlabel="time (s)", ylabel="normalised value (1)", title="normalised (input code spans [-1, 1])")
-    axes[1].axhline(1, ls=":", c="k")
-    axes[1].axhline(-1, ls=":", c="k")
+    axes[1].set(xlabel="time (s)", ylabel="input neuron index (0-149)", title="normalised and encoded", ylim=(-5, 154))
     axes[1].legend(ncol=2)
     fig.suptitle(f"Figure 5.6: input normalisation ({setup.shape})")
     return _save(fig, folder, "fig5_6_normalisation")
@@ -91,28 +94,32 @@ def fig_overlay(folder: Path, shape: str, mode: str, setup, a) -> list[Path]:
     fig, ax = plt.subplots(figsize=(5, 5))
     for k, tip in enumerate(a["tips"][mode]):
         xy = tip[:, :2] + a["offset"]
-        ax.plot(xy[:, 0], xy[:, 1], lw=0.8, label=f"trial {k}")
+        ax.plot(xy[:, 0], xy[:, 1], lw=0.8, color=f"C{k % 10}", label=f"trial {k}")
     ax.plot(setup.reference[:, 0], setup.reference[:, 1], "k--", lw=1.5, label="original")
     num = OVERLAY[(shape, mode)]
     ax.set(xlabel="X (m)", ylabel="Y (m)", aspect="equal", title=f"Figure {num}: {shape}, {MODE_LABEL[mode]}")
-    ax.legend(fontsize=6, ncol=2)
+    ax.legend(fontsize=6, ncol=6, loc="upper center", bbox_to_anchor=(0.5, -0.14))  # below the axes: it never
+    # covers a trial
     return _save(fig, folder, f"fig{num.replace('.', '_')}_{shape}_{mode}_overlay")
 
 
 def fig_xy_time(folder: Path, shape: str, mode: str, setup, a) -> list[Path]:
     """5.13-5.18: X and Y against time for every trial."""
     fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
-    for tip in a["tips"][mode]:
+    for k, tip in enumerate(a["tips"][mode]):
         xy = tip[:, :2] + a["offset"]
         t = np.arange(xy.shape[0]) * DT_S
-        axes[0].plot(t, xy[:, 0], lw=0.7)
-        axes[1].plot(t, xy[:, 1], lw=0.7)
+        axes[0].plot(t, xy[:, 0], lw=0.7, color=f"C{k % 10}", label=f"trial {k}")
+        axes[1].plot(t, xy[:, 1], lw=0.7, color=f"C{k % 10}")
     tr = np.arange(setup.reference.shape[0]) * DT_S
     axes[0].plot(tr, setup.reference[:, 0], "k--")
     axes[1].plot(tr, setup.reference[:, 1], "k--")
     num = XY_TIME[(shape, mode)]
     axes[0].set(ylabel="X (m)", title=f"Figure {num}: {shape}, {MODE_LABEL[mode]}")
     axes[1].set(ylabel="Y (m)", xlabel="time (s)")
+    axes[1].legend(*axes[0].get_legend_handles_labels(), fontsize=6, ncol=6, loc="upper center",
+                   bbox_to_anchor=(0.5, -0.3))  # trial k: the same
+    # colour as in the overlay figure
     return _save(fig, folder, f"fig{num.replace('.', '_')}_{shape}_{mode}_xy_time")
 
 
@@ -174,7 +181,7 @@ def make_all(result, analysis: dict, folder: str | Path) -> tuple[list[Path], li
     paths += fig_shapes(folder)
     if "triangle" in shapes:
         paths += fig_triangle_teacher(folder, shapes["triangle"])
-    paths += fig_normalisation(folder, shapes[next(iter(shapes))])
+    paths += fig_normalisation(folder, shapes["triangle"] if "triangle" in shapes else shapes[next(iter(shapes))])
     for shape, a in analysis.items():
         for m in MODES:
             paths += fig_overlay(folder, shape, m, shapes[shape], a)

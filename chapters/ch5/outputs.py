@@ -39,11 +39,22 @@ def outputs(result: RunResult, folder: Path, figures: bool = True) -> Outputs:
             sections.append(("Warnings", "\n".join(f"- {w}" for w in warnings)))
         res.files += paths
         res.lines.append(f"{len(paths)} figure files in {folder}/")
-    md, js = report.write(result, analysis, folder, sections)
+    res.rows = report.rows(result, analysis)
+    md, js = report.write(result, analysis, folder, sections, report_rows=res.rows)
     res.files += [md, js]
     for shape, a in analysis.items():
         for m in experiment.MODES:
-            res.lines.append(f"{shape:9s} {m:8s}: raw DTW mean {a['raw'][m].mean():7.2f} m, normalised "
+            good = 100 * (a["raw_all"][m] < 20.0).mean()
+            res.lines.append(f"{shape:9s} {m:8s}: raw DTW mean {a['raw'][m].mean():7.2f} m (n {a['n']}), "
+                             f"{a['raw_all'][m].mean():7.2f} m (N {a['N']}, {good:.0f} % good), normalised "
                              f"{a['norm'][m].mean():.2f}, Z max-delta {a['z_max_delta_mm'][m].max():.2f} mm")
     res.lines.append(f"report: {md} (and {js.name})")
     return res
+
+
+def combine(per_seed: dict, folder: Path) -> Outputs:
+    """``--seeds``: every conclusion's verdict per root seed (figures/ch5/seeds.{md,json})."""
+    from chapters.reporting import write_seed_table
+
+    md, js = write_seed_table(folder, "Chapter 5", {s: o.rows for s, o in per_seed.items()})
+    return Outputs(lines=[f"conclusions per seed: {md} (and {js.name})"], files=[md, js])

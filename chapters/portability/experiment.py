@@ -44,7 +44,7 @@ GOAL = 0.10
 def row_config(row: str, config: PortabilityConfig) -> Ch5Config:
     """Chapter 5's configuration of one row: the square, its counts, the row's backend."""
     return Ch5Config(shapes=("square",), train_trials=config.train_trials, test_trials=config.test_trials,
-                     steps=2000, backend=ROWS[row]["backend"], seed=config.seed)
+                     large_trials=0, steps=2000, backend=ROWS[row]["backend"], seed=config.seed)
 
 
 class RowExperiment(Ch5Experiment):
@@ -67,7 +67,10 @@ class RowExperiment(Ch5Experiment):
                        for k, v in self.shapes.items()}
 
     def store_config(self) -> dict:
-        return {**self.config.to_dict(), "row": self.row}
+        # the row's seeds derive from its store's name, a hash of this: large_trials (always 0 here) is left
+        # out so that the rows keep the seeds they had before chapter 5 gained its large runs
+        cfg = {k: v for k, v in self.config.to_dict().items() if k != "large_trials"}
+        return {**cfg, "row": self.row}
 
     def store_name(self) -> str:
         return experiment_name(f"spinnaker-study-{self.row}{'-quick' if self.study.quick else ''}", self.store_config())
