@@ -5,6 +5,7 @@ PY       := $(VENV)/bin/python
 STAMP    := $(VENV)/.lsmarm-installed
 OUT      ?= results
 WORKERS  ?=
+SEEDS    ?=
 AUTHOR_DATA ?= $(if $(wildcard ../shared/author-data),../shared/author-data,)
 export LSMARM_AUTHOR_DATA ?= $(AUTHOR_DATA)
 export MPLBACKEND ?= Agg
@@ -38,8 +39,8 @@ demo: install ## quick chapter-5 demo: the square, parallel vs serial, reduced t
 $(NOT_BUILT): install
 	@echo "make $@: not built yet (see the open issues); nothing was run" >&2; exit 2
 
-chapter5: install ## chapter 5 at the thesis's trial counts: report and figures in figures/ch5/ (+ author-readouts/ when the author's data is there)
-	$(PY) -m chapters.ch5 --out $(OUT) $(if $(WORKERS),--workers $(WORKERS))
+chapter5: install ## chapter 5 at the thesis's trial counts (+ large runs): report and figures in figures/ch5/ (+ author-readouts/; SEEDS=0,1,2 for per-seed conclusions)
+	$(PY) -m chapters.ch5 --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SEEDS),--seeds $(SEEDS))
 	@if [ -n "$$LSMARM_AUTHOR_DATA" ]; then \
 	  $(PY) -m chapters.ch5 --readouts author --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)); \
 	else echo "(author data not found: skipping the author-readout validation; set LSMARM_AUTHOR_DATA)"; fi

@@ -53,9 +53,12 @@ THESIS_RESULTS = {
 }
 """The numbers the thesis reports (typed from its text; nothing of ours is ever taken from here)."""
 
-GOOD_DTW_M = 20.0
-"""A trial is *good* (it draws the shape) when its raw DTW is under 20 m: the good trials of every
-shape and mode cost 2-15 m, the ones that leave the shape 50 m or more (thesis Figures 5.19-5.21)."""
+GOOD_DTW_M = {"square": 40.0, "triangle": 20.0, "circle": 20.0}
+"""A trial is *good* (it draws the shape) when its raw DTW is under its shape's threshold (m). Each sits
+between the author's good V-REP trials and his stuck ones (IJCNN2016 BaxterArm_VREP_simulation_data/
+{shape}/tests/baxter_xyz_dtw_parallel.pickle): square good 18-31 m (the hold after the drawing adds
+about 25 m), stuck 51 m; triangle good 5-14 m; circle good 3-4 m, stuck 29 and 49 m. Our trials are
+bimodal the same way (run-away trials cost 50 m or more)."""
 STUCK_DTW_M = 50.0
 """A parallel trial is *stuck* (thesis section 5.3.2: it "got stuck in a constant value") when its raw
 DTW is 50 m or more."""

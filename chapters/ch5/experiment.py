@@ -193,10 +193,29 @@ def coverage(tip_xy: np.ndarray, reference: np.ndarray, tol_mm: float = COVERAGE
     return float(np.mean(d <= tol_mm / 1000.0))
 
 
+def moving_path(tip_xy: np.ndarray, min_step_mm: float = 1.0) -> np.ndarray:
+    """The pen's path with its stationary samples dropped: a sample is kept when it lies at least
+    ``min_step_mm`` from the last one kept (the first always is). The DTW of the shape against it is
+    the cost of the path drawn, without the hold after the drawing (or a stuck phase), where every
+    one of hundreds of samples at rest adds its distance to the shape's last point."""
+    import math
+
+    xs, ys = tip_xy[:, 0].tolist(), tip_xy[:, 1].tolist()
+    keep = [0]
+    lx, ly = xs[0], ys[0]
+    step = min_step_mm / 1000.0
+    for k in range(1, len(xs)):
+        if math.hypot(xs[k] - lx, ys[k] - ly) >= step:
+            keep.append(k)
+            lx, ly = xs[k], ys[k]
+    return tip_xy[keep]
+
+
 def analyse(result: RunResult) -> dict[str, dict]:
     """Per shape and mode, over every stored trial (the large run; ``n`` = the thesis-sized sample):
-    the tips translated by the shape's offset, raw DTW (m), the drawing-phase DTW (the pen's first
-    len(shape) samples only, m), Z max-delta, maximum and minimum (mm), coverage; the thesis-sized
+    the tips translated by the shape's offset, raw DTW (m), the path cost (DTW against the pen's path
+    without its stationary samples, :func:`moving_path`, m), Z max-delta, maximum and minimum (mm),
+    coverage; the thesis-sized
     sample's normalised DTW and Welch test."""
     cfg = result.config
     n = cfg.test_trials
@@ -206,9 +225,8 @@ def analyse(result: RunResult) -> dict[str, dict]:
         offset = setup.reference[0] - tips["parallel"][0, 0, :2]
         z0 = start_tip(setup)[2]
         ref = setup.reference
-        T = ref.shape[0]
         raw = {m: np.array([dtw(ref, t[:, :2] + offset) for t in tips[m]]) for m in MODES}
-        draw = {m: np.array([dtw(ref, t[:T, :2] + offset) for t in tips[m]]) for m in MODES}
+        draw = {m: np.array([dtw(ref, moving_path(t[:, :2]) + offset) for t in tips[m]]) for m in MODES}
         top = max(raw[m][:n].max() for m in MODES)
         zdelta = {m: 1000.0 * np.abs(tips[m][:, :, 2] - z0).max(axis=1) for m in MODES}
         out[shape] = {

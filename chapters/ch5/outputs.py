@@ -44,7 +44,9 @@ def outputs(result: RunResult, folder: Path, figures: bool = True) -> Outputs:
     res.files += [md, js]
     for shape, a in analysis.items():
         for m in experiment.MODES:
-            good = 100 * (a["raw_all"][m] < 20.0).mean()
+            from .config import GOOD_DTW_M
+
+            good = 100 * (a["raw_all"][m] < GOOD_DTW_M[shape]).mean()
             res.lines.append(f"{shape:9s} {m:8s}: raw DTW mean {a['raw'][m].mean():7.2f} m (n {a['n']}), "
                              f"{a['raw_all'][m].mean():7.2f} m (N {a['N']}, {good:.0f} % good), normalised "
                              f"{a['norm'][m].mean():.2f}, Z max-delta {a['z_max_delta_mm'][m].max():.2f} mm")

@@ -13,7 +13,11 @@ from chapters import reporting as R
 from .config import (AUTHOR_READOUTS_REIMPLEMENTATION, COVERAGE_MM, GOOD_DTW_M, STUCK_DTW_M, THESIS_RESULTS)
 from .experiment import MODES
 
-GOOD = (GOOD_DTW_M, f"good: raw DTW under {GOOD_DTW_M:g} m")
+
+
+def good(shape: str) -> tuple[float, str]:
+    """(threshold, definition) of a good trial of ``shape`` (:data:`GOOD_DTW_M`)."""
+    return GOOD_DTW_M[shape], f"good: raw DTW under {GOOD_DTW_M[shape]:g} m"
 
 
 def _norm_mean(par: np.ndarray, ser: np.ndarray, mode: str) -> float:
@@ -41,14 +45,15 @@ def shape_rows(result, shape: str, a: dict) -> list[R.Row]:
             r.verdict = "n/a (no large run)"
         rows.append(r)
         r = R.statistic_row(f"{shape} {m}: raw DTW mean", T["dtw_raw"][shape][m], raw[:n], raw if large else None,
-                            unit="m", success=GOOD, seed=cfg.seed,
+                            unit="m", success=good(shape), seed=cfg.seed,
                             note="thesis: the mean of the author's stored V-REP costs")
         if cfg.readouts == "author":
             r.extra["reimplementation"] = AUTHOR_READOUTS_REIMPLEMENTATION[shape][m]
         rows.append(r)
-        rows.append(R.statistic_row(f"{shape} {m}: drawing-phase DTW mean", None, a["draw_all"][m][:n],
+        rows.append(R.statistic_row(f"{shape} {m}: path DTW mean", None, a["draw_all"][m][:n],
                                     a["draw_all"][m] if large else None, unit="m", seed=cfg.seed,
-                                    note="the pen's first len(shape) samples only: the raw cost without the hold"))
+                                    note="against the pen's path without its samples at rest (steps under 1 mm): "
+                                         "the raw cost without the hold"))
     for m in MODES:
         rows.append(R.statistic_row(f"{shape} {m}: Z max-delta", T["z_max_delta_mm"][shape][m],
                                     a["z_max_delta_mm_all"][m][:n], a["z_max_delta_mm_all"][m] if large else None,
@@ -93,18 +98,19 @@ def claim_rows(result, analysis: dict) -> list[R.Row]:
         n = a["n"]
         for m, thesis, text in (("serial", 1, "resembles the triangle in only one of ten trials (5.3.1)"),
                                 ("parallel", n, "for all trials the triangle shape almost matches (5.3.1)")):
-            good = a["raw_all"][m] < GOOD_DTW_M
-            r = R.count_row(f"triangle {m}: good trials among {n}", min(thesis, n), good[:n],
-                            good if a["N"] >= 2 * n else None, GOOD[1], note=text, seed=cfg.seed)
-            r.ours = int(good[:n].sum())
+            ok = a["raw_all"][m] < GOOD_DTW_M["triangle"]
+            r = R.count_row(f"triangle {m}: good trials among {n}", min(thesis, n), ok[:n],
+                            ok if a["N"] >= 2 * n else None, good("triangle")[1], note=text, seed=cfg.seed)
+            r.ours = int(ok[:n].sum())
             rows.append(r)
     if set(sh) == {"square", "triangle", "circle"}:
-        per10 = {s: 10 * float(np.mean(sh[s]["raw_all"]["serial"] < GOOD_DTW_M)) for s in sh}
+        per10 = {s: 10 * float(np.mean(sh[s]["raw_all"]["serial"] < GOOD_DTW_M[s])) for s in sh}
         holds = per10["circle"] > 1 and all(per10[s] <= 1 for s in ("square", "triangle"))
         rows.append(R.claim_row("circle: the only shape whose serial ensemble follows it in more than one trial",
                                 "the only shape where serial followed the trajectory for more than one trial (5.3.1)",
                                 {s: round(v, 2) for s, v in per10.items()}, holds,
-                                f"good serial trials per 10 (large-run rate x 10; {GOOD[1]}): more than 1 for the "
+                                "good serial trials per 10 (large-run rate x 10; good: raw DTW under the shape's "
+                                f"threshold, {GOOD_DTW_M} m): more than 1 for the "
                                 "circle, at most 1 for the square and the triangle"))
     fractions = {}
     for s, a in sh.items():
@@ -160,9 +166,10 @@ def training_section(result) -> str:
 def hold_section(result, analysis: dict) -> str:
     """What the raw DTW is made of: the drawing phase against the hold after it, and where the parallel
     squares stop."""
-    lines = ["The raw DTW compares the shape's points with the pen's whole path, the hold after the drawing "
-             "ends included (the tests run twice the drawing's length). Share of the raw cost that the hold "
-             "adds, 1 - drawing-phase / raw, over the large run:", ""]
+    lines = ["The raw DTW compares the shape's points with the pen's every sample, the hold after the drawing "
+             "ends included (the tests run twice the drawing's length, and each of the ~1000 samples at rest adds "
+             "its distance to the shape's last point). Share of the raw cost that samples at rest add, "
+             "1 - path / raw (path: the pen's samples at least 1 mm apart), over the large run:", ""]
     for s, a in analysis.items():
         parts = []
         for m in MODES:
@@ -173,9 +180,9 @@ def hold_section(result, analysis: dict) -> str:
         a = analysis["square"]
         setup = result.experiment.shapes["square"]
         tips = a["tips_all"]["parallel"]
-        good = a["raw_all"]["parallel"] < GOOD_DTW_M
+        ok = a["raw_all"]["parallel"] < GOOD_DTW_M["square"]
         end = setup.reference[-1]
-        gaps = 1000 * np.linalg.norm(tips[good][:, -1, :2] + a["offset"] - end, axis=1)
+        gaps = 1000 * np.linalg.norm(tips[ok][:, -1, :2] + a["offset"] - end, axis=1)
         if gaps.size:
             lines += ["", f"Where the good parallel squares stop: the pen's last point is {np.median(gaps):.1f} mm "
                       f"(median; quartiles {np.percentile(gaps, 25):.1f}-{np.percentile(gaps, 75):.1f}) from the "

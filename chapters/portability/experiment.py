@@ -99,12 +99,13 @@ class Study(Experiment):
 
     desc = "study"
 
-    def run(self, out: str | Path = "results", workers: int | None = None, progress: bool = True) -> RunResult:
+    def run(self, out: str | Path = "results", workers: int | None = None, progress: bool = True,
+            **options) -> RunResult:
         t0 = time.perf_counter()
         parts: dict[str, RunResult] = {}
         for row, r in ROWS.items():
             given = None if r["train"] else parts[r["readouts_of"]].readouts
-            parts[row] = RowExperiment(row, self.config, given).run(out, workers, progress)
+            parts[row] = RowExperiment(row, self.config, given).run(out, workers, progress, **options)
         last = parts["d"]
         setup = last.experiment.shapes["square"]
         membrane = membrane_error(setup, self.config.seed)
