@@ -39,11 +39,12 @@ demo: install ## quick chapter-5 demo: the square, parallel vs serial, reduced t
 $(NOT_BUILT): install
 	@echo "make $@: not built yet (see the open issues); nothing was run" >&2; exit 2
 
-chapter5: install ## chapter 5 at the thesis's trial counts (+ large runs): report and figures in figures/ch5/ (+ author-readouts/; SEEDS=0,1,2 for per-seed conclusions)
+chapter5: install ## chapter 5 at the thesis's trial counts (+ large runs): figures/ch5/ (our IK teacher), vrep-teacher/ and author-readouts/ with the author's data; SEEDS=0,1,2 for per-seed conclusions
 	$(PY) -m chapters.ch5 --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SEEDS),--seeds $(SEEDS))
 	@if [ -n "$$LSMARM_AUTHOR_DATA" ]; then \
+	  $(PY) -m chapters.ch5 --teacher vrep --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SEEDS),--seeds $(SEEDS)) && \
 	  $(PY) -m chapters.ch5 --readouts author --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)); \
-	else echo "(author data not found: skipping the author-readout validation; set LSMARM_AUTHOR_DATA)"; fi
+	else echo "(author data not found: skipping the V-REP-teacher run and the author-readout validation; set LSMARM_AUTHOR_DATA)"; fi
 
 figures: install ## regenerate the robot figures (chapter figures come with make chapterN)
 	$(PY) -m lsmarm.robots.figures --out figures/robots

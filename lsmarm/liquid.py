@@ -303,7 +303,9 @@ def bee_liquid(seeds: Sequence[int], threads: int = 5, params: LIFParams = BEE_P
             for j in cand:
                 u = np.float32(rs.random_sample())
                 if u <= p32[i, j]:
-                    g = rs.standard_normal()
+                    # Bee: 1e-9 * A * fabs((float)rk_normal(...) * 0.5 + 1): the draw is rounded to float32
+                    # before the double arithmetic (BEE/src/BEE.c, the connection builder's weight line)
+                    g = float(np.float32(rs.standard_normal()))
                     w = np.float32(A[i, j] * abs(g * conn.weight_sd + 1.0))
                     pre.append(sh[i])
                     post.append(sh[j])
