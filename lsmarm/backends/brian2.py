@@ -33,12 +33,8 @@ ricardodeazambuja/Bee, BEE/src/BEE.c, and :mod:`lsmarm.params`)::
 
 The hold needs the explicit timer: Brian's own refractoriness holds nothing at dt = 2 ms (Brian2's
 ``not_refractory = timestep(t - lastspike, dt) >= timestep(refractory, dt)``, brian2/groups/neurongroup.py).
-The kernel (:mod:`lsmarm.backends.native`), line by line next to it: ``ie *= 1 - dt/tau_syn_E;
-ii *= 1 - dt/tau_syn_I`` (slot start/2); deliver the previous step's spikes, ascending pre, spec order
-(synapses/0); ``ie += input`` (synapses/1); spike if ``v >= v_thresh`` (start/0, moved ahead of the
-decay: it reads only v, which lines 1-3 do not touch); ``v = v_reset_i, timer = tau_refrac_i``
-(start/1); held: ``v = v_reset_i`` else ``v += (ie + ii + i_offset + noise) dt/cm + (v_rest - v)
-dt/tau_m`` (after_synapses/0-1); clamp, ``timer = max(timer, 0) - dt`` (after_synapses/2).
+The step's order, written once for every backend, is :mod:`lsmarm.params`'s; the table above says
+which Brian2 object carries each of its lines.
 
 ``"exact"`` (``method='exact'``), the chapter-3 Brian 1.4 rules made explicit (thesis
 section 3.2.3; Brian 1.4.4's brian/stateupdater.py LinearStateUpdater, brian/reset.py StringReset and
@@ -59,11 +55,8 @@ simulation_2DoF_Arm_md.py)::
     resets         0  liquid resetter     v = v_next; timer = dt   (one-step hold)
     end            0  network_operation
 
-The kernel, next to it: ``v = v_rest + (v - v_rest) Pmm + ie Pme + ii Pmi + (i_offset + noise) Pmc``
-unless held (groups/0, Brian2's exact solution of the same linear system), ``ie *= Pee; ii *= Pii``
-(groups/0); spike if ``v > v_thresh`` (thresholds); deliver the spikes of step ``k - d`` for
-``d = dmax .. 0`` (synapses/0: Brian2's queue holds them in that push order), then this step's input
-(synapses/1); reset to the redrawn value and hold one step (resets/0, then groups of the next step).
+Brian2's exact solution of the linear system is the propagator form of :mod:`lsmarm.params`; the
+queue of the recurrent Synapses holds the spikes of step ``k - d`` in the push order ``d = dmax .. 0``.
 
 Tsodyks-Markram (thesis Listing 2.1 and Table 2.2 in Brian2 syntax; the author's IJCNN2017
 lsm_dynamical_synapses_v1.py; u = U, x = 1 at the start)::
