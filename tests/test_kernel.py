@@ -691,3 +691,44 @@ def test_filter_time_constant_far_below_the_step(bee_spec, code):
     assert r.spikes.any()
     np.testing.assert_array_equal(r.filtered, r.spikes.astype(float))
     np.testing.assert_array_equal(r.filtered, filter_states(r.spikes, bee_spec.params.dt, tau=1e-3))
+
+
+def test_step_constants_against_hand_values_at_2ms():
+    """The kernel's per-step constants at dt = 2 ms for Bee's neuron (tau_m 30 ms, cm 30 nF, tau_syn_E 3,
+    tau_syn_I 6 ms), computed by hand, and the reference's independent transcription equal to them."""
+    import math
+
+    from lsmarm.backends.native import step_constants
+    from lsmarm.backends.reference import semantics_constants
+    from lsmarm.equivalence import square_spec
+
+    spec = square_spec()
+    bee = step_constants(spec, "bee")
+    assert bee[:4].tolist() == pytest.approx([1 - 2 / 3, 1 - 2 / 6, 2 / 30, 2 / 30], rel=1e-15)
+    e3, e6, e30 = math.exp(-2 / 3), math.exp(-2 / 6), math.exp(-2 / 30)
+    exact = step_constants(spec, "exact")
+    assert exact.tolist() == pytest.approx([e30, 30 * 3 * (e3 - e30) / (30 * (3 - 30)), 30 * 6 * (e6 - e30) / (30 * (6 - 30)),
+                                            (1 - e30), e3, e6], rel=1e-14)
+    spin = step_constants(spec, "spinnaker")
+    assert spin.tolist() == pytest.approx([e30, 1.0, 1.5 * (1 - e3), 3.0 * (1 - e6), e3, e6], rel=1e-14)
+    for sem in ("bee", "exact", "spinnaker"):
+        assert np.array_equal(step_constants(spec, sem), semantics_constants(spec, sem))
+
+
+def test_exact_propagators_solve_the_linear_system():
+    """The exact semantics' propagators are the matrix exponential of the LIF + exponential-current system
+    over one step (with tau_m != cm and unequal synaptic time constants)."""
+    from scipy.linalg import expm
+
+    from lsmarm.backends.native import step_constants
+    from lsmarm.equivalence import square_spec
+
+    spec = square_spec()
+    spec = spec.replace(params=spec.params.replace(tau_m=20.0, cm=0.5, tau_syn_E=5.0, tau_syn_I=10.0, dt=0.1))
+    tm, cm, te, ti, dt = 20.0, 0.5, 5.0, 10.0, 0.1
+    # state (v - v_rest, ie, ii, I) with dI/dt = 0
+    A = np.array([[-1 / tm, 1 / cm, 1 / cm, 1 / cm], [0, -1 / te, 0, 0], [0, 0, -1 / ti, 0], [0, 0, 0, 0]])
+    P = expm(A * dt)
+    pmm, pme, pmi, pmc, pee, pii = step_constants(spec, "exact")
+    np.testing.assert_allclose([pmm, pme, pmi, pmc, pee, pii], [P[0, 0], P[0, 1], P[0, 2], P[0, 3], P[1, 1], P[2, 2]],
+                               rtol=1e-12)

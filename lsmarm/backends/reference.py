@@ -2,8 +2,12 @@
 semantics of :mod:`lsmarm.params`, the references the native kernel (and other backends) are checked
 against, spike for spike and bit for bit (as Nengo keeps a reference simulator beside its fast ones).
 
-They use the per-step constants of :func:`lsmarm.backends.native.step_constants` and the order of
-operations written in :mod:`lsmarm.params`; no step of the network calls the kernel.
+Their per-step constants are written here from each semantics' own definitions (Bee's forward-Euler
+step, the exact propagators of the linear LIF, sPyNNaker's IF_curr_exp definitions;
+:func:`semantics_constants`), never imported from the kernel's module, so that a wrong constant there
+is caught by the kernel-against-reference tests; the order of operations is :mod:`lsmarm.params`'s.
+No step of the network calls the kernel.
+
 Randomness is always supplied: ``noise`` (steps, N) nA and, for the ``exact`` semantics with a reset
 redrawn at every spike, ``reset_draws`` (steps, N) mV (row k is used in step k; past the end the last
 row repeats). :func:`lsmarm.backends.native.draw_noise` / ``draw_resets`` give the kernel's own draws.
@@ -33,8 +37,64 @@ from ..encoding import PopulationCode
 from ..liquid import Damage, LiquidSpec, TrialConstants, trial_constants
 from ..readout import FILTER_TAU_MS, MembraneFilter
 from .hostloop import run_stepwise
-from .native import draw_noise, draw_resets, kernel_delay_steps, refractory, step_constants
+from ..params import check_delay_rule, check_semantics, delay_steps
+from .native import draw_noise, draw_resets
 from .protocol import Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_ensemble, check_setup
+
+
+def semantics_constants(spec: LiquidSpec, semantics: str | None = None) -> np.ndarray:
+    """(6,) per-step constants of ``semantics`` at ``spec.params.dt``, from the definitions:
+
+    - bee (BEE.c's forward Euler: ``x += -x/tau*dt``, ``v += (I/cm + (v_rest - v)/tau_m)*dt``): the
+      current decay factors 1 - dt/tau_syn_E and 1 - dt/tau_syn_I, and the gains dt/cm, dt/tau_m;
+    - exact (the linear system dv/dt = (v_rest - v)/tau_m + (ie + ii + I)/cm, die/dt = -ie/tau_syn_E,
+      dii/dt = -ii/tau_syn_I over one step with I held): v - v_rest decays by P_mm = exp(-dt/tau_m); a
+      held current I adds I tau_m/cm (1 - P_mm); a synaptic current x(0) adds x(0) times
+      integral_0^dt exp(-(dt - s)/tau_m) exp(-s/tau_s) ds / cm = x(0) tau_m tau_s (exp(-dt/tau_s) -
+      exp(-dt/tau_m)) / (cm (tau_s - tau_m)) (dt exp(-dt/tau_m) / cm when tau_s = tau_m), and the
+      currents decay by exp(-dt/tau_s);
+    - spinnaker (sPyNNaker 7.4.1's IF_curr_exp: neuron_model_lif_impl.h ``exp_TC = exp(-dt/tau_m)``,
+      ``R = tau_m/cm``; synapse_types_exponential_impl.h ``decay = exp(-dt/tau)``, ``init = tau/dt
+      (1 - decay)``): [exp_TC, R, init_E, init_I, decay_E, decay_I]."""
+    sem = check_semantics(semantics or spec.semantics)
+    p = spec.params
+    dt, tau_m, c_m = float(p.dt), float(p.tau_m), float(p.cm)
+    tau_e, tau_i = float(p.tau_syn_E), float(p.tau_syn_I)
+    if sem == "bee":
+        return np.array([1.0 - dt / tau_e, 1.0 - dt / tau_i, dt / c_m, dt / tau_m, 0.0, 0.0])
+    p_mm = math.exp(-dt / tau_m)
+    decay_e, decay_i = math.exp(-dt / tau_e), math.exp(-dt / tau_i)
+    if sem == "exact":
+        def through(tau_s: float, decay_s: float) -> float:
+            if tau_s == tau_m:
+                return dt * p_mm / c_m
+            return tau_m * tau_s * (decay_s - p_mm) / (c_m * (tau_s - tau_m))
+
+        return np.array([p_mm, through(tau_e, decay_e), through(tau_i, decay_i), tau_m / c_m * (1.0 - p_mm),
+                         decay_e, decay_i])
+    return np.array([p_mm, tau_m / c_m, tau_e / dt * (1.0 - decay_e), tau_i / dt * (1.0 - decay_i), decay_e, decay_i])
+
+
+def refractory_periods(spec: LiquidSpec, semantics: str | None = None) -> np.ndarray:
+    """(N,) refractory periods as each semantics counts them: ms (bee, the timer of BEE.c), ticks
+    ceil(tau_refrac/dt) (sPyNNaker's ``T_refract``), zeros (exact: the one-step hold after a spike)."""
+    sem = check_semantics(semantics or spec.semantics)
+    tref = np.array(spec.tau_refrac, dtype=np.float64)
+    if sem == "bee":
+        return tref
+    if sem == "spinnaker":
+        return np.ceil(tref / float(spec.params.dt))
+    return np.zeros(spec.n)
+
+
+def transmission_delays(spec: LiquidSpec, semantics: str | None = None, delay_rule: str | None = None) -> np.ndarray:
+    """(S,) delays in steps: none in Bee; the spec's delays by ``delay_rule`` (exact); and at least one
+    tick on SpiNNaker (a spike reaches its target's ring buffer the next tick at the earliest)."""
+    sem = check_semantics(semantics or spec.semantics)
+    if sem == "bee":
+        return np.zeros(spec.n_synapses, dtype=np.int64)
+    d = delay_steps(spec.delay, float(spec.params.dt), check_delay_rule(delay_rule or spec.delay_rule))
+    return np.maximum(d, 1) if sem == "spinnaker" else d
 
 
 class ReferenceStepper:
@@ -48,8 +108,8 @@ class ReferenceStepper:
         p = spec.params
         n = spec.n
         self.n = n
-        self.c = step_constants(spec, self.sem)
-        self.tref = refractory(spec, self.sem)
+        self.c = semantics_constants(spec, self.sem)
+        self.tref = refractory_periods(spec, self.sem)
         self.dt, self.v_rest, self.v_thresh = float(p.dt), float(p.v_rest), float(p.v_thresh)
         self.v = np.array(constants.v_init, dtype=np.float64)
         self.i_offset = np.array(constants.i_offset, dtype=np.float64)
@@ -76,7 +136,7 @@ class ReferenceStepper:
         self.pre = spec.pre[self.order]
         self.post = spec.post[self.order]
         self.w = w[self.order]
-        self.delay = kernel_delay_steps(spec, self.sem, delay_rule)[self.order]
+        self.delay = transmission_delays(spec, self.sem, delay_rule)[self.order]
         self.from_inh = spec.inhibitory[self.pre]
         self.stp = bool(spec.stp) and self.sem == "exact"
         if self.stp:
