@@ -165,8 +165,14 @@ class LiquidSpec:
 
     @classmethod
     def load(cls, path: str | Path) -> "LiquidSpec":
-        """Read a spec written by :meth:`save`; refuses other files with a message."""
-        with np.load(path, allow_pickle=False) as z:
+        """Read a spec written by :meth:`save`; refuses other files with a message naming the file."""
+        import zipfile
+
+        try:
+            z = np.load(path, allow_pickle=False)
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+            raise ValueError(f"{path}: not a LiquidSpec file ({type(e).__name__}: {e})") from None
+        with z:
             if "header" not in z:
                 raise ValueError(f"{path}: not a LiquidSpec file (no header)")
             header = json.loads(bytes(z["header"]).decode())

@@ -56,7 +56,7 @@ def test_spec_roundtrip(tmp_path, bee_spec):
     assert back.params == bee_spec.params and back.semantics == "bee"
     assert np.array_equal(back.v_reset, bee_spec.v_reset)
     (tmp_path / "bad.npz").write_bytes(b"not a zip")
-    with pytest.raises(Exception):
+    with pytest.raises(ValueError, match=r"bad\.npz: not a LiquidSpec file"):
         LiquidSpec.load(tmp_path / "bad.npz")
 
 

@@ -8,6 +8,7 @@ import itertools
 
 import pytest
 
+from lsmarm import backends
 from lsmarm import equivalence as eq
 
 _RUNS: dict = {}
@@ -34,9 +35,12 @@ def pytest_generate_tests(metafunc):
 
 
 def require(backend: str) -> None:
-    """Skip when ``backend`` is not available here."""
-    if backend not in eq.available_backends([backend]):
-        pytest.skip(f"backend {backend!r} is not available")
+    """Fail when ``backend`` cannot be loaded: every backend the suite selects is a dependency of this
+    project (Brian2 included), so a missing one is a broken install, not a reason to skip."""
+    try:
+        backends.get(backend)
+    except ValueError as e:
+        pytest.fail(f"backend {backend!r} is selected (--backends) but cannot be loaded: {e}")
 
 
 def cached(key, fn):
