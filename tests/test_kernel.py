@@ -222,11 +222,20 @@ def test_batch_open_loop_threads_identical(bee_spec, code):
     assert not np.array_equal(res[1][0].spikes, res[1][1].spikes)  # different seeds, different trials
 
 
-def test_instruction_sets_identical(bee_spec, brian_era_spec, code, code3):
+def _require_isa(isa: str) -> None:
+    """Skip, saying so, when this CPU cannot run the ``isa`` paths the test is about."""
     best = _kernel.lsm_set_isa("auto")
-    if best == "sse2":
-        pytest.skip("no AVX2 on this CPU")
-    isas = ("sse2", "avx2", "avx512")[:("sse2", "avx2", "avx512").index(best) + 1]
+    order = ("sse2", "avx2", "avx512")
+    if order.index(best) < order.index(isa):
+        pytest.skip(f"this CPU has no {isa.upper()} (best: {best}): the {isa} kernel paths cannot run here, so "
+                    "this test cannot exercise them")
+
+
+@pytest.mark.parametrize("isa", ["avx2", "avx512"])
+def test_instruction_sets_identical(bee_spec, brian_era_spec, code, code3, isa):
+    """The ``isa`` paths give the SSE2 paths' bits: open loop in every semantics, and a closed loop."""
+    _require_isa(isa)
+    isas = ("sse2", isa)
     out = {}
     try:
         for isa in isas:
@@ -252,11 +261,14 @@ def test_instruction_sets_identical(bee_spec, brian_era_spec, code, code3):
     np.testing.assert_array_equal(draw_noise(3, 50, 613, 1.5), _noise_scalar(3, 50, 613, 1.5))
 
 
-def test_refractory_periods_not_by_type(bee_spec, code, monkeypatch):
+@pytest.mark.parametrize("isa", ["avx2", "avx512"])
+def test_refractory_periods_not_by_type(bee_spec, code, monkeypatch, isa):
     """The AVX-512 bee loop takes tref by neuron type (every LiquidSpec's); a model whose tref is not
     (a direct kernel caller's) runs the generic loop and its passes. Here one excitatory neuron's tref
-    is 3 ms + 1e-9, which holds it for as many steps: the same trial either way, on every ISA."""
+    is 3 ms + 1e-9, which holds it for as many steps: the same trial either way, on the ``isa`` paths."""
     import dataclasses
+
+    _require_isa(isa)
 
     from lsmarm.backends import native
 
@@ -275,8 +287,8 @@ def test_refractory_periods_not_by_type(bee_spec, code, monkeypatch):
     monkeypatch.setattr(native, "refractory", odd)
     spec = dataclasses.replace(bee_spec)  # a new spec object: a model of its own
     try:
-        for isa in ("auto", "avx2"):
-            _kernel.lsm_set_isa(isa)
+        for level in (isa, "sse2"):
+            _kernel.lsm_set_isa(level)
             b = NativeBackend(spec, code)
             assert not b._model.tref_by_type and typed._model.tref_by_type
             b.reset(TrialSetup(seed=4))
