@@ -33,7 +33,8 @@ file: 1000 steps of (time, spiking indices)) and nesting depth at most 3. Each l
 more (:data:`LIMITS`).
 
 ``.npy`` arrays are read by :func:`read_npy` (no pickles; the header's dtype and shape are checked
-against the expected ones and the file's size before any data is read).
+against the expected ones and the file's size before any data is read), which the SpiNNaker description
+loader uses too.
 """
 
 from __future__ import annotations
@@ -298,6 +299,8 @@ class RestrictedUnpickler(pickle._Unpickler):
             return super().load()
         except _Refused as e:
             raise AuthorDataError(f"{self.where}: {e}") from None
+        except MemoryError:  # a limit that failed to bound the load: not the file's damage
+            raise
         except Exception as e:  # truncated or damaged streams: EOFError, UnpicklingError, ValueError, KeyError, ...
             raise AuthorDataError(f"{self.where}: not a readable pickle ({type(e).__name__}: {str(e)[:200]}); the "
                                   "file is corrupted or truncated") from None
@@ -483,6 +486,8 @@ def read_npy(path: str | Path, *, max_bytes: int, dtype=None, shape=None, error=
                 hshape, fortran, hdtype = np.lib.format.read_array_header_2_0(f)
             else:
                 raise ValueError(f"format version {version} is not 1.0 or 2.0")
+        except MemoryError:
+            raise
         except Exception as e:  # numpy raises ValueError for bad magic / headers, OSError/EOFError when short
             raise error(f"{path}: not a readable .npy file ({type(e).__name__}: {str(e)[:200]}); the file is "
                         "corrupted or truncated") from None
