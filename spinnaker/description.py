@@ -60,10 +60,35 @@ Inputs, noise, readouts
     (SpiNNaker has no readout), so the float64 copy is what a host uses; the s16.15 copy and its error
     in the report show what an on-chip readout would lose.
 
+Neuron parameter ranges (:data:`PARAM_RANGES`, checked by :func:`validate` on the raw values)
+    s16.15 holds [-65536, 65536) in every unit, but the chip computes with the parameters: the closed
+    form ``alpha - exp_TC (alpha - V)`` subtracts voltages, the threshold test compares them, and the
+    start-up divisions ``kdivk(tau_m, cm)``, ``kdivk(ts, tau_m)``, ``kdivk(tau_refrac, ts)``,
+    ``kdivk(ts, tau_syn)`` and ``kdivk(tau_syn, ts)`` wrap silently when a quotient reaches 65536. The
+    ranges are the physically sensible part of what s16.15 represents well:
+
+    - ``v_init``, ``v_rest``, ``v_reset``, ``v_thresh`` in [-1000, 1000] mV: membrane potentials lie within
+      about -100..+60 mV (0..15 mV on Bee's shifted scale); the difference of two allowed voltages (at
+      most 2000 mV) stays far inside s16.15, while its extremes are meaningless (a threshold of -65536 mV,
+      raw INT32_MIN, fires every neuron in every tick);
+    - ``i_offset`` in [-1000, 1000] nA (1 uA; Bee's liquids use about 14 nA);
+    - ``cm`` in [0.001, 1000] nF (1 pF to 1 uF; below 1 pF the s16.15 value, raw 33, is off by more than
+      1.5%); ``tau_m``, ``tau_syn_E``, ``tau_syn_I`` in [0.01, 10000] ms (raw >= 328: under 0.2% rounding;
+      faster than any membrane or synapse, slower than any); ``tau_refrac`` in [0, 10000] ms;
+    - ``time_step`` equal to the machine time step, ``time_step_us`` in [1, 10^6] us;
+    - and each quotient above below 65536 (:func:`chip_constants` refuses a division that would wrap).
+
 Files: ``manifest.json`` (format, version, sections below, and for every array its file, dtype,
 shape and SHA-256) and one ``<array>.npy`` per array; ``report.json`` and ``report.md`` hold the
-quantisation report. :func:`load` validates all of it and refuses a corrupted or truncated
-description with a message naming the problem.
+quantisation report. :func:`load` validates all of it and refuses a corrupted, truncated or hostile
+description with a :class:`DescriptionError` naming the file, field or array: the manifest is checked
+whole (every field's type and range) before any array is read; an array's file must be a plain
+``.npy`` name inside the folder (no path, no ``..``, nothing resolving elsewhere) and is read without
+pickles, its header's dtype and shape compared with the manifest's before any data is read. Limits
+(the project's largest export, chapter 5's five 600-neuron liquids with inputs and readouts, has a
+49.5 KB manifest and 160 arrays of 0.86 MB in all, the largest 57,504 bytes): :data:`MAX_NEURONS`
+(2^20) neurons per population, 1024 populations, 4096 projections, 65536 arrays, 256 MiB per array
+and 1 GiB in all, 16 MiB for manifest.json and report.json.
 """
 
 from __future__ import annotations
@@ -71,11 +96,15 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
+import re
 from dataclasses import dataclass, field
 from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
+
+from lsmarm.thesis_data import read_npy
 
 FORMAT = "lsmarm.spinnaker-description"
 VERSION = 1
@@ -93,6 +122,30 @@ MAX_SHIFT = 15
 NEURON_PARAMS = ("v_init", "v_rest", "cm", "tau_m", "i_offset", "v_reset", "tau_refrac", "v_thresh",
                  "tau_syn_E", "tau_syn_I", "time_step")
 """Per-neuron s16.15 parameters the host sends (IF_curr_exp: LIF + exponential synapses + static threshold)."""
+PARAM_RANGES = {
+    "v_init": (-1000.0, 1000.0, "mV"), "v_rest": (-1000.0, 1000.0, "mV"), "v_reset": (-1000.0, 1000.0, "mV"),
+    "v_thresh": (-1000.0, 1000.0, "mV"), "i_offset": (-1000.0, 1000.0, "nA"), "cm": (0.001, 1000.0, "nF"),
+    "tau_m": (0.01, 10000.0, "ms"), "tau_refrac": (0.0, 10000.0, "ms"), "tau_syn_E": (0.01, 10000.0, "ms"),
+    "tau_syn_I": (0.01, 10000.0, "ms"),
+}
+"""Allowed (low, high, unit) of each neuron parameter but ``time_step`` (the machine step); see the module
+docstring for how they follow from s16.15 and the chip's arithmetic."""
+TIME_STEP_US_RANGE = (1, 1_000_000)
+"""Allowed machine time steps (us): 1 us (s16.15 raw 33, the smallest step within 1.5% of its value) to 1 s."""
+
+MAX_NEURONS = 1 << 20
+"""Neurons per population (4096 cores of 256); the project's liquids have 600."""
+MAX_POPULATIONS = 1024
+MAX_PROJECTIONS = 4096
+MAX_ARRAYS = 65536
+MAX_ARRAY_BYTES = 256 << 20
+MAX_TOTAL_BYTES = 1 << 30
+MAX_JSON_BYTES = 16 << 20
+"""Size of manifest.json and of report.json."""
+MAX_NAME_CHARS = 256
+MAX_READOUT_OUTPUTS = 1024
+MAX_INPUT_GROUPS = 1024
+
 DERIVED = ("r_membrane", "exp_tc", "t_refract", "decay_E", "decay_I", "init_E", "init_I")
 """Constants the chip derives at start-up (:func:`chip_constants`)."""
 _DERIVED_DTYPES = {"r_membrane": np.int32, "exp_tc": np.int32, "t_refract": np.int32, "decay_E": np.uint32,
@@ -284,6 +337,13 @@ def chip_constants(params: dict) -> dict:
         if tref < 0:
             raise ValueError(f"tau_refrac must be >= 0 ms, got raw {tref}")
         ts = kdivui(step, 1)
+        for what, a, b in (("tau_m / cm", tau_m, cm), ("time_step / tau_m", ts, tau_m),
+                           ("tau_refrac / time_step", tref, ts), ("time_step / tau_syn_E", ts, tse),
+                           ("tau_syn_E / time_step", tse, ts), ("time_step / tau_syn_I", ts, tsi),
+                           ("tau_syn_I / time_step", tsi, ts)):
+            if (a << 15) // b > 2 ** 31 - 1:
+                raise ValueError(f"{what} = {a / b:.6g} does not fit in s16.15 (the chip's kdivk would wrap); "
+                                 "allowed < 65536")
         de, ie = synapse_constants(tse, ts)
         di, ii = synapse_constants(tsi, ts)
         vals = {"r_membrane": kdivk(tau_m, cm), "exp_tc": expk(-kdivk(ts, tau_m)),
@@ -457,52 +517,267 @@ def _fail(msg: str):
     raise DescriptionError(f"invalid SpiNNaker description: {msg}")
 
 
+def _short(x, n: int = 60) -> str:
+    """A bounded description of a JSON value for a message (never a huge repr)."""
+    if isinstance(x, str):
+        return repr(x[:n]) + ("..." if len(x) > n else "")
+    if isinstance(x, list):
+        return f"a list of {len(x)} items"
+    if isinstance(x, dict):
+        return f"an object of {len(x)} fields"
+    return repr(x)[:n]
+
+
+def _get(obj: dict, key: str, where: str):
+    if key not in obj:
+        _fail(f"{where} has no {key!r} field")
+    return obj[key]
+
+
+def _int(obj: dict, key: str, where: str, lo: int, hi: int) -> int:
+    v = _get(obj, key, where)
+    if type(v) is not int or not lo <= v <= hi:
+        _fail(f"{where}: {key}={_short(v)} is out of range; allowed integers in [{lo}, {hi}]")
+    return v
+
+
+def _dict(v, where: str) -> dict:
+    if not isinstance(v, dict):
+        _fail(f"{where} must be a JSON object, got {_short(v)}")
+    return v
+
+
+def _list(v, where: str, max_len: int) -> list:
+    if not isinstance(v, list):
+        _fail(f"{where} must be a JSON list, got {_short(v)}")
+    if len(v) > max_len:
+        _fail(f"{where} has {len(v)} entries; at most {max_len} are accepted")
+    return v
+
+
+def _str(obj: dict, key: str, where: str, choices=None) -> str:
+    v = _get(obj, key, where)
+    if not isinstance(v, str) or not v or len(v) > MAX_NAME_CHARS:
+        _fail(f"{where}: {key}={_short(v)} must be a non-empty string of at most {MAX_NAME_CHARS} characters")
+    if choices is not None and v not in choices:
+        _fail(f"{where}: {key}={_short(v)} is not one of {list(choices)}")
+    return v
+
+
+def _number(v, where: str, lo: float = -math.inf) -> float:
+    if type(v) not in (int, float) or not math.isfinite(v) or v < lo:
+        _fail(f"{where}={_short(v)} must be a finite number >= {lo:g}")
+    return float(v)
+
+
+def _check_cores(cores, n: int, npc: int, where: str) -> None:
+    """``cores`` must be :func:`split_cores` (n, npc), compared entry by entry (nothing built)."""
+    count = -(-n // npc)
+    if not isinstance(cores, list) or len(cores) != count:
+        _fail(f"{where}: cores {_short(cores)} are not the {npc}-neuron split of {n} neurons ({count} cores)")
+    for c, sl in enumerate(cores):
+        lo = c * npc
+        if not (isinstance(sl, list) and len(sl) == 2 and type(sl[0]) is int and type(sl[1]) is int
+                and sl[0] == lo and sl[1] == min(n, lo + npc)):
+            _fail(f"{where}: cores[{c}]={_short(sl)} is not [{lo}, {min(n, lo + npc)}], the {npc}-neuron split of "
+                  f"{n} neurons")
+
+
+_ARRAY_FILE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]*\.npy")
+
+
+def _check_manifest(man, arrays: bool) -> dict:
+    """Check the manifest's structure, types and limits (nothing is read from disk); ``arrays``: also
+    the ``arrays`` section of a saved description. Returns the manifest."""
+    _dict(man, "manifest.json")
+    if man.get("format") != FORMAT:
+        _fail(f"manifest format is {_short(man.get('format'))}, expected {FORMAT!r}")
+    if type(man.get("version")) is not int or man["version"] != VERSION:
+        _fail(f"manifest version {_short(man.get('version'))} is not supported; this reader reads version {VERSION}")
+    for key in ("time_step_us", "neurons_per_core", "populations", "projections") + (("arrays",) if arrays else ()):
+        _get(man, key, "manifest")
+    _int(man, "time_step_us", "manifest", *TIME_STEP_US_RANGE)
+    npc = _int(man, "neurons_per_core", "manifest", 1, 256)
+    names: dict[str, dict] = {}
+    for i, p in enumerate(_list(man["populations"], "populations", MAX_POPULATIONS)):
+        _dict(p, f"populations[{i}]")
+        name = _str(p, "name", f"populations[{i}]")
+        where = f"population {name!r}"
+        if name in names:
+            _fail(f"population {name!r} appears twice")
+        names[name] = p
+        kind = _str(p, "kind", where)
+        n = _int(p, "n", where, 1, MAX_NEURONS)
+        _check_cores(_get(p, "cores", where), n, npc, where)
+        if kind == "IF_curr_exp":
+            if not isinstance(p.get("synapses"), dict):
+                _fail(f"population {name!r} has no 'synapses' section")
+            sp, sw = p["synapses"], f"population {name!r} synapses"
+            sh = _get(sp, "shifts", sw)
+            if not (isinstance(sh, list) and len(sh) == 2 and all(type(x) is int and 0 <= x <= MAX_SHIFT for x in sh)):
+                _fail(f"population {name!r}: shifts={_short(sh)} must be two integers in [0, {MAX_SHIFT}]")
+            ib = idx_bits(npc)
+            if sp.get("idx_bits") != ib or type(sp.get("idx_bits")) is not int:
+                _fail(f"population {name!r}: idx_bits={_short(sp.get('idx_bits'))}, expected {ib}")
+            slots = sp.get("delay_slots")
+            limit = 2 ** (MAX_RING_BUFFER_BITS - ib - TYPE_BITS)
+            if type(slots) is not int or slots < 1 or slots > limit or slots & (slots - 1):
+                _fail(f"population {name!r}: delay_slots={_short(slots)} must be a power of two in [1, {limit}]")
+            db = int(math.log2(slots))
+            if type(sp.get("delay_bits")) is not int or sp["delay_bits"] != db:
+                _fail(f"population {name!r}: delay_bits={_short(sp.get('delay_bits'))}, expected {db}")
+            mesw = _get(sp, "max_expected_summed_weight", sw)
+            if not (isinstance(mesw, list) and len(mesw) == 2):
+                _fail(f"population {name!r}: max_expected_summed_weight={_short(mesw)} must be [exc, inh] nA")
+            for t, w in enumerate(mesw):
+                _number(w, f"population {name!r}: max_expected_summed_weight[{t}]", 0.0)
+        elif kind != "SpikeSourceArray":
+            _fail(f"population {name!r}: kind {kind!r} is not IF_curr_exp or SpikeSourceArray")
+    projs = set()
+    for i, pr in enumerate(_list(man["projections"], "projections", MAX_PROJECTIONS)):
+        _dict(pr, f"projections[{i}]")
+        nm = _str(pr, "name", f"projections[{i}]")
+        where = f"projection {nm!r}"
+        if nm in projs:
+            _fail(f"projection {nm!r} appears twice")
+        projs.add(nm)
+        pre, post = _str(pr, "pre", where), _str(pr, "post", where)
+        if pre not in names or post not in names:
+            _fail(f"projection {nm!r}: populations {pre!r} -> {post!r} are not described")
+        if names[post]["kind"] != "IF_curr_exp":
+            _fail(f"projection {nm!r}: target {post!r} is not an IF_curr_exp population")
+        rec = _str(pr, "receptor", where)
+        typ = _get(pr, "type", where)
+        if rec not in RECEPTORS or type(typ) is not int or typ != RECEPTORS.index(rec):
+            _fail(f"projection {nm!r}: receptor {_short(rec)} / type {_short(typ)} inconsistent")
+    liquids = [p for p in names.values() if p["kind"] == "IF_curr_exp"]
+    noise = man.get("noise")
+    if noise is not None:
+        for i, e in enumerate(_list(noise, "noise", MAX_POPULATIONS)):
+            _dict(e, f"noise[{i}]")
+            pop = _str(e, "population", f"noise[{i}]")
+            if pop not in names or names[pop]["kind"] != "IF_curr_exp":
+                _fail(f"noise[{i}]: population {pop!r} is not a described IF_curr_exp population")
+            _int(e, "stdev", f"noise[{i}]", 0, 2 ** 31 - 1)
+    ro = man.get("readout")
+    if ro:
+        _dict(ro, "readout")
+        _str(ro, "mode", "readout", ("parallel", "monolithic"))
+        nro = _int(ro, "n_readouts", "readout", 1, max(1, len(liquids)))
+        _int(ro, "n_outputs", "readout", 1, MAX_READOUT_OUTPUTS)
+        total = sum(p["n"] for p in liquids)
+        nin = _get(ro, "n_inputs", "readout")
+        if not (isinstance(nin, list) and len(nin) == nro):
+            _fail(f"readout: n_inputs ({_short(nin)}) must be a list of n_readouts={nro} integers")
+        for k, x in enumerate(nin):
+            if type(x) is not int or not 1 <= x <= total:
+                _fail(f"readout: n_inputs[{k}]={_short(x)} is out of range; allowed integers in [1, {total}] "
+                      "(the liquids' neurons)")
+    code = man.get("input_code")
+    if code:
+        _dict(code, "input_code")
+        _int(code, "n_groups", "input_code", 1, MAX_INPUT_GROUPS)
+        _int(code, "group_size", "input_code", 1, MAX_NEURONS)
+    if arrays:
+        ents = _dict(man["arrays"], "manifest 'arrays'")
+        if len(ents) > MAX_ARRAYS:
+            _fail(f"manifest 'arrays' lists {len(ents)} arrays; at most {MAX_ARRAYS} are accepted")
+        total_bytes = 0
+        for name, ent in ents.items():
+            where = f"array {_short(name)}"
+            _dict(ent, where)
+            fname = _get(ent, "file", where)
+            if not (isinstance(fname, str) and _ARRAY_FILE.fullmatch(fname) and ".." not in fname):
+                _fail(f"{where}: file {_short(fname)} must be a plain .npy file name inside the description folder "
+                      "(no path, no '..')")
+            dt = _get(ent, "dtype", where)
+            try:
+                dtype = np.dtype(dt) if isinstance(dt, str) and len(dt) <= 8 else None
+            except TypeError:
+                dtype = None
+            if dtype is None or dtype.kind not in "biuf" or dtype.fields is not None or dtype.subdtype is not None:
+                _fail(f"{where}: dtype {_short(dt)} is not a numeric numpy dtype string (e.g. '<i4')")
+            shape = _get(ent, "shape", where)
+            if not (isinstance(shape, list) and len(shape) <= 32 and all(type(x) is int and x >= 0 for x in shape)):
+                _fail(f"{where}: shape {_short(shape)} must be a list of at most 32 sizes >= 0")
+            nbytes = math.prod(shape) * dtype.itemsize
+            if nbytes > MAX_ARRAY_BYTES:
+                _fail(f"{where}: {shape} {dtype} is {nbytes} bytes; at most {MAX_ARRAY_BYTES} bytes per array")
+            total_bytes += nbytes
+            if total_bytes > MAX_TOTAL_BYTES:
+                _fail(f"the arrays hold more than {MAX_TOTAL_BYTES} bytes (at {where})")
+            sha = _get(ent, "sha256", where)
+            if not (isinstance(sha, str) and re.fullmatch(r"[0-9a-f]{64}", sha)):
+                _fail(f"{where}: sha256 {_short(sha)} is not 64 hexadecimal digits")
+            if "bytes" in ent and (type(ent["bytes"]) is not int or ent["bytes"] < 0):
+                _fail(f"{where}: bytes={_short(ent['bytes'])} must be an integer >= 0")
+    return man
+
+
+def _read_json(path: Path, what: str):
+    """A JSON file of at most MAX_JSON_BYTES, or a DescriptionError."""
+    try:
+        with open(path, "rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            if size > MAX_JSON_BYTES:
+                _fail(f"{what} has {size} bytes; at most {MAX_JSON_BYTES} are accepted")
+            raw = f.read(size + 1)
+    except OSError as e:
+        _fail(f"{what} cannot be read ({type(e).__name__}: {e.strerror})")
+    if len(raw) > MAX_JSON_BYTES:
+        _fail(f"{what} has more than {MAX_JSON_BYTES} bytes")
+    try:
+        return json.loads(raw.decode("utf-8"))
+    except RecursionError:
+        _fail(f"{what} nests too deeply to be read")
+    except ValueError as e:  # JSONDecodeError, UnicodeDecodeError, integers beyond Python's digit limit
+        _fail(f"{what} is not valid JSON ({str(e)[:200]}); the file is corrupted or truncated")
+
+
+def _read_array(folder: Path, root: str, name: str, ent: dict, verify_checksums: bool) -> np.ndarray:
+    """One array of a checked manifest entry: a plain file inside ``folder`` (``root``: its real path),
+    header checked before data."""
+    p = folder / ent["file"]
+    try:
+        inside = os.path.dirname(os.path.realpath(p)) == root
+    except (OSError, ValueError):
+        inside = False
+    if not inside:
+        _fail(f"array {name!r}: file {ent['file']} resolves outside the description folder")
+    if not p.is_file():
+        _fail(f"array {name!r}: file {p.name} is missing")
+    size = p.stat().st_size
+    if "bytes" in ent and size != ent["bytes"]:
+        _fail(f"array {name!r}: file {p.name} has {size} bytes, the manifest says {ent['bytes']} "
+              "(truncated or corrupted)")
+    try:
+        a = read_npy(p, max_bytes=MAX_ARRAY_BYTES, dtype=ent["dtype"], shape=tuple(ent["shape"]), error=ValueError)
+    except ValueError as e:
+        _fail(f"array {name!r}: {e}")
+    if verify_checksums and hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest() != ent["sha256"]:
+        _fail(f"array {name!r}: SHA-256 checksum mismatch (the data in {p.name} is corrupted)")
+    return a
+
+
 def load(folder: str | Path, verify_checksums: bool = True) -> Description:
     """Read a description folder and validate it (versions, files, checksums, shapes, ranges, words,
-    derived constants); raises :class:`DescriptionError` (a ``ValueError``) naming what is wrong."""
+    derived constants); raises :class:`DescriptionError` (a ``ValueError``) naming what is wrong.
+
+    The manifest is checked whole (types, ranges, the limits in the module docstring) before any
+    array is read; each array's header before its data."""
     folder = Path(folder)
     mpath = folder / "manifest.json"
     if not mpath.is_file():
         _fail(f"{mpath} does not exist")
-    try:
-        man = json.loads(mpath.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        _fail(f"manifest.json is not valid JSON ({e}); the file is corrupted or truncated")
-    if not isinstance(man, dict):
-        _fail("manifest.json must hold a JSON object")
-    if man.get("format") != FORMAT:
-        _fail(f"manifest format is {man.get('format')!r}, expected {FORMAT!r}")
-    if man.get("version") != VERSION:
-        _fail(f"manifest version {man.get('version')!r} is not supported; this reader reads version {VERSION}")
-    for key in ("time_step_us", "neurons_per_core", "populations", "projections", "arrays"):
-        if key not in man:
-            _fail(f"manifest has no {key!r} field")
-    arrays = {}
-    for name, ent in man["arrays"].items():
-        p = folder / ent.get("file", "")
-        if not p.is_file():
-            _fail(f"array {name!r}: file {p.name} is missing")
-        size = p.stat().st_size
-        if "bytes" in ent and size != ent["bytes"]:
-            _fail(f"array {name!r}: file {p.name} has {size} bytes, the manifest says {ent['bytes']} "
-                  "(truncated or corrupted)")
-        try:
-            a = np.load(p, allow_pickle=False)
-        except Exception as e:  # numpy raises ValueError/EOFError/OSError for damaged files
-            _fail(f"array {name!r}: {p.name} cannot be read ({type(e).__name__}: {e}); truncated or corrupted")
-        if a.dtype.str != ent["dtype"] or list(a.shape) != list(ent["shape"]):
-            _fail(f"array {name!r}: dtype/shape {a.dtype.str} {list(a.shape)} differ from the manifest's "
-                  f"{ent['dtype']} {ent['shape']}")
-        if verify_checksums and hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest() != ent["sha256"]:
-            _fail(f"array {name!r}: SHA-256 checksum mismatch (the data in {p.name} is corrupted)")
-        arrays[name] = a
+    man = _check_manifest(_read_json(mpath, "manifest.json"), arrays=True)
+    root = os.path.realpath(folder)
+    arrays = {name: _read_array(folder, root, name, ent, verify_checksums) for name, ent in man["arrays"].items()}
     report = {}
     rpath = folder / "report.json"
     if rpath.is_file():
-        try:
-            report = json.loads(rpath.read_text())
-        except json.JSONDecodeError as e:
-            _fail(f"report.json is not valid JSON ({e})")
+        report = _read_json(rpath, "report.json")
+        if not isinstance(report, dict):
+            _fail("report.json must hold a JSON object")
     d = Description(man, arrays, report)
     validate(d)
     return d
@@ -512,6 +787,8 @@ def _need(d: Description, name: str, dtype, shape) -> np.ndarray:
     if name not in d.arrays:
         _fail(f"array {name!r} is missing")
     a = d.arrays[name]
+    if not isinstance(a, np.ndarray):
+        _fail(f"array {name!r} is a {type(a).__name__}, not an ndarray")
     if a.dtype != np.dtype(dtype):
         _fail(f"array {name!r} has dtype {a.dtype}, expected {np.dtype(dtype)}")
     if shape is not None and tuple(a.shape) != tuple(shape):
@@ -519,32 +796,28 @@ def _need(d: Description, name: str, dtype, shape) -> np.ndarray:
     return a
 
 
+def _check_ranges(pop: str, prm: dict) -> None:
+    """Every neuron parameter within :data:`PARAM_RANGES` (raw s16.15 compared with the raw bounds)."""
+    for k, (lo, hi, unit) in PARAM_RANGES.items():
+        a = prm[k]
+        bad = (a < int(to_s1615(lo))) | (a > int(to_s1615(hi)))
+        if bad.any():
+            i = int(np.argmax(bad))
+            _fail(f"population {pop!r}: {k}[{i}] = {float(from_s1615(a[i])):.6g} {unit} (raw {int(a[i])}) is out of "
+                  f"range; allowed [{lo:g}, {hi:g}] {unit}")
+
+
 def validate(d: Description) -> Description:
     """Check a description's internal consistency; raises :class:`DescriptionError` naming the problem."""
-    man = d.manifest
+    man = _check_manifest(d.manifest, arrays=False)
     ts_us = man["time_step_us"]
-    if not isinstance(ts_us, int) or ts_us < 1:
-        _fail(f"time_step_us={ts_us!r} must be a whole number of microseconds >= 1")
-    npc = man["neurons_per_core"]
-    if not isinstance(npc, int) or not 1 <= npc <= 256:
-        _fail(f"neurons_per_core={npc!r} is out of range; allowed integers in [1, 256]")
-    names = set()
     for p in man["populations"]:
-        for k in ("name", "kind", "n", "cores"):
-            if k not in p:
-                _fail(f"a population has no {k!r} field")
-        if p["name"] in names:
-            _fail(f"population {p['name']!r} appears twice")
-        names.add(p["name"])
         n = p["n"]
-        if not isinstance(n, int) or n < 1:
-            _fail(f"population {p['name']!r}: n={n!r} must be an integer >= 1")
-        if p["cores"] != split_cores(n, npc):
-            _fail(f"population {p['name']!r}: cores {p['cores']} are not the {npc}-neuron split of {n} neurons")
         if p["kind"] == "IF_curr_exp":
             prm = {k: _need(d, f"{p['name']}.{k}", np.int32, (n,)) for k in NEURON_PARAMS}
             if np.any(prm["time_step"] != to_s1615(ts_us / 1000.0)):
                 _fail(f"population {p['name']!r}: time_step differs from the machine time step")
+            _check_ranges(p["name"], prm)
             stored = {k: _need(d, f"{p['name']}.{k}", _DERIVED_DTYPES[k], (n,)) for k in DERIVED}
             try:
                 again = chip_constants(prm)
@@ -555,36 +828,10 @@ def validate(d: Description) -> Description:
                     i = int(np.nonzero(stored[k] != again[k])[0][0])
                     _fail(f"population {p['name']!r}: derived constant {k}[{i}]={stored[k][i]} differs from the "
                           f"value {again[k][i]} the chip computes from the parameters")
-            sp = p.get("synapses")
-            if not isinstance(sp, dict):
-                _fail(f"population {p['name']!r} has no 'synapses' section")
-            sh = sp.get("shifts")
-            if not (isinstance(sh, list) and len(sh) == 2 and all(isinstance(s, int) and 0 <= s <= MAX_SHIFT for s in sh)):
-                _fail(f"population {p['name']!r}: shifts={sh!r} must be two integers in [0, {MAX_SHIFT}]")
-            ib = idx_bits(npc)
-            if sp.get("idx_bits") != ib:
-                _fail(f"population {p['name']!r}: idx_bits={sp.get('idx_bits')!r}, expected {ib}")
-            slots = sp.get("delay_slots")
-            limit = 2 ** (MAX_RING_BUFFER_BITS - ib - TYPE_BITS)
-            if not isinstance(slots, int) or slots < 1 or slots > limit or slots & (slots - 1):
-                _fail(f"population {p['name']!r}: delay_slots={slots!r} must be a power of two in [1, {limit}]")
-            if sp.get("delay_bits") != int(math.log2(slots)):
-                _fail(f"population {p['name']!r}: delay_bits={sp.get('delay_bits')!r}, expected {int(math.log2(slots))}")
-        elif p["kind"] != "SpikeSourceArray":
-            _fail(f"population {p['name']!r}: kind {p['kind']!r} is not IF_curr_exp or SpikeSourceArray")
     pops = {p["name"]: p for p in man["populations"]}
     for pr in man["projections"]:
-        for k in ("name", "pre", "post", "receptor", "type"):
-            if k not in pr:
-                _fail(f"a projection has no {k!r} field")
         nm = pr["name"]
-        if pr["pre"] not in pops or pr["post"] not in pops:
-            _fail(f"projection {nm!r}: populations {pr['pre']!r} -> {pr['post']!r} are not described")
         post = pops[pr["post"]]
-        if post["kind"] != "IF_curr_exp":
-            _fail(f"projection {nm!r}: target {pr['post']!r} is not an IF_curr_exp population")
-        if pr["receptor"] not in RECEPTORS or pr["type"] != RECEPTORS.index(pr["receptor"]):
-            _fail(f"projection {nm!r}: receptor {pr['receptor']!r} / type {pr['type']!r} inconsistent")
         words = _need(d, f"{nm}.words", np.uint32, None)
         rows = _need(d, f"{nm}.rows", np.int64, None)
         blocks = _need(d, f"{nm}.blocks", np.int64, None)
@@ -595,11 +842,18 @@ def validate(d: Description) -> Description:
         sp = post["synapses"]
         ib, db = sp["idx_bits"], sp["delay_bits"]
         pre_cores, post_cores = pops[pr["pre"]]["cores"], post["cores"]
+        if len(blocks) > len(pre_cores) * len(post_cores):
+            _fail(f"projection {nm!r}: {len(blocks)} blocks, more than the {len(pre_cores)} x {len(post_cores)} "
+                  "core pairs")
         seen_rows = 0
+        pairs = set()
         for bi, b in enumerate(blocks):
             sc, tc, slo, shi, tlo, ro = (int(x) for x in b)
             if not (0 <= sc < len(pre_cores) and 0 <= tc < len(post_cores)):
                 _fail(f"projection {nm!r} block {bi}: core ({sc}, {tc}) does not exist")
+            if (sc, tc) in pairs:
+                _fail(f"projection {nm!r} block {bi}: cores ({sc}, {tc}) have a block already")
+            pairs.add((sc, tc))
             if [slo, shi] != pre_cores[sc] or tlo != post_cores[tc][0]:
                 _fail(f"projection {nm!r} block {bi}: slices do not match cores ({sc}, {tc})")
             if ro != seen_rows or ro + (shi - slo) + 1 > rows.size:

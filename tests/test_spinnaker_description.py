@@ -2,6 +2,7 @@
 
 import json
 import shutil
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -190,3 +191,214 @@ def test_load_refuses_inconsistent_derived_constant(folder, tmp_path):
     d.save(dst)
     with pytest.raises(ValueError, match=r"exp_tc\[5\]"):
         D.load(dst)
+
+
+# --------------------------------------------------------------------------------------------------
+# hostile descriptions (issue #15 item 9): every refusal a DescriptionError naming the field or file
+
+
+def _mutated(folder, tmp_path, mutate):
+    """A copy of ``folder`` whose manifest went through ``mutate(manifest, copy_folder)``."""
+    dst = _copy(folder, tmp_path)
+    man = json.loads((dst / "manifest.json").read_text())
+    mutate(man, dst)
+    (dst / "manifest.json").write_text(json.dumps(man))
+    return dst
+
+
+def _resaved(folder, tmp_path, change):
+    """A copy of ``folder`` whose arrays went through ``change(arrays)``, saved with fresh checksums."""
+    d = D.load(folder)
+    d.arrays = {k: v.copy() for k, v in d.arrays.items()}
+    change(d.arrays)
+    dst = tmp_path / "resaved"
+    d.save(dst)
+    return dst
+
+
+def _peak_bytes(fn):
+    tracemalloc.start()
+    try:
+        fn()
+    finally:
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+    return peak
+
+
+def test_huge_population_is_refused_before_allocating(folder, tmp_path, square_spec):
+    dst = _mutated(folder, tmp_path, lambda m, _: m["populations"][0].__setitem__("n", 10 ** 12))
+
+    def load():
+        with pytest.raises(D.DescriptionError, match=r"population 'liquid0': n=1000000000000 is out of range; "
+                                                     r"allowed integers in \[1, 1048576\]"):
+            D.load(dst)
+
+    assert _peak_bytes(load) < 8 << 20
+    d = describe([square_spec])  # the in-memory check is the same
+    d.manifest["populations"][0]["n"] = 10 ** 12
+    assert _peak_bytes(lambda: pytest.raises(D.DescriptionError, D.validate, d)) < 8 << 20
+    # an array declared 10^12 long in the manifest: refused before its file is opened
+    dst = _mutated(folder, tmp_path / "b", lambda m, _: m["arrays"]["liquid0.cm"].update(shape=[10 ** 12]))
+    with pytest.raises(D.DescriptionError, match=r"array 'liquid0.cm': \[1000000000000\] int32 is 4000000000000 "
+                                                 r"bytes; at most 268435456"):
+        D.load(dst)
+
+
+@pytest.mark.parametrize("mutate, message", [
+    (lambda m, _: m.__setitem__("populations", [1]), r"populations\[0\] must be a JSON object, got 1"),
+    (lambda m, _: m["arrays"].__setitem__("liquid0.cm", "liquid0.cm.npy"),
+     r"array 'liquid0.cm' must be a JSON object, got 'liquid0.cm.npy'"),
+    (lambda m, _: m["readout"].__setitem__("n_inputs", []),
+     r"readout: n_inputs \(a list of 0 items\) must be a list of n_readouts=1 integers"),
+    (lambda m, _: m["readout"].pop("n_outputs"), r"readout has no 'n_outputs' field"),
+    (lambda m, _: m["readout"].__setitem__("n_inputs", ["600"]), r"readout: n_inputs\[0\]='600' is out of range"),
+    (lambda m, _: m.__setitem__("populations", {"liquid0": 1}), r"populations must be a JSON list"),
+    (lambda m, _: m.__setitem__("time_step_us", 2000.0), r"time_step_us=2000.0 is out of range"),
+    (lambda m, _: m["populations"][0].__setitem__("n", "600"), r"population 'liquid0': n='600' is out of range"),
+    (lambda m, _: m["populations"][0].__setitem__("name", ["liquid0"]), r"populations\[0\]: name=a list of 1"),
+    (lambda m, _: m["populations"][0]["synapses"].__setitem__("delay_slots", "1"), r"delay_slots='1'"),
+    (lambda m, _: m["populations"][0]["synapses"].__setitem__("max_expected_summed_weight", [1.0, None]),
+     r"max_expected_summed_weight\[1\]=None must be a finite number"),
+    (lambda m, _: m["populations"][0].__setitem__("cores", [[0, 256]]), r"cores a list of 1 items are not"),
+    (lambda m, _: m["projections"][0].__setitem__("pre", {"x": 1}), r"pre=an object of 1 fields"),
+    (lambda m, _: m["projections"][0].__setitem__("type", False), r"receptor 'excitatory' / type False"),
+    (lambda m, _: m["projections"].append(dict(m["projections"][0])), r"projection 'liquid0_exc' appears twice"),
+    (lambda m, _: m["noise"][0].__setitem__("stdev", -1), r"noise\[0\]: stdev=-1 is out of range"),
+    (lambda m, _: m["input_code"].__setitem__("n_groups", None), r"input_code: n_groups=None"),
+    (lambda m, _: m["arrays"]["liquid0.cm"].__setitem__("shape", "600"), r"shape '600' must be a list"),
+    (lambda m, _: m["arrays"]["liquid0.cm"].__setitem__("dtype", "object"), r"dtype 'object' is not a numeric"),
+    (lambda m, _: m["arrays"]["liquid0.cm"].__setitem__("sha256", 7), r"sha256 7 is not 64 hexadecimal"),
+])
+def test_type_confusion_is_refused_naming_the_field(folder, tmp_path, mutate, message):
+    dst = _mutated(folder, tmp_path, mutate)
+    with pytest.raises(D.DescriptionError, match=message):
+        D.load(dst)
+
+
+def test_array_files_must_be_inside_the_folder(folder, tmp_path):
+    outside = tmp_path / "outside.npy"
+    shutil.copy(folder / "liquid0.cm.npy", outside)  # a valid array: refused for where it is, not what
+    for name in (str(outside), "../outside.npy", "sub/liquid0.cm.npy", "..", "liquid0.cm.npy\0", ".hidden.npy"):
+        dst = _mutated(folder, tmp_path / str(abs(hash(name))),
+                       lambda m, _: m["arrays"]["liquid0.cm"].__setitem__("file", name))
+        with pytest.raises(D.DescriptionError, match=r"array 'liquid0.cm': file .* must be a plain .npy file name "
+                                                     r"inside the description folder"):
+            D.load(dst)
+
+    def link(m, dst):
+        (dst / "liquid0.cm.npy").unlink()
+        (dst / "liquid0.cm.npy").symlink_to(outside)
+
+    with pytest.raises(D.DescriptionError, match="resolves outside the description folder"):
+        D.load(_mutated(folder, tmp_path / "link", link))
+
+
+@pytest.mark.parametrize("param, value, message", [
+    ("v_thresh", -2 ** 31,
+     r"v_thresh\[0\] = -65536 mV \(raw -2147483648\) is out of range; allowed \[-1000, 1000\] mV"),
+    ("v_reset", int(D.to_s1615(2000.0)), r"v_reset\[0\] = 2000 mV .* allowed \[-1000, 1000\] mV"),
+    ("v_rest", 2 ** 31 - 1, r"v_rest\[0\] = 65536 mV .* allowed \[-1000, 1000\] mV"),
+    ("i_offset", int(D.to_s1615(-5000.0)), r"i_offset\[0\] = -5000 nA .* allowed \[-1000, 1000\] nA"),
+    ("cm", 1, r"cm\[0\] = 3.05176e-05 nF \(raw 1\) is out of range; allowed \[0.001, 1000\] nF"),
+    ("tau_m", int(D.to_s1615(20000.0)), r"tau_m\[0\] = 20000 ms .* allowed \[0.01, 10000\] ms"),
+    ("tau_refrac", -1, r"tau_refrac\[0\] = -3.05176e-05 ms .* allowed \[0, 10000\] ms"),
+    ("tau_syn_I", 0, r"tau_syn_I\[0\] = 0 ms .* allowed \[0.01, 10000\] ms"),
+])
+def test_out_of_range_neuron_parameters_are_refused(folder, tmp_path, param, value, message):
+    def change(arrays):
+        arrays[f"liquid0.{param}"][0] = value
+
+    with pytest.raises(D.DescriptionError, match=r"population 'liquid0': " + message):
+        D.load(_resaved(folder, tmp_path, change))
+
+
+def test_wrapping_chip_divisions_are_refused(square_spec):
+    """In-range parameters whose quotient the chip's kdivk cannot hold (tau_m / cm >= 65536 MOhm)."""
+    raw = {k: np.full(1, int(D.to_s1615(v))) for k, v in
+           dict(time_step=2.0, tau_m=100.0, cm=0.001, tau_refrac=2.0, tau_syn_E=3.0, tau_syn_I=6.0).items()}
+    with pytest.raises(ValueError, match=r"tau_m / cm = 99\d+ does not fit in s16.15"):
+        D.chip_constants(raw)
+    raw.update(cm=np.full(1, int(D.to_s1615(1.0))), tau_refrac=np.full(1, int(D.to_s1615(9000.0))),
+               time_step=np.full(1, int(D.to_s1615(0.1))))
+    with pytest.raises(ValueError, match=r"tau_refrac / time_step = 89994.5 does not fit"):
+        D.chip_constants(raw)
+    bad = square_spec.replace(params=square_spec.params.replace(tau_m=100.0, cm=0.001))
+    with pytest.raises(ValueError, match="tau_m / cm"):
+        describe([bad])
+
+
+def test_npy_headers_are_checked_before_the_data(folder, tmp_path):
+    def header(m, dst, shape, descr="<i4"):
+        with open(dst / "liquid0.cm.npy", "wb") as f:
+            np.lib.format.write_array_header_1_0(f, {"descr": descr, "fortran_order": False, "shape": shape})
+            f.write(b"\0" * 2400)
+        m["arrays"]["liquid0.cm"].pop("bytes")
+
+    dst = _mutated(folder, tmp_path / "a", lambda m, d: header(m, d, (10 ** 12,)))
+    assert _peak_bytes(lambda: pytest.raises(D.DescriptionError, D.load, dst)) < 8 << 20
+    with pytest.raises(D.DescriptionError, match=r"array 'liquid0.cm': .*liquid0.cm.npy: shape \(1000000000000,\), "
+                                                 r"expected \(600,\)"):
+        D.load(dst)
+    dst = _mutated(folder, tmp_path / "b", lambda m, d: header(m, d, (600,), "<f4"))
+    with pytest.raises(D.DescriptionError, match=r"liquid0.cm.npy: dtype <f4, expected <i4"):
+        D.load(dst)
+    dst = _mutated(folder, tmp_path / "c", lambda m, d: header(m, d, (700,)))
+    with pytest.raises(D.DescriptionError, match=r"liquid0.cm.npy: shape \(700,\), expected \(600,\)"):
+        D.load(dst)
+
+    def obj(m, dst):
+        np.save(dst / "liquid0.cm.npy", np.array([1, "a"], dtype=object), allow_pickle=True)
+        m["arrays"]["liquid0.cm"].pop("bytes")
+
+    with pytest.raises(D.DescriptionError, match=r"liquid0.cm.npy: dtype object is not a plain numeric dtype"):
+        D.load(_mutated(folder, tmp_path / "d", obj))
+
+    def trunc(m, dst):
+        p = dst / "liquid0.cm.npy"
+        p.write_bytes(p.read_bytes()[:-4])
+        m["arrays"]["liquid0.cm"].pop("bytes")
+
+    with pytest.raises(D.DescriptionError, match=r"liquid0.cm.npy: 2396 data bytes follow the header.*truncated"):
+        D.load(_mutated(folder, tmp_path / "e", trunc))
+
+    def junk(m, dst):
+        (dst / "liquid0.cm.npy").write_bytes(b"\x93NUMPY\x09\x00garbage")
+        m["arrays"]["liquid0.cm"].pop("bytes")
+
+    with pytest.raises(D.DescriptionError, match=r"liquid0.cm.npy: not a readable .npy file"):
+        D.load(_mutated(folder, tmp_path / "f", junk))
+
+
+def test_json_limits(folder, tmp_path):
+    dst = _copy(folder, tmp_path)
+    (dst / "manifest.json").write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(D.DescriptionError, match="manifest.json nests too deeply"):
+        D.load(dst)
+    (dst / "manifest.json").write_text('{"version": 1' + " " * (16 << 20) + "}")
+    with pytest.raises(D.DescriptionError, match=r"manifest.json has 16777230 bytes; at most 16777216"):
+        D.load(dst)
+    (dst / "manifest.json").write_text('{"n": ' + "9" * 5000 + "}")
+    with pytest.raises(D.DescriptionError, match="manifest.json is not valid JSON"):
+        D.load(dst)
+    (dst / "manifest.json").write_bytes((folder / "manifest.json").read_bytes())
+    (dst / "report.json").write_text("[1, 2]")
+    with pytest.raises(D.DescriptionError, match="report.json must hold a JSON object"):
+        D.load(dst)
+
+
+def test_exports_load_unchanged(tmp_path):
+    """Every array the loader returns is the exported one bit for bit (dtype, shape, order, writeable),
+    for liquids of several sizes and core splits."""
+    from lsmarm.encoding import baxter_code as code_of
+
+    rng = np.random.default_rng(5)
+    for k, (spec, npc) in enumerate([(maass_liquid(rng=2), 100), (bee_liquid(SQUARE0), 256), (bee_liquid(SQUARE0), 7)]):
+        c = code_of()
+        ro = [(rng.normal(0, 0.01, (4, spec.n)), rng.normal(0, 0.1, 4))]
+        d = describe([spec], c, readouts=ro, bias=np.zeros(4), range_=np.ones(4), neurons_per_core=npc)
+        back = export([spec], c, ro, np.zeros(4), np.ones(4), tmp_path / str(k), neurons_per_core=npc)
+        assert sorted(back.arrays) == sorted(d.arrays)
+        for name, a in d.arrays.items():
+            b = back.arrays[name]
+            assert b.dtype == a.dtype and b.shape == a.shape and np.array_equal(a, b) and b.flags.writeable, name
