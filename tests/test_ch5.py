@@ -81,7 +81,6 @@ def test_tiny_run_end_to_end(tmp_path):
     assert np.array_equal(a["raw"]["parallel"], b["raw"]["parallel"])
 
 
-@pytest.mark.slow
 def test_reduced_chapter_parallel_beats_serial_on_the_square(tmp_path):
     cfg = Ch5Config(shapes=("square",), train_trials=20, test_trials=6, large_trials=0)
     res = experiment.run(cfg, out=tmp_path, workers=2, progress=False)

@@ -39,7 +39,6 @@ def test_closed_loop_square_backends_agree(backend_pair):
     assert_same_loop(a, b, f"{a_name} vs {b_name}")
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["parallel", "serial", "monolithic"])
 def test_closed_loop_ensemble_backends_agree(backend_pair, mode):
     a_name, b_name = backend_pair
