@@ -11,7 +11,7 @@ export LSMARM_AUTHOR_DATA ?= $(AUTHOR_DATA)
 export MPLBACKEND ?= Agg
 
 .PHONY: help install test test-slow demo chapter3 chapter4 chapter5 chapter6 chapter7 figures bench \
-        equivalence spinnaker export clean
+        equivalence spinnaker export clean mutants
 
 NOT_BUILT := chapter3 chapter4 chapter6 chapter7
 
@@ -30,8 +30,11 @@ install: $(STAMP) ## create .venv (if missing) and install lsmarm with its test 
 test: install ## the fast test suite (what CI runs)
 	$(PY) -m pytest -q
 
-test-slow: install ## the slow tests (reduced chapters, thesis-scale checks)
+test-slow: install ## the slow tests make test leaves out (the kill-and-resume reliability probes)
 	$(PY) -m pytest -q -m slow
+
+mutants: install ## the mutation check: curated mutations of critical formulas, each must be caught (tests/mutants.py)
+	$(PY) -m tests.mutants
 
 demo: install ## quick chapter-5 demo: the square, parallel vs serial, reduced training
 	$(PY) -m chapters.ch5 --demo --out $(OUT) $(if $(WORKERS),--workers $(WORKERS))

@@ -744,3 +744,30 @@ def test_exact_propagators_solve_the_linear_system():
     pmm, pme, pmi, pmc, pee, pii = step_constants(spec, "exact")
     np.testing.assert_allclose([pmm, pme, pmi, pmc, pee, pii], [P[0, 0], P[0, 1], P[0, 2], P[0, 3], P[1, 1], P[2, 2]],
                                rtol=1e-12)
+
+
+VARIED = dict(tau_m=20.0, cm=0.5, tau_syn_E=4.0, tau_syn_I=9.0, v_rest=-1.0, dt=1.0)
+"""Parameters where no two time constants coincide and nothing is zero: a swapped tau_m and cm, a
+tau_syn_I taken for twice tau_syn_E, a dropped v_rest or a hard-coded 2 ms step changes the trial."""
+
+
+@pytest.mark.parametrize("semantics", ["bee", "exact", "spinnaker"])
+def test_varied_parameters_match_reference(bee_spec, code, semantics):
+    """Every semantics against the numpy reference (whose constants are written independently) with
+    tau_m != cm, tau_syn_I != 2 tau_syn_E, v_rest != 0 and dt = 1 ms."""
+    import dataclasses
+
+    p = dataclasses.replace(bee_spec.params, **VARIED)
+    # weights scaled for cm = 0.5 nF (the liquid stays alive rather than saturating)
+    spec = bee_spec.replace(params=p, semantics=semantics, weight=bee_spec.weight * (0.5 / 30.0))
+    T = 400
+    act = teacher_inputs(code, T)
+    c, noise = constants_and_noise(spec, 5, T)
+    noise = noise * (0.5 / 30.0)
+    ref_spk, ref_v = step_trial(spec, code, act, c, noise, semantics=semantics)
+    b = NativeBackend(spec, code, semantics=semantics)
+    b.reset(TrialSetup(seed=5, constants=c, noise=noise))
+    r = b.run(act, record_v=True)
+    assert 0.005 < ref_spk.mean() < 0.5  # alive, not saturated
+    np.testing.assert_array_equal(r.spikes, ref_spk)
+    np.testing.assert_array_equal(r.v, ref_v)

@@ -93,7 +93,10 @@ def test_stats():
     r = welch([1, 2, 3, 4], [10, 11, 12, 13])
     assert r.p < 1e-3 and r.t < 0
     s = summarise([1.0, 2.0, 3.0])
-    assert s.mean == 2.0 and s.ci_low < 2.0 < s.ci_high
+    # by hand: sd 1 (ddof 1), sem 1/sqrt(3), t(0.975, 2 df) = 4.302653: 2 -+ 2.484138 (a normal quantile
+    # would give -+ 1.1316, ddof 0 -+ 2.0283)
+    assert s.mean == 2.0 and s.sem == pytest.approx(1 / np.sqrt(3), rel=1e-12)
+    assert (s.ci_low, s.ci_high) == pytest.approx((2 - 2.4841377, 2 + 2.4841377), rel=1e-6)
     assert z_max_delta([0.7399, 0.7410, 0.7390], 0.7399) == pytest.approx(0.0011)
     with pytest.raises(ValueError, match="at least 2"):
         welch([1], [2, 3])
