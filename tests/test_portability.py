@@ -27,10 +27,12 @@ def test_emulator_tracks_float_spinnaker_semantics():
     theta = np.stack([0.3 * np.sin(2 * np.pi * t / 2 + p) for p in range(4)], 1)
     bias, span = normalisation(theta)
     m = membrane_error(SimpleNamespace(specs=specs, teacher=theta, bias=bias, span=span), seed=2, steps=300)
-    assert m["first_spike_difference_tick"] is None or m["first_spike_difference_tick"] >= 3
-    assert m["max_abs_mV_before_first_difference"] < 0.05
-    assert abs(m["rate_b_Hz"] - m["rate_c_Hz"]) < 0.05 * m["rate_b_Hz"]
-    assert m["spike_agreement"] > 0.95
+    # measured with this code: first difference at tick 106, 0.0181 mV before it, 99.962 % of the raster
+    # equal, rates 87.028 / 87.022 Hz; the bounds keep a margin of about one quantum of each
+    assert m["first_spike_difference_tick"] is None or m["first_spike_difference_tick"] >= 90
+    assert m["max_abs_mV_before_first_difference"] < 0.03
+    assert abs(m["rate_b_Hz"] - m["rate_c_Hz"]) < 0.002 * m["rate_b_Hz"]
+    assert m["spike_agreement"] > 0.999
     assert baxter_code().n_groups == 4
 
 
