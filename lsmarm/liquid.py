@@ -138,10 +138,18 @@ class LiquidSpec:
         return dataclasses.replace(self, **changes)
 
     def checksum(self) -> str:
-        """SHA-256 of the synapse list (pre, post, weight as float32, delay), for reproduction tests."""
+        """SHA-256 of the structure and the fixed per-neuron constants (inhibitory flags, the synapse list:
+        pre, post, weight as float32, delay, U, D, F; i_offset and v_reset where the spec fixes them), for
+        regression tests: a changed draw order of any of them changes it."""
         h = hashlib.sha256()
-        for arr in (self.pre.astype("<i8"), self.post.astype("<i8"), self.weight.astype("<f4"),
-                    self.delay.astype("<f8")):
+        arrays = [self.inhibitory.astype("u1"), self.pre.astype("<i8"), self.post.astype("<i8"),
+                  self.weight.astype("<f4"), self.delay.astype("<f8"), self.U.astype("<f8"), self.D.astype("<f8"),
+                  self.F.astype("<f8")]
+        for name in ("i_offset", "v_reset"):
+            v = getattr(self, name)
+            arrays.append(np.zeros(0) if v is None else np.asarray(v, dtype="<f8"))
+        for arr in arrays:
+            h.update(str(arr.shape).encode())
             h.update(arr.tobytes())
         return h.hexdigest()
 

@@ -13,7 +13,7 @@ def test_bee_triangle_liquid0_structure(bee_spec):
     # a regression guard (the checksum this code gave when the float32 rounding of the draws went in), not
     # a check against the author: the synapse counts above and tests/test_ch5.py (the author's readouts
     # drawing on these liquids) are those
-    assert bee_spec.checksum() == "632c6867158001a270ed3d4575d1b54bc3feaa4d9cb5fca84150aaccdbcabfb1"
+    assert bee_spec.checksum() == "f03db525a8e345bf11861a4690b9bb4be78eefa691ef1a2413fcaf237c446921"
     # weights are folded Gaussians around A with the sign of the presynaptic type
     assert np.all(bee_spec.weight[from_inh] < 0) and np.all(bee_spec.weight[~from_inh] > 0)
     autapses = np.mean(bee_spec.pre == bee_spec.post)
@@ -37,11 +37,12 @@ def test_bee_constants_ranges(bee_spec):
     assert 13.8 <= v_res.min() and v_res.max() <= 14.49
 
 
-def test_brian_era_liquid_reproduces_chapter3(brian_era_spec):
+def test_brian_era_liquid_structure(brian_era_spec):
     s = brian_era_spec
     from_inh = s.inhibitory[s.pre]
     assert int((~from_inh).sum()) == 1015 and int(from_inh.sum()) == 304
-    assert s.checksum() == "07062622694823732e66b6c5f216e6ee64f9b29c2ed514b87244465f1e0e0da7"
+    # a regression guard (this code's checksum, the per-neuron constants included), not the author's liquid
+    assert s.checksum() == "c8d26deba15a7b6df645fd3f8ddede2ec65be99fefaa13d3b9aa05a17bc80a5a"
     assert s.semantics == "exact" and s.stp and s.v_reset_per_spike
     ee = (~from_inh) & ~s.inhibitory[s.post]
     assert np.allclose(s.delay[ee], 1.5) and np.allclose(s.delay[~ee], 0.8)
