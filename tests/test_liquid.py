@@ -115,3 +115,41 @@ def test_spec_arrays_are_private_and_read_only(bee_spec):
 
     back = pickle.loads(pickle.dumps(spec))  # as worker processes get it
     assert not back.weight.flags.writeable and np.array_equal(back.weight, spec.weight)
+
+
+def _author_pickle(path):
+    """One of the author's chapter-3 pickles (a dict of lists of tuples of numpy scalars), read with an
+    unpickler that builds nothing but numpy scalars and dtypes."""
+    import pickle
+
+    class Few(pickle.Unpickler):
+        def find_class(self, module, name):
+            if module in ("numpy.core.multiarray", "numpy._core.multiarray") and name == "scalar":
+                from numpy._core.multiarray import scalar
+
+                return scalar
+            if module == "numpy" and name == "dtype":
+                return np.dtype
+            raise pickle.UnpicklingError(f"{path}: global {module}.{name} refused")
+
+    with open(path, "rb") as f:
+        return Few(f, encoding="latin1").load()
+
+
+def test_brian_era_liquid_is_the_authors_stored_liquid(brian_era_spec, author_data):
+    """The chapter-3 liquid re-created from structure seed 93200 against the author's stored liquid
+    (IJCNN2017 inhibitory_index_L_RDC2.pickle and output_L_L_RDC2.pickle): the 120 inhibitory indices
+    and all 1319 synapses with their W (nA), U, D, F (ms) and delay (ms)."""
+    s = brian_era_spec
+    folder = author_data / "IJCNN2017"
+    inh = _author_pickle(folder / "inhibitory_index_L_RDC2.pickle")
+    assert sorted(int(i) for i in inh) == np.flatnonzero(s.inhibitory).tolist()
+    stored = _author_pickle(folder / "output_L_L_RDC2.pickle")
+    rows = [(int(pre), int(post), float(w), float(u), float(d), float(f), float(delay))
+            for group in ("exc", "inh") for (pre, post), _, (w, u, d, f), delay, _ in stored[group]]
+    assert len(stored["exc"]) == 1015 and len(stored["inh"]) == 304
+    ours = sorted(zip(s.pre.tolist(), s.post.tolist(), s.weight.tolist(), s.U.tolist(), s.D.tolist(), s.F.tolist(),
+                      s.delay.tolist()))
+    theirs = sorted(rows)
+    assert [r[:2] for r in ours] == [r[:2] for r in theirs]
+    np.testing.assert_allclose(np.array([r[2:] for r in ours]), np.array([r[2:] for r in theirs]), rtol=1e-12, atol=0)
