@@ -426,8 +426,10 @@ class Experiment:
         return self.config.to_dict()
 
     # ----- the run
-    def run(self, out: str | Path = "results", workers: int | None = None, progress: bool = True) -> RunResult:
-        """Train (or load) the readouts, run (or resume) the tests; return the typed result."""
+    def run(self, out: str | Path = "results", workers: int | None = None, progress: bool = True,
+            repair: bool = False) -> RunResult:
+        """Train (or load) the readouts, run (or resume) the tests; return the typed result. repair:
+        recompute the trials of stored batches that fail their checks (:func:`lsmarm.runner.run_trials`)."""
         t0 = time.perf_counter()
         workers = check_workers(workers)
         store = ResultStore(out, self.store_name(), self.store_config())
@@ -438,7 +440,7 @@ class Experiment:
         if train:
             trained = run_trials(train_trial, store, self, {c.name: c for c in train}, 1, workers=workers,
                                  batch_size=1, progress=progress, root_seed=root, desc=f"{self.desc} training",
-                                 seed_key=self.seed_key)
+                                 seed_key=self.seed_key, repair=repair)
             for c in train:
                 rec = trained[c.name][0]
                 readouts[c] = Readout(rec["coef"], rec["intercept"],
@@ -447,7 +449,8 @@ class Experiment:
         conds = self.test_conditions()
         n = {c.name: self.test_trials(c) for c in conds}
         done = run_trials(closed_loop_trial, store, self, {c.name: c for c in conds}, n, workers=workers, batch_size=1,
-                          progress=progress, root_seed=root, desc=f"{self.desc} tests", seed_key=self.seed_key)
+                          progress=progress, root_seed=root, desc=f"{self.desc} tests", seed_key=self.seed_key,
+                          repair=repair)
         seconds = time.perf_counter() - t0
         store.note(wall_seconds=round(seconds, 2), workers=workers)
         return RunResult(self.config, store, self, readouts, {c: done[c.name] for c in conds}, seconds)
@@ -530,6 +533,9 @@ class Chapter:
         run.add_argument("--no-figures", action="store_true", help="skip the figures (the report is still written)")
         run.add_argument("--author-data", default=None, help="the author's data folder (or set LSMARM_AUTHOR_DATA)")
         run.add_argument("--quiet", action="store_true", help="no progress bars")
+        run.add_argument("--repair", action="store_true",
+                         help="set aside stored batches that fail their checks (corrupt, missing, foreign, or all "
+                              "when the manifest is unreadable) and recompute exactly their trials")
         if any(n == "seed" for n, _, _ in self.config.params()):
             run.add_argument("--seeds", default=None, metavar="S1,S2,...",
                              help="run the whole chapter once per root seed (overrides --seed) and write each "
@@ -580,7 +586,7 @@ class Chapter:
         for c in configs:
             try:
                 exp = self.experiment(c, args.author_data)
-                result = exp.run(out=out, workers=workers, progress=not args.quiet)
+                result = exp.run(out=out, workers=workers, progress=not args.quiet, repair=args.repair)
             except (ValueError, FileNotFoundError) as e:
                 print(f"error: {e}", file=sys.stderr)
                 return 2
