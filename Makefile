@@ -11,7 +11,7 @@ export LSMARM_AUTHOR_DATA ?= $(AUTHOR_DATA)
 export MPLBACKEND ?= Agg
 
 .PHONY: help install test test-slow demo chapter3 chapter4 chapter5 chapter6 chapter7 figures bench \
-        equivalence spinnaker export clean mutants
+        equivalence spinnaker export clean mutants reliability
 
 NOT_BUILT := chapter3 chapter4 chapter6 chapter7
 
@@ -57,6 +57,9 @@ bench: install ## benchmarks: figures/bench/bench.json and a table
 
 equivalence: install ## backend equivalence suite and report in figures/equivalence/
 	$(PY) -m lsmarm.equivalence --out figures/equivalence
+
+reliability: install ## result store and runner probes (SIGKILLs, concurrent writers, code changes, damaged files): figures/reliability/
+	$(PY) -m lsmarm.reliability --out figures/reliability
 
 spinnaker: install ## SpiNNaker portability study (square, rows a-d): report in figures/spinnaker/
 	$(PY) -m chapters.portability --out $(OUT) --figures figures/spinnaker $(if $(WORKERS),--workers $(WORKERS))
