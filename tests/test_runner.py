@@ -61,6 +61,9 @@ def test_results_of_other_numerics_are_refused(tmp_path):
 
 
 def test_resume_after_killed_run_skips_finished_trials(tmp_path):
+    from lsmarm.results import code_fingerprint
+
+    code_fingerprint(refresh=True)  # this long-lived process resumes what a fresh one wrote: same files read
     marker = tmp_path / "ran.txt"
     script = textwrap.dedent(f"""
         import sys

@@ -17,3 +17,13 @@ def slow_trial(context, condition, trial, seed):
             f.write(f"{seed}\n")
     time.sleep(context.get("sleep", 0.0))
     return {"v": np.float64(seed % 1000)}
+
+
+def pid_trial(context, condition, trial, seed):
+    """Appends ``<pid> <trial>`` to the context's marker (which process ran it), then sleeps."""
+    import os
+
+    with open(context["marker"], "a") as f:
+        f.write(f"{os.getpid()} {trial}\n")
+    time.sleep(context.get("sleep", 0.0))
+    return {"v": np.float64(seed % 1000)}
