@@ -332,7 +332,17 @@ class Ensemble:
 
 
 def fit_readout(tf: TeacherForcing, seed: int) -> dict[str, np.ndarray]:
-    """Train one readout as ``tf`` says; returns coef, intercept, r2, rmse, n_rows (arrays to store)."""
+    """Train one readout as ``tf`` says; returns coef, intercept, r2, rmse, n_rows (arrays to store).
+
+    The accumulation runs on one BLAS thread: the runner already runs one training trial per core, and
+    OpenBLAS's own threads on top of that halve the speed (the results are the same bits)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _fit_readout(tf, seed)
+
+
+def _fit_readout(tf: TeacherForcing, seed: int) -> dict[str, np.ndarray]:
     specs = list(tf.specs)
     L = len(specs)
     sims = [backends.get(tf.backend)(s, tf.code, **{"threads": 1, **tf.options}) for s in specs]
