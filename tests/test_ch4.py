@@ -276,6 +276,8 @@ def test_claims_are_computed_from_the_trials():
         return {"N": N, "T": T, "length": 0.2, "nrmse": np.full((N, 4), 0.02 if lag_steps < 5 else 0.2),
                 "lags": lags, "slope": E.second_half_slope(err, 0.2), "start_err": err[:, 1:11].mean(1),
                 "end_err": err[:, -10:].mean(1), "jerks": np.ones(N, int), "recovered": np.ones(N, int),
+                "fk_slope": E.second_half_slope(err, 0.2), "fk_start_err": err[:, 1:11].mean(1),
+                "fk_end_err": err[:, -10:].mean(1),
                 "drawn_jerks": np.zeros(N, int), "drawn_recovered": np.zeros(N, int),
                 "fk_path_dist": np.zeros((N, T)), "tip": np.zeros((N, T, 3)), "tip_err": err}
     an = {"n": 2, "lines": {1: line(0), 2: line(40), 3: line(1), 4: line(0)}, "ch3": {}}

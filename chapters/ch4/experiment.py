@@ -544,6 +544,7 @@ def analyse(result: RunResult) -> dict:
         N, T, _ = cmd.shape
         err_j = cmd - s.teacher[None]
         tip_err = np.linalg.norm(tip[:, :, :2] - s.tip[None, :, :2], axis=2)
+        fk_err = np.linalg.norm(fk[:, :, :2] - s.tip[None, :, :2], axis=2)
         rec = int(round(B["recover_ms"] / DT_MS))
         jr = np.array([jerky_moments(f[:, :2], s.tip[:, :2], s.xy[0], s.xy[-1], B["jerk_factor"], B["recover_mm"],
                                      rec) for f in fk]).reshape(N, 2)
@@ -554,10 +555,12 @@ def analyse(result: RunResult) -> dict:
             "rmse_rad": np.sqrt(np.mean(err_j ** 2, axis=1)),
             "nrmse": np.sqrt(np.mean(err_j ** 2, axis=1)) / np.abs(s.gain),
             "lags": np.array([joint_lags(c, s.teacher, s.gain, lag_steps) for c in cmd]),
-            "tip_err": tip_err, "fk_err": np.linalg.norm(fk[:, :, :2] - s.tip[None, :, :2], axis=2),
+            "tip_err": tip_err, "fk_err": fk_err,
             "replay_dev": np.linalg.norm(tip - fk, axis=2),
             "slope": second_half_slope(tip_err, s.length),
             "start_err": tip_err[:, 1: 1 + w].mean(axis=1), "end_err": tip_err[:, T - w:].mean(axis=1),
+            "fk_slope": second_half_slope(fk_err, s.length),
+            "fk_start_err": fk_err[:, 1: 1 + w].mean(axis=1), "fk_end_err": fk_err[:, T - w:].mean(axis=1),
             "jerks": jr[:, 0], "recovered": jr[:, 1], "drawn_jerks": jd[:, 0], "drawn_recovered": jd[:, 1],
             "path_dist": segment_distance(tip[:, :, :2], s.xy[0], s.xy[-1]),
             "fk_path_dist": segment_distance(fk[:, :, :2], s.xy[0], s.xy[-1]),
@@ -574,16 +577,17 @@ def analyse(result: RunResult) -> dict:
     return out
 
 
-def spread(tips: np.ndarray) -> float:
-    """The RMS distance (m) of (n, T, >=2) pen paths from their mean path at the same time, pooled over
-    the trials and the samples."""
-    xy = tips[:, :, :2]
-    return float(np.sqrt(np.mean(np.sum((xy - xy.mean(axis=0)) ** 2, axis=2))))
+def median0(x: np.ndarray) -> np.ndarray:
+    """The median along axis 0 (numpy's, without its per-call overhead: the claims take it thousands of
+    times)."""
+    s = np.sort(x, axis=0)
+    k = s.shape[0]
+    return s[k // 2] if k % 2 else 0.5 * (s[k // 2 - 1] + s[k // 2])
 
 
 def mean_lag_ms(a: dict, idx) -> np.ndarray:
     """The median over the trials ``idx`` of each joint's lag (ms)."""
-    return np.median(a["lags"][idx], axis=0) * DT_MS
+    return median0(a["lags"][idx]) * DT_MS
 
 
 def export_playback(analysis: dict, folder: str | Path) -> dict[int, tuple[int | None, Path | None]]:

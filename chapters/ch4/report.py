@@ -21,7 +21,7 @@ from chapters import reporting as R
 from lsmarm.robots.baxter import TABLE_Z
 
 from .config import BOUNDS, THESIS_LINES, THESIS_RESULTS
-from .experiment import CH3_DELAY_STEPS, CH3_TRAIN_TRIALS, DT_MS, JOINTS, mean_lag_ms, spread
+from .experiment import CH3_DELAY_STEPS, CH3_TRAIN_TRIALS, DT_MS, JOINTS, mean_lag_ms, median0
 
 CLAIM_RESAMPLES = 1000
 B = BOUNDS
@@ -49,13 +49,13 @@ def claim_tests(analysis: dict) -> list[tuple[str, str, str, Callable]]:
     others = [n for n in L if n != 2]
     if others:
         def follow(idx):
-            v = {f"line {n}": float(np.median(L[n]["nrmse"][idx], axis=0).max()) for n in others}
+            v = {f"line {n}": float(median0(L[n]["nrmse"][idx]).max()) for n in others}
             return _round(v), all(x <= B["follow_nrmse"] for x in v.values())
 
         out.append(("joint curves follow the teacher (lines " + ", ".join(map(str, others)) + ")", C["follow"],
                     f"per line, the largest over S0, S1, E1, W1 of the median over trials of the RMS joint error "
-                    f"divided by the joint's excursion |gain| is at most {B['follow_nrmse']:g} on every line but "
-                    "line 2 (the thesis's exception)", follow))
+                    f"divided by the joint's excursion (the absolute gain) is at most {B['follow_nrmse']:g} on every "
+                    "line but line 2 (the thesis's exception)", follow))
     if 2 in L:
         def lag2(idx):
             lags = mean_lag_ms(L[2], idx)
@@ -72,7 +72,7 @@ def claim_tests(analysis: dict) -> list[tuple[str, str, str, Callable]]:
             v = {f"line {n}": float(np.abs(mean_lag_ms(L[n], idx)).max()) for n in others}
             return v, all(x < B["lag_min_ms"] for x in v.values())
 
-        out.append(("only line 2 lags (largest |lag| over the joints of the other lines, ms)", C["lag"],
+        out.append(("only line 2 lags (largest absolute lag over the joints of the other lines, ms)", C["lag"],
                     f"the other lines' joints lag less than {B['lag_min_ms']:g} ms (same lag as above)", only2))
 
     def recover(idx):
@@ -95,26 +95,37 @@ def claim_tests(analysis: dict) -> list[tuple[str, str, str, Callable]]:
 
     def accumulate(idx):
         v = {f"line {n}": float(L[n]["slope"][idx].mean()) for n in L}
-        return _round(v), all(x <= B["accumulate_slope"] for x in v.values())
+        ok = all(x <= B["accumulate_slope"] for x in v.values())
+        v.update({f"commanded line {n}": float(L[n]["fk_slope"][idx].mean()) for n in L})
+        return _round(v), ok
 
     out.append(("the error does not accumulate (second-half slope, % of the line's length per 100 ms)",
                 C["accumulate"], "the least-squares slope of the mean error curve over the second half of the "
                 f"movement (where chapter 3's grows linearly, section 3.3.1.1) is at most {B['accumulate_slope']:g} "
-                "on every line", accumulate))
+                "on every line (the drawn pen; the commanded pen's slopes are shown beside)", accumulate))
     if 1 in L:
         def line1(idx):
             s, e = float(L[1]["start_err"][idx].mean()), float(L[1]["end_err"][idx].mean())
             ratio = e / s if s > 0 else float("inf")
-            return {"start mm": round(1000 * s, 3), "end mm": round(1000 * e, 3)}, \
+            fs, fe = float(L[1]["fk_start_err"][idx].mean()), float(L[1]["fk_end_err"][idx].mean())
+            return {"start mm": round(1000 * s, 3), "end mm": round(1000 * e, 3),
+                    "commanded start mm": round(1000 * fs, 3), "commanded end mm": round(1000 * fe, 3)}, \
                 bool(1 / B["line1_ratio"] <= ratio <= B["line1_ratio"])
 
         out.append(("line 1 ends with about its starting error", C["line1"],
                     f"the mean error over the first {B['end_window_ms']:g} ms of generated samples (from 2 ms; "
                     f"sample 0 is the given start) and over the last {B['end_window_ms']:g} ms agree within a "
-                    f"factor {B['line1_ratio']:g}", line1))
+                    f"factor {B['line1_ratio']:g} (the drawn pen; the commanded pen's are shown beside)", line1))
+
+    xy = {n: np.ascontiguousarray(L[n]["tip"][:, :, :2]) for n in L}
+    sq = {n: np.mean(np.sum(xy[n] ** 2, axis=2), axis=1) for n in L}
 
     def repeat(idx):
-        v = {f"line {n}": 1000 * spread(L[n]["tip"][idx]) for n in L}
+        # the pooled RMS distance from the mean path: mean |x|^2 over trials and samples minus mean |mean x|^2
+        v = {}
+        for n in L:
+            m = xy[n][idx].mean(axis=0)
+            v[f"line {n}"] = 1000 * float(np.sqrt(max(sq[n][idx].mean() - np.mean(np.sum(m * m, axis=1)), 0.0)))
         ok = all(v[f"line {n}"] / 1000 <= B["repeat_fraction"] * L[n]["length"] for n in L)
         return _round(v, 2), ok
 
@@ -162,7 +173,8 @@ def chapter3_rows(result, analysis: dict) -> list[R.Row]:
     rows.append(R.claim_row(
         "chapter 3 Set B (ours): the error accumulates (second-half slope, % of the line's length per 100 ms)",
         "the curves have a distinct linear growth while the velocity decreases after half the trajectory "
-        "(3.3.1.1)", _round({f"line {k}": v for k, v in sl.items()}), all(v > B["accumulate_slope"] for v in sl.values()),
+        "(3.3.1.1)", _round({f"line {k}": v for k, v in sl.items()}),
+        all(v > B["accumulate_slope"] for v in sl.values()),
         f"the slope of the mean error curve over the second half of the movement is above {B['accumulate_slope']:g} "
         "on every line"))
     a = np.concatenate([L[k]["slope"][:n] for k in L])
@@ -202,8 +214,8 @@ def setup_rows(result, analysis: dict) -> list[R.Row]:
                             {"max tip error (m)": worst["target_m"], "max tilt (deg)": round(worst["tilt_deg"], 6),
                              "closest joint limit (rad)": round(margin, 3)},
                             worst["target_m"] < 1e-6 and worst["tilt_deg"] < 0.01 and margin > 0,
-                            "our IK's teacher puts the pen tip within 1 um of every planned point on the table, the pen "
-                            "within 0.01 degrees of vertical and every joint inside its URDF limits"))
+                            "our IK's teacher puts the pen tip within 1 um of every planned point on the table, the "
+                            "pen within 0.01 degrees of vertical and every joint inside its URDF limits"))
     starts = {n: tuple(int(i) % exp.code.group_size for i in exp.code.indices(s.teacher[0])[0])
               for n, s in exp.lines.items()}
     rows.append(R.claim_row("the lines start from different input patterns (input neuron per joint)",
@@ -211,6 +223,8 @@ def setup_rows(result, analysis: dict) -> list[R.Row]:
                             {f"line {n}": str(v) for n, v in starts.items()}, len(set(starts.values())) == len(starts),
                             "the start joints of the lines activate different sets of input neurons on the raw-joint "
                             "grid (with a per-line normalisation every start would be the same pattern)"))
+    for r in rows:
+        r.kind = "check"  # the set-up's checks: not conclusions of the thesis (seeds.md lists conclusions only)
     T = THESIS_RESULTS
     for q, thesis, ours_v, unit in (
             ("training trials per line", T["train_trials_per_line"], cfg.train_trials, ""),
@@ -233,7 +247,8 @@ def detail_rows(result, analysis: dict) -> list[R.Row]:
         large = a["N"] >= 2 * n
         e = 1000 * a["tip_err"].mean(axis=1)
         rows.append(R.statistic_row(f"line {k}: mean error over the movement", None, e[:n], e if large else None,
-                                    unit="mm", seed=cfg.seed, note="drawn pen against the teacher's pen at the same time"))
+                                    unit="mm", seed=cfg.seed,
+                                    note="drawn pen against the teacher's pen at the same time"))
         m = a["nrmse"].max(axis=1)
         rows.append(R.statistic_row(f"line {k}: largest normalised RMS joint error", None, m[:n], m if large else None,
                                     seed=cfg.seed, note="RMS error over the joint's excursion, largest of the four"))
@@ -279,7 +294,8 @@ def choices(result) -> dict:
         "minus the start (signed), so every normalised curve starts at 0 and reaches 1 (section 4.2.2); the "
         "readout's output is de-normalised by the line's bias and gain",
         "training": f"{cfg.train_trials} teacher-forced trials per line, the lines interleaved; input noise "
-        f"{'randint(-1, 2) added to every group index (chapter 3, section 3.2.3; section 4.2.2: all four inputs)' if cfg.input_noise else 'none'}",
+        + ("randint(-1, 2) added to every group index (chapter 3, section 3.2.3; section 4.2.2: all four inputs)"
+           if cfg.input_noise else "none"),
         "tests": f"{cfg.test_trials} closed-loop trials per line" + (
             f" (the first {cfg.test_trials} of a large run of {cfg.large_trials})" if cfg.large_trials else "") +
         ", no input noise, i_noise kept; the loop starts from the line's "
@@ -306,8 +322,9 @@ def training_section(result) -> str:
     lines = ["| readout | rows | R^2 per output | RMSE per output (normalised) |", "|---|---|---|---|"]
     for c, r in result.readouts.items():
         if r.fit:
-            lines.append(f"| {c.name} | {int(r.fit['n_rows'])} | " + " / ".join(f"{v:.4f}" for v in np.ravel(r.fit["r2"]))
-                         + " | " + " / ".join(f"{v:.4f}" for v in np.ravel(r.fit["rmse"])) + " |")
+            r2 = " / ".join(f"{v:.4f}" for v in np.ravel(r.fit["r2"]))
+            rmse = " / ".join(f"{v:.4f}" for v in np.ravel(r.fit["rmse"]))
+            lines.append(f"| {c.name} | {int(r.fit['n_rows'])} | {r2} | {rmse} |")
     return "\n".join(lines)
 
 
@@ -358,9 +375,10 @@ def write(result, analysis: dict, folder: str | Path, extra_sections=(), report_
                 ("Drawn and commanded lines", replay_section(analysis)),
                 ("How the numbers were computed",
                  "Joint errors: the commanded joints against the teacher at the same sample; normalised by the "
-                 "joint's excursion |gain|. Lags: per trial and joint, the shift that minimises the RMS of the "
-                 "normalised difference; the median over trials. Error over time: the distance in the table's plane "
-                 "from the drawn pen (MuJoCo replay) to the teacher's pen at the same sample (Figure 4.6: mean and "
+                 "joint's excursion (the absolute gain). Lags: per trial and joint, the shift that minimises the RMS "
+                 "of the normalised difference; the median over trials. Error over time: the distance in the "
+                 "table's plane from the drawn pen (MuJoCo replay) to the teacher's pen at the same sample (Figure "
+                 "4.6: mean and "
                  "standard error of the n trials). Second-half slope: least squares over samples T/2 .. T-1 in % of "
                  "the line's length per 100 ms (chapter 3's error: the hand's distance from its planned position). "
                  "Claims are decided on the first n trials of each line; the large run's first n trials are that "
