@@ -89,7 +89,7 @@ def fig_joint_curves(exp, analysis: dict, folder: Path) -> list[Path]:
             if r == 0:
                 ax.set_title(JOINTS[j])
     fig.suptitle(f"Figure 4.4: joint curves of {n} test trials per line (colours) against the teacher (thick blue)")
-    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.06, top=0.93, wspace=0.32, hspace=0.3)
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.06, top=0.93, wspace=0.4, hspace=0.3)
     return _save(fig, folder, "fig4_4_joint_curves")
 
 
