@@ -13,7 +13,7 @@ export MPLBACKEND ?= Agg
 .PHONY: help install test test-slow demo chapter3 chapter4 chapter5 chapter6 chapter7 figures bench \
         equivalence spinnaker export clean mutants reliability
 
-NOT_BUILT := chapter3 chapter4 chapter6 chapter7
+NOT_BUILT := chapter3 chapter6 chapter7
 
 help: ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 14
@@ -41,6 +41,9 @@ demo: install ## quick chapter-5 demo: the square, parallel vs serial, reduced t
 
 $(NOT_BUILT): install
 	@echo "make $@: not built yet (see the open issues); nothing was run" >&2; exit 2
+
+chapter4: install ## chapter 4 at the thesis's counts (+ a large run of 50 per line and our chapter-3 Set B): figures/ch4/ (report, figures 4.2-4.6, playback files); SEEDS=0,1,2 for per-seed conclusions
+	$(PY) -m chapters.ch4 --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SEEDS),--seeds $(SEEDS))
 
 chapter5: install ## chapter 5 at the thesis's trial counts (+ large runs): figures/ch5/ (our IK teacher), vrep-teacher/ and author-readouts/ with the author's data; SEEDS=0,1,2 for per-seed conclusions
 	$(PY) -m chapters.ch5 --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SEEDS),--seeds $(SEEDS))
