@@ -234,3 +234,29 @@ def test_bad_plant_and_input_map_are_refused():
         ClosedLoopTask(input_map=lambda k, s, f: s, **kw)
     with pytest.raises(ValueError, match="steps=0"):
         ClosedLoopTask(**{**kw, "steps": 0})
+
+
+def test_declared_fields_property_based():
+    """Any value for any declared field gives a valid configuration or a ValueError that names the field
+    (never another exception); a valid one round-trips through to_dict."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from chapters.ch5.config import Ch5Config
+
+    names = [n for n, _, _ in Ch5Config.params()]
+    values = st.one_of(st.none(), st.booleans(), st.integers(-10 ** 20, 10 ** 20), st.floats(allow_nan=True),
+                       st.text(max_size=12), st.lists(st.sampled_from(["square", "circle", "x", 3]), max_size=4),
+                       st.complex_numbers(), st.tuples(st.integers(), st.floats()))
+
+    @settings(max_examples=300, deadline=None)
+    @given(st.sampled_from(names), values)
+    def check(name, value):
+        try:
+            cfg = Ch5Config(**{name: value})
+        except ValueError as e:
+            assert name in str(e) or "readouts='author'" in str(e) or "large_trials" in str(e)
+        else:
+            assert Ch5Config(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in cfg.to_dict().items()}) == cfg
+
+    check()
