@@ -19,6 +19,7 @@ SIDE = float(np.ptp(shape_path("square")[:, 0]))
 def test_thesis_config_is_the_thesis():
     assert (THESIS.train_trials, THESIS.test_trials, THESIS.steps, THESIS.noise_sigma, THESIS.alpha) == \
         (100, 100, 2000, 1.0, 1.0)
+    assert THESIS.large_trials == 0  # the thesis's 100 per level are the sample; the verdicts bootstrap them
     assert THESIS.levels == THESIS_LEVELS == (1.0, 1.1, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7, 1.8, 1.9, 2.0)
     assert THESIS.systems == ("modular", "monolithic")
     assert 2 * len(THESIS.levels) * THESIS.test_trials == THESIS_RESULTS["runs"]
@@ -33,6 +34,7 @@ def test_thesis_config_is_the_thesis():
     ({"level_step": 0.0}, "level_step=0.0 is out of range"),
     ({"level_step": 0.001}, "allowed at most 201"),
     ({"large_trials": 150}, "large_trials=150 must be 0 or at least twice"),
+    ({"large_trials": -1}, "large_trials=-1 is out of range"),
     ({"test_trials": 1}, "test_trials=1"),
     ({"backend": "nest"}, "backend='nest'"),
     ({"readouts": "theirs"}, "readouts='theirs'"),
@@ -159,7 +161,7 @@ def test_author_readouts_on_our_liquids(tmp_path, author_data):
     """The author's ICONIP2016 Modular and Monolithic readouts, run on our re-created liquids with our
     kernel at A_noise 1.0, draw the square (an independent re-run of them measured Modular 28.9 m and
     Monolithic 28.6 m, median 13.8 m, over 100 trials)."""
-    cfg = Ch6Config(readouts="author", test_trials=8, large_trials=0, level_max=1.0)
+    cfg = Ch6Config(readouts="author", test_trials=8, level_max=1.0)
     res = experiment.run(cfg, out=tmp_path, workers=1, progress=False, author_data=author_data)
     assert res.readout(mode="monolithic").coef.shape == (4, 3000) and not res.readout(mode="monolithic").fit
     a = experiment.analyse(res)
@@ -179,9 +181,9 @@ def test_folders_and_result_names():
     assert str(outputs.folder(THESIS.replace(readouts="author", level_max=1.0), "thesis")) == \
         "figures/ch6/author-readouts"
     assert str(outputs.folder(THESIS.replace(seed=3), "thesis")) == "figures/ch6/seed-3"
-    a = experiment.experiment_name(Ch6Config(test_trials=10, large_trials=0))
-    assert a == experiment.experiment_name(Ch6Config(test_trials=10, large_trials=0))
-    assert a != experiment.experiment_name(Ch6Config(test_trials=11, large_trials=0))
+    a = experiment.experiment_name(Ch6Config(test_trials=10))
+    assert a == experiment.experiment_name(Ch6Config(test_trials=10))
+    assert a != experiment.experiment_name(Ch6Config(test_trials=11))
 
 
 def test_chapter_composes_the_library():

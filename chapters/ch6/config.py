@@ -113,9 +113,9 @@ class Ch6Config(ChapterConfig):
     train_trials: int = param(100, "teacher-forced training trials per readout", low=1, high=10000)
     test_trials: int = param(100, "closed-loop test trials per level and system (the thesis's count)", low=2,
                              high=10000, flag="--trials")
-    large_trials: int = param(300, "trials per system at the lowest level for the verdicts' resampling (its first "
-                              "test_trials are the thesis-sized sample; 0 = none: bootstrap the test_trials)",
-                              low=0, high=100000)
+    large_trials: int = param(0, "trials per system at the lowest level for the verdicts' resampling (its first "
+                              "test_trials are the thesis-sized sample; 0 = none: the verdicts bootstrap the "
+                              "test_trials, as at every other level)", low=0, high=100000)
     level_min: float = param(1.0, "lowest noise level A_noise (test sigma = A_noise x noise)", low=0.0, high=100.0)
     level_max: float = param(2.0, "highest noise level A_noise", low=0.0, high=100.0)
     level_step: float = param(0.1, "step between noise levels", low=0.0, high=100.0, low_open=True)
@@ -152,4 +152,4 @@ class Ch6Config(ChapterConfig):
 
 
 THESIS = Ch6Config()
-DEMO = Ch6Config(train_trials=20, test_trials=20, large_trials=0, level_step=0.5)
+DEMO = Ch6Config(train_trials=20, test_trials=20, level_step=0.5)

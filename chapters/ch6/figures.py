@@ -57,11 +57,13 @@ def fig_snr(folder: Path, delta_v_mv: float) -> list[Path]:
     rng = np.random.default_rng(6)
     signal = delta_v_mv * np.sin(2 * np.pi * 2 * t)
     for k, x in enumerate((1.0, 1.5, 2.0)):
-        axes[1].plot(t, signal + rng.normal(0.0, x, t.size) - 8 * k, lw=0.6, label=f"A_noise {x:g}")
+        axes[1].plot(t, signal + rng.normal(0.0, x, t.size) - 8 * k, lw=0.6)
         axes[1].plot(t, signal - 8 * k, "k-", lw=1.0)
+        axes[1].text(1.02, -8 * k, f"A_noise {x:g}", va="center", fontsize=8)  # beside the row, off the data
     axes[1].set(xlabel="time (s)", ylabel="signal + noise, rows offset by 8 mV (mV)",
-                title=f"amplitude {delta_v_mv:.1f} mV, noise sigma A_noise x 1 mV")
-    axes[1].legend(fontsize=7, loc="upper right")
+                title=f"amplitude {delta_v_mv:.1f} mV, noise sigma A_noise x 1 mV", xlim=(0.0, 1.2))
+    axes[0].set_xlim(0.95, 2.15)
+    fig.subplots_adjust(wspace=0.3)
     fig.suptitle("Figure 6.3 (section 6.2.2): signal-to-noise ratio against the noise level")
     return _save(fig, folder, "fig6_3_snr")
 
@@ -82,7 +84,7 @@ def fig_joints(folder: Path, setup, analysis: dict) -> list[Path]:
         ax.set(ylabel=f"{name} (rad)")
     axes[0].set_title(f"Figure 6.4: the square's joint curves, teacher and produced (A_noise {level:g})")
     axes[-1].set(xlabel="time (s)")
-    axes[0].legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, 1.55), ncol=3)
+    axes[-1].legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.35), ncol=3)  # below: off the data
     return _save(fig, folder, "fig6_4_square_joints")
 
 
@@ -112,7 +114,7 @@ def fig_dtw_level(folder: Path, analysis: dict, level: float, letter: str, refer
                 label=f"{NAME[lv.system]}: mean {x.mean():.1f} m, median {np.median(x):.1f} m")
         ax.axhline(x.mean(), ls="--", lw=1.5, color=COLOUR[lv.system])
     ax.set(xlabel="trial", ylabel="raw DTW path cost (m)", xlim=(-1, mod.n))
-    ax.legend(fontsize=8, loc="upper right")
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.22), ncol=2)  # below: off the data
     fig.suptitle(f"Figure 6.5{letter}: A_noise = {level:g}; top: ten shapes (grey: the square, +-0.15 m), "
                  "bottom: every trial's DTW, means dashed")
     return _save(fig, folder, f"fig6_5{letter}_dtw_{level:g}".replace(".", "_"))
@@ -124,8 +126,8 @@ def fig_3d(folder: Path, lv, number: str) -> list[Path]:
     from matplotlib.collections import LineCollection
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
-    fig = plt.figure(figsize=(13, 8))
-    gs = fig.add_gridspec(2, 3)
+    fig = plt.figure(figsize=(13, 8.5))
+    gs = fig.add_gridspec(2, 3, hspace=0.35)
     ax3 = fig.add_subplot(gs[:, :2], projection="3d")
     axz = fig.add_subplot(gs[0, 2])
     axy = fig.add_subplot(gs[1, 2])
@@ -138,6 +140,8 @@ def fig_3d(folder: Path, lv, number: str) -> list[Path]:
     ax3.set(xlim=(-LIM, LIM), ylim=(-LIM, LIM), zlim=(-LIM, LIM), xlabel="x (m)", ylabel="y (m)", zlabel="z (m)",
             title="isometric view")
     ax3.view_init(elev=35, azim=-135)
+    ticks = [-0.1, -0.05, 0.0, 0.05, 0.1]
+    ax3.set(xticks=ticks, yticks=ticks, zticks=ticks)
     axz.set(xlim=(-LIM, LIM), ylim=(-LIM, LIM), aspect="equal", xlabel="y (m)", ylabel="z (m)", title="frontal view")
     axy.set(xlim=(-LIM, LIM), ylim=(-LIM, LIM), aspect="equal", xlabel="x (m)", ylabel="y (m)", title="top view")
     fig.suptitle(f"Figure {number}: {NAME[lv.system]}, A_noise = {lv.level:g}, all {lv.n} trials "
@@ -162,7 +166,8 @@ def fig_curve(folder: Path, analysis: dict) -> list[Path]:
            title="Figure 6.8: average DTW path cost and its standard error against the noise level")
     handles, labels = ax.get_legend_handles_labels()
     order = sorted(range(len(labels)), key=lambda i: ("ours" not in labels[i], labels[i]))  # ours first
-    ax.legend([handles[i] for i in order], [labels[i] for i in order], fontsize=8, loc="upper left")
+    ax.legend([handles[i] for i in order], [labels[i] for i in order], fontsize=8, loc="upper left",
+              bbox_to_anchor=(1.01, 1.0))  # beside the axes: off the data
     return _save(fig, folder, "fig6_8_dtw_against_noise")
 
 

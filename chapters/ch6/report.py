@@ -124,6 +124,24 @@ def graceful_test(m: dict):
              "share of the whole rise": round(share, 3)}, bool(share <= GRACEFUL_SHARE))
 
 
+def trend_extras(analysis: dict, system: str) -> dict:
+    """What a strict "rises at every level" leaves out: the falls between neighbouring levels that are
+    significant (one-sided Welch p < ALPHA on the levels' n trials) and Spearman's rank correlation of
+    A_noise with every trial's cost."""
+    from scipy import stats
+
+    lv = analysis["levels"]
+    samples = [_get(analysis, system, a).sample for a in lv]
+    falls = []
+    for a, b, x, y in zip(lv, lv[1:], samples, samples[1:]):
+        if y.mean() < x.mean():
+            p = float(stats.ttest_ind(y, x, equal_var=False, alternative="less").pvalue)
+            falls.append({"step": f"{a:g}->{b:g}", "p_one_sided": round(p, 4), "significant": p < R.ALPHA})
+    rho = stats.spearmanr(np.repeat(lv, [x.size for x in samples]), np.concatenate(samples))
+    return {"falls": falls, "significant_falls": int(sum(f["significant"] for f in falls)),
+            "spearman_rho": round(float(rho.statistic), 3), "spearman_p": float(rho.pvalue)}
+
+
 # --------------------------------------------------------------------------------------------------
 # rows
 
@@ -248,7 +266,8 @@ def claim_rows(result, analysis: dict) -> list[R.Row]:
         rows.append(R.claim_row("Monolithic rising at every level", "the Monolithic configuration always increased "
                                 "its DTW path cost with the increase of noise (6.3)", v, h,
                                 "the mean rises from every level to the next (value: the rises, m)",
-                                thesis_readings=on_thesis(rising_test, tm["monolithic"])))
+                                thesis_readings=on_thesis(rising_test, tm["monolithic"]),
+                                **trend_extras(analysis, "monolithic")))
     for s in systems:
         v, h = graceful_test(ms[s])
         rows.append(R.claim_row(f"{NAMES[s]} degrades gracefully", "did not catastrophically fail, but the DTW path "
@@ -346,15 +365,18 @@ def level_section(analysis: dict) -> str:
     return "\n".join(lines)
 
 
-def all_levels_comparison(result, analysis: dict) -> str:
-    """Welch and Mann-Whitney at every level of the run (the thesis's and any other)."""
+def all_levels_comparison(result, analysis: dict, report_rows=()) -> str:
+    """Welch and Mann-Whitney at every level of the run (the thesis's and any other); the comparison rows'
+    own tests are reused where a row exists."""
     if set(analysis["systems"]) != {"modular", "monolithic"}:
         return "Only one system ran."
+    done = {r.quantity.split(":")[0]: R.Comparison(**r.extra["comparison"]) for r in report_rows
+            if r.kind == "comparison" and "comparison" in r.extra}
     lines = ["| A_noise | Monolithic - Modular, mean (m) [bootstrap 95 %] | Welch t, p | Mann-Whitney p | "
              "medians Mon. / Mod. (m) |", "|---|---|---|---|---|"]
     for a in analysis["levels"]:
         mono, mod = _get(analysis, "monolithic", a), _get(analysis, "modular", a)
-        c = R.compare(mono.sample, mod.sample, seed=result.config.seed)
+        c = done.get(f"A_noise {a:g}") or R.compare(mono.sample, mod.sample, seed=result.config.seed)
         lines.append(f"| {a:g} | {c.diff:+.2f} [{c.diff_low:+.2f}, {c.diff_high:+.2f}] | {c.t:.2f}, {c.p_welch:.2g} | "
                      f"{c.p_rank:.2g} | {np.median(mono.sample):.2f} / {np.median(mod.sample):.2f} |")
     return "\n".join(lines)
@@ -381,12 +403,29 @@ def author_section(folder: Path, cfg) -> str | None:
     return "\n".join(lines)
 
 
+def machine() -> str:
+    """The CPU model, its core count and the load average when the report was written (the run's wall
+    time depends on what else the machine ran)."""
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "n/a"
+    return f"{model}, {os.cpu_count()} cores; load average (1, 5, 15 min) at the end: {load}"
+
+
 def write(result, analysis: dict, folder: str | Path, extra_sections=(), report_rows=None) -> tuple[Path, Path]:
     """Write report.md and report.json for one run (``report_rows``: the rows, if already computed)."""
     from .experiment import replay_section, test_trials
 
     cfg = result.config
     store = result.store
+    if report_rows is None:
+        report_rows = rows(result, analysis)
     header = {
         "backend": cfg.backend, "readouts": cfg.readouts,
         "teacher": "(none: the author's stored readouts)" if cfg.readouts == "author" else
@@ -399,13 +438,13 @@ def write(result, analysis: dict, folder: str | Path, extra_sections=(), report_
         "steps": cfg.steps, "root seed": cfg.seed,
         "wall time of the run (training and tests; a resumed run counts only what it computed), s":
             round(result.seconds, 1),
-        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+        "machine": machine(),
         "results": str(store.folder), "git revision": store.manifest.get("git_revision"),
         "liquid seeds": [sp.meta.get("seeds") for sp in result.experiment.setup.specs],
     }
     sections = [("Training fit", training_section(result)),
                 ("Every level", level_section(analysis)),
-                ("Monolithic against Modular at every level", all_levels_comparison(result, analysis)),
+                ("Monolithic against Modular at every level", all_levels_comparison(result, analysis, report_rows)),
                 ("MuJoCo replay", replay_section(analysis)),
                 ("How the numbers were computed",
                  "Tip by forward kinematics of the commanded joints. Raw DTW (thesis sections 2.3.7 and 6.2.3.1; "
@@ -420,6 +459,5 @@ def write(result, analysis: dict, folder: str | Path, extra_sections=(), report_
         sections.append(("The author's readouts beside ours", a))
     sections += list(extra_sections)
     extra = ("independent re-implementation", "reimplementation") if cfg.readouts == "author" else None
-    return R.write_report(folder, "Chapter 6: Modular and Monolithic ensembles under noise", header,
-                          report_rows if report_rows is not None else rows(result, analysis), sections,
-                          extra_column=extra)
+    return R.write_report(folder, "Chapter 6: Modular and Monolithic ensembles under noise", header, report_rows,
+                          sections, extra_column=extra)
