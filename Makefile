@@ -13,7 +13,7 @@ export MPLBACKEND ?= Agg
 .PHONY: help install test test-slow demo chapter3 chapter4 chapter5 chapter6 chapter7 figures bench \
         equivalence spinnaker export clean mutants reliability
 
-NOT_BUILT := chapter3 chapter6 chapter7
+NOT_BUILT := chapter3 chapter7
 
 help: ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 14
@@ -51,6 +51,12 @@ chapter5: install ## chapter 5 at the thesis's trial counts (+ large runs): figu
 	  $(PY) -m chapters.ch5 --teacher vrep --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SEEDS),--seeds $(SEEDS)) && \
 	  $(PY) -m chapters.ch5 --readouts author --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)); \
 	else echo "(author data not found: skipping the V-REP-teacher run and the author-readout validation; set LSMARM_AUTHOR_DATA)"; fi
+
+chapter6: install ## chapter 6 at the thesis's counts: figures/ch6/ (the author's ICONIP2016 readouts at A_noise 1.0 first, in author-readouts/, when the data is there); SEEDS=0,1,2 for per-seed conclusions
+	@if [ -n "$$LSMARM_AUTHOR_DATA" ]; then \
+	  $(PY) -m chapters.ch6 --readouts author --level-max 1.0 --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)); \
+	else echo "(author data not found: skipping the author-readout run; set LSMARM_AUTHOR_DATA)"; fi
+	$(PY) -m chapters.ch6 --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SEEDS),--seeds $(SEEDS))
 
 figures: install ## regenerate the robot figures (chapter figures come with make chapterN)
 	$(PY) -m lsmarm.robots.figures --out figures/robots
