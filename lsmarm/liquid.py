@@ -25,8 +25,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .params import (BEE_PARAMS, BRIAN_ERA_PARAMS, ConnectionParams, LIFParams, check_delay_rule,
-                     check_semantics, delay_steps)
+from .params import (BEE_PARAMS, BRIAN_ERA_PARAMS, CURRENT_NA, DELAY_MS, STP_TIME_MS, STP_U, VOLTAGE_MV, WEIGHT_NA,
+                     ConnectionParams, LIFParams, check_bool, check_delay_rule, check_semantics, delay_steps)
 
 GRID = (20, 5, 6)
 N_NEURONS = 600
@@ -35,17 +35,71 @@ N_INHIBITORY = 120
 SPEC_FORMAT_VERSION = 1
 
 
+MAX_NEURONS = 1 << 24
+"""Neurons per liquid (the native kernel allows 2**28; the project's liquids have 600)."""
+POSITION_MAX = 1e6
+"""Largest |grid coordinate| of a neuron (grid units)."""
+
+
+def _array(name: str, value, kind: str) -> np.ndarray:
+    """``value`` as a C-contiguous array of ``kind``: "real" (float64 from ints or floats), "index" (int64
+    from integers; float indices are refused, not truncated) or "bool" (from bools or 0/1 integers); complex,
+    string, object and other dtypes are refused by name."""
+    try:
+        arr = np.asarray(value)
+    except (ValueError, TypeError) as e:
+        raise ValueError(f"{name} must be a numeric array, got {type(value).__name__} ({e})") from None
+    k = arr.dtype.kind
+    if kind == "real":
+        if k not in "iuf":
+            raise ValueError(f"{name} must be a real (int or float) array, got dtype {arr.dtype}")
+        return np.ascontiguousarray(arr, dtype=np.float64)
+    if kind == "index":
+        if k not in "iu" and not (arr.size == 0 and k in "fb"):
+            raise ValueError(f"{name} must be an integer array of neuron indices, got dtype {arr.dtype}")
+        if k == "u" and arr.size and arr.max() > np.iinfo(np.int64).max:
+            raise ValueError(f"{name} contains {arr.max()}, not a neuron index")
+        return np.ascontiguousarray(arr, dtype=np.int64)
+    if k == "b":
+        return np.ascontiguousarray(arr, dtype=bool)
+    if k in "iu" and (arr.size == 0 or (arr.min() >= 0 and arr.max() <= 1)):
+        return np.ascontiguousarray(arr, dtype=bool)
+    raise ValueError(f"{name} must be a bool array (or integers 0 / 1), got dtype {arr.dtype}")
+
+
+def _check_values(name: str, arr: np.ndarray, lo: float, hi: float, unit: str = "") -> None:
+    """``ValueError`` naming ``name`` unless every value of the float64 array is in [lo, hi] (NaN never is)."""
+    if arr.size == 0 or (arr.min() >= lo and arr.max() <= hi):
+        return
+    u = f" {unit}" if unit else ""
+    if np.isnan(arr).any():
+        raise ValueError(f"{name} contains NaN at index {int(np.flatnonzero(np.isnan(arr.ravel()))[0])}")
+    bad = np.flatnonzero(~((arr.ravel() >= lo) & (arr.ravel() <= hi)))
+    i = int(bad[0])
+    raise ValueError(f"{name}[{i}]={float(arr.ravel()[i])!r} is out of range; allowed [{lo:g}, {hi:g}]{u} "
+                     f"({bad.size} value(s) outside)")
+
+
 @dataclass(eq=False)
 class LiquidSpec:
     """A liquid of LIF neurons: structure, parameters and step semantics.
 
-    positions: (N, 3) grid coordinates (grid units). inhibitory: (N,) bool.
-    pre, post: (S,) int64 synapse end points. weight: (S,) float64 nA, signed (negative from
-    inhibitory neurons). delay: (S,) float64 ms (nominal; converted to steps by ``delay_rule``).
-    U, D, F: (S,) Tsodyks-Markram parameters (D and F in ms), used when ``stp`` is true.
-    i_offset, v_reset: optional (N,) per-neuron constants fixed for the liquid (nA, mV); when None
-    they are drawn per trial from the ranges in ``params`` (:func:`trial_constants`).
-    v_reset_per_spike: draw a new reset voltage from ``params.v_reset`` at every spike (chapter 3).
+    Every field is checked (``ValueError`` naming it, and the allowed range or type):
+
+    - positions: (N, 3) grid coordinates, finite, within [-1e6, 1e6] grid units; 1 <= N <= 2**24.
+    - inhibitory: (N,) bool (or integers 0 / 1).
+    - pre, post: (S,) synapse end points, integer neuron indices in [0, N - 1] (floats refused, not
+      truncated).
+    - weight: (S,) real, [-1e5, 1e5] nA, signed (negative from inhibitory neurons); complex refused.
+    - delay: (S,) real, [0, 10000] ms (nominal; converted to steps by ``delay_rule``); NaN refused.
+    - U, D, F: (S,) Tsodyks-Markram parameters, used when ``stp`` is true: U in [0, 10], D and F in
+      [0, 1e5] ms.
+    - i_offset, v_reset: optional (N,) per-neuron constants fixed for the liquid: i_offset in
+      [-1000, 1000] nA, v_reset in [-1000, params.v_thresh] mV; when None they are drawn per trial from
+      the ranges in ``params`` (:func:`trial_constants`).
+    - params: a :class:`LIFParams`; semantics: one of ``SEMANTICS``; delay_rule: one of ``DELAY_RULES``;
+      stp, v_reset_per_spike (draw a new reset voltage from ``params.v_reset`` at every spike, chapter 3):
+      bools; meta: a dict.
     """
 
     positions: np.ndarray
@@ -67,34 +121,51 @@ class LiquidSpec:
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self.positions = np.ascontiguousarray(self.positions, dtype=np.float64)
-        self.inhibitory = np.ascontiguousarray(self.inhibitory, dtype=bool)
+        if not isinstance(self.params, LIFParams):
+            raise ValueError(f"params must be a LIFParams, got {type(self.params).__name__}")
+        p = self.params
+        self.inhibitory = _array("inhibitory", self.inhibitory, "bool")
+        if self.inhibitory.ndim != 1 or not 1 <= self.inhibitory.shape[0] <= MAX_NEURONS:
+            raise ValueError(f"inhibitory must be shaped (N,) with 1 <= N <= {MAX_NEURONS}, got {self.inhibitory.shape}")
         n = self.inhibitory.shape[0]
+        self.positions = _array("positions", self.positions, "real")
         if self.positions.shape != (n, 3):
             raise ValueError(f"positions must be shaped ({n}, 3), got {self.positions.shape}")
-        self.pre = np.ascontiguousarray(self.pre, dtype=np.int64)
-        self.post = np.ascontiguousarray(self.post, dtype=np.int64)
+        _check_values("positions", self.positions, -POSITION_MAX, POSITION_MAX, "grid units")
+        self.pre = _array("pre", self.pre, "index")
+        if self.pre.ndim != 1:
+            raise ValueError(f"pre must be shaped (S,), got {self.pre.shape}")
         s = self.pre.shape[0]
         for name in ("post", "weight", "delay", "U", "D", "F"):
-            arr = np.ascontiguousarray(getattr(self, name), dtype=np.int64 if name == "post" else np.float64)
+            arr = _array(name, getattr(self, name), "index" if name == "post" else "real")
             if arr.shape != (s,):
                 raise ValueError(f"{name} must be shaped ({s},) like pre, got {arr.shape}")
             setattr(self, name, arr)
-        if s and (self.pre.min() < 0 or self.pre.max() >= n or self.post.min() < 0 or self.post.max() >= n):
-            raise ValueError(f"synapse end points must be neuron indices in [0, {n - 1}]")
-        if not np.all(np.isfinite(self.weight)):
-            raise ValueError("weight contains NaN or infinity")
-        if np.any(self.delay < 0):
-            raise ValueError("delay must be >= 0 ms")
-        for name in ("i_offset", "v_reset"):
+        for name in ("pre", "post"):
+            arr = getattr(self, name)
+            if s and (arr.min() < 0 or arr.max() >= n):
+                i = int(np.flatnonzero((arr < 0) | (arr >= n))[0])
+                raise ValueError(f"{name}[{i}]={arr[i]} is out of range: synapse end points must be neuron indices "
+                                 f"in [0, {n - 1}]")
+        _check_values("weight", self.weight, *WEIGHT_NA, "nA")
+        _check_values("delay", self.delay, *DELAY_MS, "ms")
+        _check_values("U", self.U, *STP_U)
+        _check_values("D", self.D, *STP_TIME_MS, "ms")
+        _check_values("F", self.F, *STP_TIME_MS, "ms")
+        for name, lo, hi, unit in (("i_offset", *CURRENT_NA, "nA"), ("v_reset", VOLTAGE_MV[0], p.v_thresh, "mV")):
             arr = getattr(self, name)
             if arr is not None:
-                arr = np.ascontiguousarray(arr, dtype=np.float64)
+                arr = _array(name, arr, "real")
                 if arr.shape != (n,):
                     raise ValueError(f"{name} must be shaped ({n},), got {arr.shape}")
+                _check_values(name, arr, lo, hi, unit)
                 setattr(self, name, arr)
         check_semantics(self.semantics)
         check_delay_rule(self.delay_rule)
+        self.stp = check_bool("stp", self.stp)
+        self.v_reset_per_spike = check_bool("v_reset_per_spike", self.v_reset_per_spike)
+        if not isinstance(self.meta, dict):
+            raise ValueError(f"meta must be a dict, got {type(self.meta).__name__}")
         self._freeze()
 
     _ARRAYS = ("positions", "inhibitory", "pre", "post", "weight", "delay", "U", "D", "F", "i_offset", "v_reset")
@@ -183,16 +254,25 @@ class LiquidSpec:
         with z:
             if "header" not in z:
                 raise ValueError(f"{path}: not a LiquidSpec file (no header)")
-            header = json.loads(bytes(z["header"]).decode())
+            try:
+                header = json.loads(bytes(z["header"]).decode())
+            except (ValueError, UnicodeDecodeError) as e:
+                raise ValueError(f"{path}: not a LiquidSpec file (header: {e})") from None
+            if not isinstance(header, dict):
+                raise ValueError(f"{path}: not a LiquidSpec file (the header is not a JSON object)")
             if header.get("format") != "lsmarm.LiquidSpec" or header.get("version") != SPEC_FORMAT_VERSION:
                 raise ValueError(f"{path}: unsupported format {header.get('format')!r} "
                                  f"version {header.get('version')!r}")
-            p = header["params"]
-            params = LIFParams(**{k: tuple(v) if isinstance(v, list) else v for k, v in p.items()})
-            arrays = {k: z[k] for k in z.files if k != "header"}
-        return cls(params=params, semantics=header["semantics"], stp=header["stp"],
-                   delay_rule=header["delay_rule"], v_reset_per_spike=header["v_reset_per_spike"],
-                   meta=header["meta"], **arrays)
+            # every value checked by LIFParams and LiquidSpec: their refusal names the file and the field
+            try:
+                p = header["params"]
+                params = LIFParams(**{k: tuple(v) if isinstance(v, list) else v for k, v in p.items()})
+                arrays = {k: z[k] for k in z.files if k != "header"}
+                return cls(params=params, semantics=header["semantics"], stp=header["stp"],
+                           delay_rule=header["delay_rule"], v_reset_per_spike=header["v_reset_per_spike"],
+                           meta=header["meta"], **arrays)
+            except (ValueError, TypeError, KeyError, AttributeError) as e:
+                raise ValueError(f"{path}: not a valid LiquidSpec ({type(e).__name__}: {e})") from None
 
 
 # --------------------------------------------------------------------------------------------------

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -54,16 +55,64 @@ SEMANTICS = ("bee", "exact", "spinnaker")
 DELAY_RULES = ("truncate", "round")
 CONNECTION_TYPES = ("EE", "EI", "IE", "II")
 
+# Physically sensible ranges (the edges check them: LIFParams, ConnectionParams, LiquidSpec, TrialSetup).
+# The neuron's voltages, currents, capacitance and time constants are those of the SpiNNaker description
+# (spinnaker.description.PARAM_RANGES); all are generous beside the project's liquids (Bee: tau_m = cm = 30,
+# i_offset ~14 nA, weights ~50-600 nA, dt = 2 ms; the tests: tau_m 20-100 ms, cm 0.001-0.5 nF, dt
+# 0.001-2 ms). Within them no simulator's arithmetic overflows (the kernel allows values up to 1e12,
+# native/lsm.hpp), except the bee semantics' forward Euler when dt > 2 tau_syn, which the trial's
+# non-finite check stops (lsmarm.backends.native).
+VOLTAGE_MV = (-1000.0, 1000.0)
+"""Membrane potentials (mV): biology spans about -100..+60 mV, Bee's shifted scale 0..15 mV."""
+TIME_CONSTANT_MS = (0.01, 1e4)
+"""tau_m, tau_syn_E, tau_syn_I (ms), the interval (0.01, 10000] (open below): faster than any membrane or
+synapse, slower than any."""
+CAPACITANCE_NF = (1e-3, 1e3)
+"""cm (nF): 1 pF to 1 uF (Bee's neuron: 30 nF)."""
+REFRACTORY_MS = (0.0, 1e4)
+"""tau_refrac (ms)."""
+TIME_STEP_MS = (1e-3, 100.0)
+"""dt (ms): 1 us to 100 ms."""
+CURRENT_NA = (-1e3, 1e3)
+"""Bias currents i_offset (nA): 1 uA either way (Bee: about 14 nA)."""
+NOISE_SIGMA_NA = (0.0, 1e3)
+"""Standard deviation of the noise current (nA): i_noise, TrialSetup.noise_sigma (Bee: 1 nA)."""
+NOISE_NA = (-1e5, 1e5)
+"""Values of a supplied noise array (nA): 100 standard deviations of the largest allowed noise."""
+WEIGHT_NA = (-1e5, 1e5)
+"""Synaptic weights and their means A (nA): 100 uA either way (Bee's largest mean is 150 nA)."""
+DELAY_MS = (0.0, 1e4)
+"""Transmission delays (ms)."""
+STP_U = (0.0, 10.0)
+"""Tsodyks-Markram U (dimensionless; the chapter-3 draws |N(U, U/2)| exceed 1)."""
+STP_TIME_MS = (0.0, 1e5)
+"""Tsodyks-Markram D and F (ms)."""
 
-def _check_range(name: str, value: Any, lo: float | None = None, hi: float | None = None,
-                 lo_open: bool = False, hi_open: bool = False) -> None:
-    """Raise ``ValueError`` naming ``name``, the value and the allowed range when out of it."""
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
+
+def _real(name: str, value: Any) -> float:
+    """``value`` as a float when it is a real number (int, float or numpy real; not bool, str or complex),
+    else ``ValueError`` naming ``name``."""
+    if type(value) is float:
+        x = value
+    elif isinstance(value, numbers.Real) and not isinstance(value, bool) and type(value).__name__ != "bool_":
+        try:
+            x = float(value)
+        except OverflowError:  # an integer beyond float: out of every range
+            x = math.inf if value > 0 else -math.inf
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    else:
+        raise ValueError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
     if math.isnan(x):
         raise ValueError(f"{name} must be a number, got NaN")
+    return x
+
+
+def _check_range(name: str, value: Any, lo: float | None = None, hi: float | None = None,
+                 lo_open: bool = False, hi_open: bool = False, unit: str = "") -> float:
+    """``value`` as a float; ``ValueError`` naming ``name``, the value and the allowed range when it is not a
+    real number in the range (infinity never is)."""
+    x = _real(name, value)
     bad = ((lo is not None and (x <= lo if lo_open else x < lo))
            or (hi is not None and (x >= hi if hi_open else x > hi)))
     if bad or math.isinf(x):
@@ -71,17 +120,25 @@ def _check_range(name: str, value: Any, lo: float | None = None, hi: float | Non
         rb = ")" if hi_open else "]"
         lo_s = "-inf" if lo is None else f"{lo:g}"
         hi_s = "inf" if hi is None else f"{hi:g}"
-        raise ValueError(f"{name}={value!r} is out of range; allowed {lb}{lo_s}, {hi_s}{rb}")
+        u = f" {unit}" if unit else ""
+        shown = repr(value) if len(repr(value)) <= 40 else f"{x:g}"
+        raise ValueError(f"{name}={shown} is out of range; allowed {lb}{lo_s}, {hi_s}{rb}{u}")
+    return x
 
 
-def _check_interval(name: str, value: Any, lo: float | None = None, hi: float | None = None) -> tuple:
+def _check_interval(name: str, value: Any, lo: float | None = None, hi: float | None = None,
+                    unit: str = "") -> tuple:
     """Validate a (low, high) pair with low <= high inside [lo, hi]; return it as floats."""
-    try:
-        a, b = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a (low, high) pair, got {value!r}") from None
-    _check_range(f"{name}[0]", a, lo, hi)
-    _check_range(f"{name}[1]", b, lo, hi)
+    items = None
+    if not isinstance(value, (str, bytes, dict, set, frozenset)):
+        try:
+            items = list(value)
+        except TypeError:
+            pass
+    if items is None or len(items) != 2:
+        raise ValueError(f"{name} must be a (low, high) pair, got {value!r}")
+    a = _check_range(f"{name}[0]", items[0], lo, hi, unit=unit)
+    b = _check_range(f"{name}[1]", items[1], lo, hi, unit=unit)
     if a > b:
         raise ValueError(f"{name}={value!r}: low must be <= high")
     return (a, b)
@@ -91,13 +148,22 @@ def _check_interval(name: str, value: Any, lo: float | None = None, hi: float | 
 class LIFParams:
     """Leaky integrate-and-fire neuron parameters, PyNN ``IF_curr_exp`` names and units.
 
-    tau_m: membrane time constant (ms). cm: membrane capacitance (nF). tau_syn_E / tau_syn_I:
-    excitatory / inhibitory synaptic current time constants (ms). v_rest, v_thresh (mV).
-    v_reset: range (mV) a neuron's reset voltage is drawn from. v_init: range (mV) of initial v.
-    tau_refrac_E / tau_refrac_I: refractory periods of excitatory / inhibitory neurons (ms).
-    i_offset: range (nA) of the per-neuron constant bias current. i_noise: standard deviation (nA)
-    of the Gaussian noise current drawn fresh every step for every neuron (not scaled by dt).
-    dt: time step (ms).
+    Every field is a real number (int or float, stored as float; not a string, bool or complex) inside
+    its range, else ``ValueError`` names the field and the range:
+
+    - tau_m: membrane time constant, (0.01, 10000] ms.
+    - cm: membrane capacitance, [0.001, 1000] nF.
+    - tau_syn_E / tau_syn_I: excitatory / inhibitory synaptic current time constants, (0.01, 10000] ms.
+    - v_rest: resting potential, [-1000, 1000] mV. v_thresh: threshold, (v_rest, 1000] mV.
+    - v_reset: range (low, high) a neuron's reset voltage is drawn from, within [-1000, v_thresh] mV.
+    - v_init: range of the initial v, within [-1000, 1000] mV.
+    - tau_refrac_E / tau_refrac_I: refractory periods of excitatory / inhibitory neurons, [0, 10000] ms.
+    - i_offset: range of the per-neuron constant bias current, within [-1000, 1000] nA.
+    - i_noise: standard deviation of the Gaussian noise current drawn fresh every step for every
+      neuron (not scaled by dt), [0, 1000] nA.
+    - dt: time step, [0.001, 100] ms.
+
+    (The module's ``*_MS`` / ``*_MV`` / ``*_NA`` / ``*_NF`` constants hold the ranges and their reasons.)
     """
 
     tau_m: float = 30.0
@@ -115,16 +181,21 @@ class LIFParams:
     dt: float = 2.0
 
     def __post_init__(self) -> None:
-        for name in ("tau_m", "cm", "tau_syn_E", "tau_syn_I", "dt"):
-            _check_range(name, getattr(self, name), 0.0, 1e6, lo_open=True)
-        _check_range("v_rest", self.v_rest, -1e3, 1e3)
-        _check_range("v_thresh", self.v_thresh, self.v_rest, 1e3, lo_open=True)
+        def put(name, value):
+            object.__setattr__(self, name, value)
+
+        for name in ("tau_m", "tau_syn_E", "tau_syn_I"):
+            put(name, _check_range(name, getattr(self, name), *TIME_CONSTANT_MS, lo_open=True, unit="ms"))
+        put("cm", _check_range("cm", self.cm, *CAPACITANCE_NF, unit="nF"))
+        put("dt", _check_range("dt", self.dt, *TIME_STEP_MS, unit="ms"))
+        put("v_rest", _check_range("v_rest", self.v_rest, *VOLTAGE_MV, unit="mV"))
+        put("v_thresh", _check_range("v_thresh", self.v_thresh, self.v_rest, VOLTAGE_MV[1], lo_open=True, unit="mV"))
         for name in ("tau_refrac_E", "tau_refrac_I"):
-            _check_range(name, getattr(self, name), 0.0, 1e6)
-        _check_range("i_noise", self.i_noise, 0.0, 1e6)
-        object.__setattr__(self, "v_reset", _check_interval("v_reset", self.v_reset, -1e3, self.v_thresh))
-        object.__setattr__(self, "v_init", _check_interval("v_init", self.v_init, -1e3, 1e3))
-        object.__setattr__(self, "i_offset", _check_interval("i_offset", self.i_offset, -1e6, 1e6))
+            put(name, _check_range(name, getattr(self, name), *REFRACTORY_MS, unit="ms"))
+        put("i_noise", _check_range("i_noise", self.i_noise, *NOISE_SIGMA_NA, unit="nA"))
+        put("v_reset", _check_interval("v_reset", self.v_reset, VOLTAGE_MV[0], self.v_thresh, unit="mV"))
+        put("v_init", _check_interval("v_init", self.v_init, *VOLTAGE_MV, unit="mV"))
+        put("i_offset", _check_interval("i_offset", self.i_offset, *CURRENT_NA, unit="nA"))
 
     def replace(self, **changes: Any) -> "LIFParams":
         """A copy with ``changes`` applied (validated)."""
@@ -159,11 +230,17 @@ def _default_delay() -> dict:
 class ConnectionParams:
     """Maass-2002 distance-dependent connectivity (thesis Table 2.2, as the code ran it).
 
-    C: connection-probability scale per type (first letter = pre). A: mean weight (nA; negative for
-    inhibitory pre). lam: the length constant lambda (grid units), p = C exp(-(D/lam)^2).
-    cutoff: pairs with p below it are skipped (0 disables). weight_sd: SD of the weight as a fraction
-    of A. U, D, F: Tsodyks-Markram means per type (U dimensionless, D and F in ms as the chapter-3 code
-    used them). delay: nominal transmission delays (ms).
+    Tables are dicts keyed by :data:`CONNECTION_TYPES` (first letter = pre) of real numbers (stored as
+    floats), each in its range, else ``ValueError`` naming the entry and the range:
+
+    - C: connection-probability scale, [0, 1].
+    - A: mean weight, [-1e5, 1e5] nA (negative for inhibitory pre).
+    - U: Tsodyks-Markram utilisation mean, [0, 1]; D, F: its depression / facilitation time constants,
+      [0, 1e5] ms (as the chapter-3 code used them).
+    - delay: nominal transmission delays, [0, 10000] ms.
+    - lam: the length constant lambda, (0, 1000] grid units (p = C exp(-(D/lam)^2)).
+    - cutoff: pairs with p below it are skipped (0 disables), [0, 1].
+    - weight_sd: SD of the weight as a fraction of A, [0, 10].
     """
 
     C: dict = field(default_factory=_default_C)
@@ -177,23 +254,19 @@ class ConnectionParams:
     delay: dict = field(default_factory=_default_delay)
 
     def __post_init__(self) -> None:
-        for tname in ("C", "A", "U", "D", "F", "delay"):
+        ranges = {"C": (0.0, 1.0, ""), "A": (*WEIGHT_NA, "nA"), "U": (0.0, 1.0, ""), "D": (*STP_TIME_MS, "ms"),
+                  "F": (*STP_TIME_MS, "ms"), "delay": (*DELAY_MS, "ms")}
+        for tname, (lo, hi, unit) in ranges.items():
             table = getattr(self, tname)
+            if not isinstance(table, dict):
+                raise ValueError(f"{tname} must be a dict with the keys {CONNECTION_TYPES}, got {type(table).__name__}")
             if set(table) != set(CONNECTION_TYPES):
-                raise ValueError(f"{tname} must have exactly the keys {CONNECTION_TYPES}, got {sorted(table)}")
-            for k in CONNECTION_TYPES:
-                v = table[k]
-                if tname == "C":
-                    _check_range(f"C[{k}]", v, 0.0, 1.0)
-                elif tname == "A":
-                    _check_range(f"A[{k}]", v, -1e6, 1e6)
-                elif tname == "U":
-                    _check_range(f"U[{k}]", v, 0.0, 1.0)
-                else:
-                    _check_range(f"{tname}[{k}]", v, 0.0, 1e6)
-        _check_range("lam", self.lam, 0.0, 1e3, lo_open=True)
-        _check_range("cutoff", self.cutoff, 0.0, 1.0)
-        _check_range("weight_sd", self.weight_sd, 0.0, 10.0)
+                raise ValueError(f"{tname} must have exactly the keys {CONNECTION_TYPES}, got {sorted(map(str, table))}")
+            object.__setattr__(self, tname, {k: _check_range(f"{tname}[{k}]", table[k], lo, hi, unit=unit)
+                                             for k in CONNECTION_TYPES})
+        object.__setattr__(self, "lam", _check_range("lam", self.lam, 0.0, 1e3, lo_open=True))
+        object.__setattr__(self, "cutoff", _check_range("cutoff", self.cutoff, 0.0, 1.0))
+        object.__setattr__(self, "weight_sd", _check_range("weight_sd", self.weight_sd, 0.0, 10.0))
 
     def replace(self, **changes: Any) -> "ConnectionParams":
         """A copy with ``changes`` applied (validated)."""
@@ -202,16 +275,23 @@ class ConnectionParams:
 
 def check_semantics(semantics: str) -> str:
     """Return ``semantics`` if it is one of :data:`SEMANTICS`, else raise ``ValueError``."""
-    if semantics not in SEMANTICS:
+    if not isinstance(semantics, str) or semantics not in SEMANTICS:
         raise ValueError(f"semantics={semantics!r} is not allowed; choose one of {SEMANTICS}")
     return semantics
 
 
 def check_delay_rule(rule: str) -> str:
     """Return ``rule`` if it is one of :data:`DELAY_RULES`, else raise ``ValueError``."""
-    if rule not in DELAY_RULES:
+    if not isinstance(rule, str) or rule not in DELAY_RULES:
         raise ValueError(f"delay_rule={rule!r} is not allowed; choose one of {DELAY_RULES}")
     return rule
+
+
+def check_bool(name: str, value: Any) -> bool:
+    """``value`` as a bool when it is one (Python or numpy), else ``ValueError`` naming ``name``."""
+    if isinstance(value, bool) or type(value).__name__ == "bool_":
+        return bool(value)
+    raise ValueError(f"{name} must be True or False, got {value!r}")
 
 
 def delay_steps(delay_ms, dt: float, rule: str = "truncate"):
