@@ -23,6 +23,13 @@ from typing import Sequence
 import numpy as np
 
 FILTER_TAU_MS = 30.0
+READOUT_MAX = 1e9
+"""Largest |coefficient| or |intercept| of a readout (normalised outputs per unit of filtered state; the
+project's fitted readouts stay far below 1e3): beyond it the dot product of a few thousand states is no
+longer a meaningful number, and 1e308 makes the command infinite."""
+SCALE_MAX = 1e6
+"""Largest |bias| and |range| of the de-normalisation (and |start| of a closed-loop task): rad for joints,
+any plant's own units."""
 
 
 def filter_decay(dt: float, tau: float = FILTER_TAU_MS) -> float:
@@ -85,26 +92,49 @@ def _check_xy(X, y):
     return X, y
 
 
+def _bounded(name: str, value, limit: float) -> np.ndarray:
+    """``value`` as a float64 array of real numbers within [-limit, limit], else ``ValueError`` naming it."""
+    a = np.asarray(value)
+    if a.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be a real (int or float) array, got dtype {a.dtype}")
+    a = np.asarray(a, dtype=np.float64)
+    if a.size and not (a.min() >= -limit and a.max() <= limit):
+        if not np.isfinite(a).all():
+            raise ValueError(f"{name} contains NaN or infinity")
+        worst = float(a.max() if a.max() > limit else a.min())
+        raise ValueError(f"{name} contains {worst:g}, out of range; allowed [{-limit:g}, {limit:g}]")
+    return a
+
+
 class LinearReadout:
     """A fitted linear map states -> normalised outputs, with optional de-normalisation.
 
-    coef_: (n_out, n_in). intercept_: (n_out,). bias, range: (n_out,) de-normalisation (rad)."""
+    coef_: (n_out, n_in). intercept_: (n_out,), both real, within [-READOUT_MAX, READOUT_MAX] (1e9).
+    bias, range: (n_out,) de-normalisation (rad), within [-SCALE_MAX, SCALE_MAX] (1e6). ``ValueError``
+    names a value outside (checked by the constructor, :meth:`from_arrays` and the fits)."""
 
     coef_: np.ndarray
     intercept_: np.ndarray
 
     def __init__(self, bias: Sequence[float] | None = None, range_: Sequence[float] | None = None):
-        self.bias = None if bias is None else np.asarray(bias, dtype=np.float64)
-        self.range_ = None if range_ is None else np.asarray(range_, dtype=np.float64)
+        self.bias = None if bias is None else _bounded("bias", bias, SCALE_MAX)
+        self.range_ = None if range_ is None else _bounded("range_", range_, SCALE_MAX)
+
+    def _set(self, coef, intercept) -> None:
+        """Store fitted or given weights, checked."""
+        self.coef_ = np.atleast_2d(_bounded("coef", coef, READOUT_MAX))
+        self.intercept_ = np.atleast_1d(_bounded("intercept", intercept, READOUT_MAX))
+        if self.coef_.ndim != 2 or self.intercept_.ndim != 1:
+            raise ValueError(f"coef must be (n_out, n_in) and intercept (n_out,), got {self.coef_.shape} and "
+                             f"{self.intercept_.shape}")
+        if self.intercept_.shape[0] != self.coef_.shape[0]:
+            raise ValueError(f"intercept has {self.intercept_.shape[0]} outputs, coef {self.coef_.shape[0]}")
 
     @classmethod
     def from_arrays(cls, coef, intercept, bias=None, range_=None) -> "LinearReadout":
         """A readout from stored weights (e.g. the author's pickles)."""
         r = cls(bias, range_)
-        r.coef_ = np.atleast_2d(np.asarray(coef, dtype=np.float64))
-        r.intercept_ = np.atleast_1d(np.asarray(intercept, dtype=np.float64))
-        if r.intercept_.shape[0] != r.coef_.shape[0]:
-            raise ValueError(f"intercept has {r.intercept_.shape[0]} outputs, coef {r.coef_.shape[0]}")
+        r._set(coef, intercept)
         return r
 
     def predict(self, X) -> np.ndarray:
@@ -141,8 +171,7 @@ class RidgeReadout(LinearReadout):
 
         X, y = _check_xy(X, y)
         m = Ridge(alpha=self.alpha, fit_intercept=True).fit(X, y)
-        self.coef_ = np.atleast_2d(m.coef_)
-        self.intercept_ = np.atleast_1d(m.intercept_)
+        self._set(m.coef_, m.intercept_)
         return self
 
 
@@ -165,8 +194,7 @@ class NoisyOLSReadout(LinearReadout):
         Xn = X + rng.normal(0.0, self.x_noise, X.shape)
         yn = y + rng.normal(0.0, self.y_noise, y.shape)
         m = LinearRegression(fit_intercept=True).fit(Xn, yn)
-        self.coef_ = np.atleast_2d(m.coef_)
-        self.intercept_ = np.atleast_1d(m.intercept_)
+        self._set(m.coef_, m.intercept_)
         return self
 
 

@@ -16,15 +16,20 @@ from typing import Sequence
 import numpy as np
 
 from ..liquid import LiquidSpec
-from .protocol import ClosedLoopResult, ClosedLoopTask, FeedbackMap, TrialSetup
+from .protocol import ClosedLoopResult, ClosedLoopTask, FeedbackMap, NonFiniteError, TrialSetup
 
 
 class HostLoop:
-    """The closed-loop arithmetic of the protocol (input map, readouts, de-normalisation, mode, plant)."""
+    """The closed-loop arithmetic of the protocol (input map, readouts, de-normalisation, mode, plant).
 
-    def __init__(self, specs: Sequence[LiquidSpec], task: ClosedLoopTask):
+    Every step's outputs, command and plant state are checked: a NaN or infinity stops the trial with
+    :class:`~lsmarm.backends.protocol.NonFiniteError` naming ``trial`` (e.g. ``setups[3] (seed 7)``), the
+    value and the step."""
+
+    def __init__(self, specs: Sequence[LiquidSpec], task: ClosedLoopTask, trial: str = "the trial"):
         checked = task.check(specs)
         self.task = task
+        self.trial = trial
         self.L = L = len(list(specs))
         self.J = J = checked.bias.shape[0]
         self.bias, self.span, self.alive = checked.bias, checked.span, checked.alive
@@ -81,27 +86,41 @@ class HostLoop:
                 self.feedback = np.tile(cmd, (self.L, 1))
             else:  # single, serial: each liquid fed its own previous output
                 self.feedback = outs.copy()
+        if not np.isfinite(outs).all():
+            self._nonfinite(k, "output", outs)
+        if not np.isfinite(cmd).all():
+            self._nonfinite(k, "command", cmd)
         self.command[k + 1] = cmd
         if self.plant is not None:
             self.state = np.asarray(self.plant.step(k, cmd), dtype=np.float64).reshape(-1)
             self.states[k + 1] = self.state
             if not np.all(np.isfinite(self.state)):
-                raise ValueError(f"the plant's state became non-finite at step {k}: {self.state}")
+                self._nonfinite(k, "state", self.state)
         else:
             self.state = cmd
         return outs
 
+    def _nonfinite(self, k: int, quantity: str, values: np.ndarray) -> None:
+        """Raise NonFiniteError for the first non-finite entry of ``values`` (outputs (rows, J), the
+        command (J,) or the plant's state (S,)) at step k."""
+        arr = np.asarray(values, dtype=np.float64)
+        j = int(np.flatnonzero(~np.isfinite(arr.reshape(-1)))[0])
+        liquid, i = divmod(j, arr.shape[-1]) if arr.ndim == 2 and arr.shape[0] > 1 else (None, j % arr.shape[-1])
+        raise NonFiniteError(self.trial, k, quantity, i, float(arr.reshape(-1)[j]), liquid)
+
 
 def run_stepwise(backend_cls, specs: Sequence[LiquidSpec], task: ClosedLoopTask, setups: Sequence[TrialSetup],
-                 record_outputs: bool = False, record_spikes: bool = False, **options) -> ClosedLoopResult:
+                 record_outputs: bool = False, record_spikes: bool = False, trial_name: str = "the trial",
+                 **options) -> ClosedLoopResult:
     """One closed-loop trial of any task (any plant, any input map) on any backend, step by step: one
     backend object per liquid, ``reset`` from its setup, then per step ``step`` and ``read_filter``
-    of every liquid and :meth:`HostLoop.step`."""
+    of every liquid and :meth:`HostLoop.step` (``trial_name`` names the trial in a
+    :class:`~lsmarm.backends.protocol.NonFiniteError`)."""
     specs = list(specs)
     setups = list(setups)
     if len(setups) != len(specs):
         raise ValueError(f"setups must hold one TrialSetup per liquid ({len(specs)}), got {len(setups)}")
-    loop = HostLoop(specs, task)
+    loop = HostLoop(specs, task, trial_name)
     sims = [backend_cls(s, task.code, **options) for s in specs]
     for sim, st in zip(sims, setups):
         sim.reset(st)
@@ -112,7 +131,10 @@ def run_stepwise(backend_cls, specs: Sequence[LiquidSpec], task: ClosedLoopTask,
         act = loop.active(k)
         states = []
         for li, sim in enumerate(sims):
-            spk = sim.step(act[li])
+            try:
+                spk = sim.step(act[li])
+            except NonFiniteError as e:
+                raise e.renamed(trial_name, li) from None
             if rasters is not None:
                 rasters[li][k] = spk
             states.append(sim.read_filter())

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import abc
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -46,9 +47,38 @@ import numpy as np
 
 from ..encoding import PopulationCode
 from ..liquid import Damage, LiquidSpec, TrialConstants
+from ..params import CURRENT_NA, NOISE_NA, NOISE_SIGMA_NA, VOLTAGE_MV
+from ..readout import READOUT_MAX, SCALE_MAX
 
 MODES = ("single", "parallel", "serial", "modular", "monolithic")
 SEED_MAX = 2 ** 64 - 1
+# a closed loop's readouts (|coef|, |intercept|) and its bias, range_ and start (rad for joints, any plant's
+# own units) are bounded like a LinearReadout's (lsmarm.readout)
+
+
+class NonFiniteError(ValueError, FloatingPointError):
+    """A trial's state (v, ie, ii), output, command or plant state became NaN or infinite, and the trial
+    was stopped. Attributes: ``trial`` (its name, e.g. ``setups[3] (seed 7)``), ``liquid`` (or None),
+    ``step`` (the first step with a non-finite value, 0-based), ``quantity`` ('v', 'ie', 'ii', 'output',
+    'command', 'state'), ``index`` (neuron or output), ``value``; the message is ``"<trial>[, liquid l]:
+    <detail>"``."""
+
+    _WHAT = {"v": "the membrane voltage", "ie": "the excitatory synaptic current",
+             "ii": "the inhibitory synaptic current", "output": "the readout output", "command": "the command",
+             "state": "the plant's state"}
+
+    def __init__(self, trial: str, step: int, quantity: str, index: int, value: float, liquid: int | None = None):
+        self.trial, self.step, self.quantity, self.index, self.value, self.liquid = (trial, step, quantity, index,
+                                                                                     value, liquid)
+        self.detail = (f"{self._WHAT.get(quantity, quantity)} {quantity}[{index}] became {value} at step {step}, "
+                       "the trial's first non-finite value; the trial was stopped")
+        where = trial if liquid is None else f"{trial}, liquid {liquid}"
+        super().__init__(f"{where}: {self.detail}")
+
+    def renamed(self, trial: str, liquid: int | None = None) -> "NonFiniteError":
+        """The same finding named by the caller's trial (and liquid)."""
+        return NonFiniteError(trial, self.step, self.quantity, self.index, self.value,
+                              self.liquid if liquid is None else liquid)
 
 
 def check_mode(mode: str) -> str:
@@ -70,12 +100,15 @@ class TrialResult:
 
 @dataclass
 class TrialSetup:
-    """How one liquid starts a trial: seed, noise sigma (nA; None = the spec's ``i_noise``),
-    optional shared noise (steps, N) nA, optional constants and damage.
+    """How one liquid starts a trial: seed (an integer in [0, 2**64 - 1]), noise sigma (a real number in
+    [0, 1000] nA; None = the spec's ``i_noise``), optional shared noise (steps, N) real values in
+    [-1e5, 1e5] nA, optional constants (:class:`~lsmarm.liquid.TrialConstants`: v_init in [-1000, 1000] mV,
+    i_offset in [-1000, 1000] nA, v_reset in [-1000, v_thresh] mV) and damage.
 
-    reset_draws: optional (steps, N) reset voltages (mV) for the ``exact`` semantics with a reset
-    redrawn at every spike: a neuron spiking in step k resets to ``reset_draws[k, i]`` (past the
-    end the last row repeats); None = the backend's own generator draws them."""
+    reset_draws: optional (steps, N) reset voltages in [-1000, 1000] mV for the ``exact`` semantics with a
+    reset redrawn at every spike: a neuron spiking in step k resets to ``reset_draws[k, i]`` (past the
+    end the last row repeats); None = the backend's own generator draws them. Every backend's reset checks
+    these (:func:`check_setup`: a ValueError names the field and the range)."""
 
     seed: int
     noise_sigma: float | None = None
@@ -97,15 +130,25 @@ def check_seed(seed) -> int:
     return s
 
 
-def _real_rows(a, n: int, name: str) -> np.ndarray:
+def _in_range(arr: np.ndarray, name: str, lo: float, hi: float, unit: str) -> None:
+    """``ValueError`` naming ``name`` unless every value is finite and in [lo, hi] (one min and one max)."""
+    if arr.size == 0 or (arr.min() >= lo and arr.max() <= hi):
+        return
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} contains NaN or infinity")
+    worst = float(arr.max() if arr.max() > hi else arr.min())
+    u = f" {unit}" if unit else ""
+    raise ValueError(f"{name} contains {worst:g}, out of range; allowed [{lo:g}, {hi:g}]{u}")
+
+
+def _real_rows(a, n: int, name: str, lo: float, hi: float, unit: str) -> np.ndarray:
     arr = np.asarray(a)
     if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
         raise ValueError(f"{name} must be a real float array, got dtype {arr.dtype}")
     arr = np.ascontiguousarray(arr, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] != n or arr.shape[0] < 1:
         raise ValueError(f"{name} must be shaped (steps >= 1, {n}), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or infinity")
+    _in_range(arr, name, lo, hi, unit)
     return arr
 
 
@@ -143,37 +186,46 @@ class CheckedSetup:
 def check_setup(setup, spec: LiquidSpec, name: str = "setup", reset_draws_used: bool | None = None) -> CheckedSetup:
     """The one check of a :class:`TrialSetup` against ``spec`` that every backend's reset starts with;
     errors name the field (``name.noise``, ...) and the allowed values. ``reset_draws_used``: whether
-    the backend's semantics uses reset draws (False refuses supplied ones; None does not check)."""
+    the backend's semantics uses reset draws (False refuses supplied ones; None does not check).
+
+    Ranges (:mod:`lsmarm.params`): noise_sigma [0, 1000] nA; noise values [-1e5, 1e5] nA; reset_draws and
+    constants.v_init [-1000, 1000] mV; constants.i_offset [-1000, 1000] nA; constants.v_reset
+    [-1000, spec.params.v_thresh] mV; everything finite."""
     if not isinstance(setup, TrialSetup):
         raise ValueError(f"{name} must be a TrialSetup, got {type(setup).__name__}")
     seed = check_seed(setup.seed)
     n = spec.n
     sigma = spec.params.i_noise if setup.noise_sigma is None else setup.noise_sigma
     if type(sigma) is not float:
-        if isinstance(sigma, (bool, np.bool_)):
-            raise ValueError(f"{name}.noise_sigma must be a number, got {setup.noise_sigma!r}")
+        if isinstance(sigma, (bool, np.bool_)) or not isinstance(sigma, numbers.Real):
+            raise ValueError(f"{name}.noise_sigma must be a real number, got {setup.noise_sigma!r}")
         try:
             sigma = float(sigma)
+        except OverflowError:
+            sigma = math.inf
         except (TypeError, ValueError):
-            raise ValueError(f"{name}.noise_sigma must be a number, got {setup.noise_sigma!r}") from None
-    if not (math.isfinite(sigma) and sigma >= 0):
-        raise ValueError(f"{name}.noise_sigma={sigma} is out of range; allowed [0, inf) nA")
-    noise = None if setup.noise is None else _real_rows(setup.noise, n, f"{name}.noise")
-    resets = None if setup.reset_draws is None else _real_rows(setup.reset_draws, n, f"{name}.reset_draws")
+            raise ValueError(f"{name}.noise_sigma must be a real number, got {setup.noise_sigma!r}") from None
+    if not (NOISE_SIGMA_NA[0] <= sigma <= NOISE_SIGMA_NA[1]):
+        raise ValueError(f"{name}.noise_sigma={sigma} is out of range; allowed [{NOISE_SIGMA_NA[0]:g}, "
+                         f"{NOISE_SIGMA_NA[1]:g}] nA")
+    noise = None if setup.noise is None else _real_rows(setup.noise, n, f"{name}.noise", *NOISE_NA, "nA")
+    resets = (None if setup.reset_draws is None
+              else _real_rows(setup.reset_draws, n, f"{name}.reset_draws", *VOLTAGE_MV, "mV"))
     if resets is not None and reset_draws_used is False:
         raise ValueError(f"{name}.reset_draws are only used by the 'exact' semantics with v_reset_per_spike")
     c = setup.constants
     if c is not None:
         if not isinstance(c, TrialConstants):
             raise ValueError(f"{name}.constants must be TrialConstants, got {type(c).__name__}")
-        for k in ("v_init", "i_offset", "v_reset"):
+        limits = {"v_init": (*VOLTAGE_MV, "mV"), "i_offset": (*CURRENT_NA, "nA"),
+                  "v_reset": (VOLTAGE_MV[0], spec.params.v_thresh, "mV")}
+        for k, (lo, hi, unit) in limits.items():
             a = np.asarray(getattr(c, k))
             if a.dtype == bool or not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
                 raise ValueError(f"{name}.constants.{k} must be a real float array, got dtype {a.dtype}")
             if a.shape != (n,):
                 raise ValueError(f"{name}.constants.{k} must be shaped ({n},), got {a.shape}")
-            if not np.all(np.isfinite(a)):
-                raise ValueError(f"{name}.constants.{k} contains NaN or infinity")
+            _in_range(a, f"{name}.constants.{k}", lo, hi, unit)
     d = setup.damage
     if d is not None:
         if not isinstance(d, Damage):
@@ -308,6 +360,9 @@ class ClosedLoopTask:
             raise ValueError(f"task.code must be a PopulationCode, got {type(self.code).__name__}")
         J = len(np.atleast_1d(np.asarray(self.bias)))
         bias, span, start = (real_vector(getattr(self, k), J, f"task.{k}") for k in ("bias", "range_", "start"))
+        if not np.abs(np.concatenate((bias, span, start))).max(initial=0.0) <= SCALE_MAX:  # (finite: real_vector)
+            for k, v in (("bias", bias), ("range_", span), ("start", start)):
+                _in_range(v, f"task.{k}", -SCALE_MAX, SCALE_MAX, "(the outputs' units)")
         if (span == 0).any():
             raise ValueError(f"task.range_ must be non-zero for every output, got {span}")
         if self.input_map is None and self.code.n_groups != J:
@@ -335,13 +390,17 @@ class ClosedLoopTask:
         readouts = []
         for r, ((coef, icpt), shp) in enumerate(zip(ro, shapes)):
             # memory order kept: numpy's matrix-vector product sums in an order that depends on it
+            for part, a in (("coef", coef), ("intercept", icpt)):
+                if not (type(a) is np.ndarray and a.dtype == np.float64) and np.asarray(a).dtype.kind not in "iuf":
+                    raise ValueError(f"task.readouts[{r}] {part} must be a real array, got dtype {np.asarray(a).dtype}")
             coef = np.asarray(coef, dtype=np.float64)
             icpt = np.asarray(icpt, dtype=np.float64)
             if coef.shape != shp or icpt.shape != (J,):
                 raise ValueError(f"task.readouts[{r}] must be (coef {shp}, intercept ({J},)), "
                                  f"got ({coef.shape}, {icpt.shape})")
-            if not (np.isfinite(coef).all() and np.isfinite(icpt).all()):
-                raise ValueError(f"task.readouts[{r}] contains NaN or infinity")
+            # finite and within READOUT_MAX (a NaN fails the comparisons of _in_range)
+            _in_range(coef, f"task.readouts[{r}] coef", -READOUT_MAX, READOUT_MAX, "(per unit of filtered state)")
+            _in_range(icpt, f"task.readouts[{r}] intercept", -READOUT_MAX, READOUT_MAX, "")
             readouts.append((coef, icpt))
         return CheckedTask(bias, span, start, alive, readouts, int(self.steps))
 
