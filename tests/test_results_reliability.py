@@ -102,8 +102,9 @@ def test_a_second_writer_is_refused_naming_the_holder_or_waits(tmp_path):
             run_trials(slow_trial, store, {}, {"c": {}}, 2, workers=1, progress=False)
         go.touch()
         waiting = ResultStore(tmp_path, "exp", {"k": 1}, wait=30)
-        waiting.save_batch("c", {1: {"v": np.float64(2)}})  # waits for the child to exit
-        assert child.poll() is not None
+        waiting.save_batch("c", {1: {"v": np.float64(2)}})  # waits until the child lets the lock go
+        # (it does so as its store is collected at exit: the process may still be finishing then)
+        assert child.wait(timeout=60) == 0
         assert waiting.done("c") == {0, 1}
         waiting.close()
     finally:
