@@ -80,14 +80,16 @@ def _rng(seed: int) -> np.random.Generator:
 def predictive(large: Sequence[float], n: int, stat: Callable = np.mean, n_resamples: int = N_RESAMPLES,
                seed: int = 0) -> np.ndarray:
     """The distribution of ``stat`` over ``n``-trial samples of the large run ``large`` (N values):
-    subsamples without replacement when N >= 2 n (an n-trial experiment drawn from our population of
-    trials), else bootstrap samples with replacement. Deterministic for a given ``seed``."""
+    subsamples without replacement when N >= 10 n (an n-trial experiment drawn from our population of
+    trials; the finite-population narrowing is then at most 5 %), else bootstrap samples with
+    replacement (closer to n-trial experiments of an infinite population when N is only a few n).
+    Deterministic for a given ``seed``."""
     x = np.asarray(large, dtype=np.float64)
     n = int(n)
     if n < 1 or x.size < 2:
         raise ValueError(f"predictive needs n >= 1 and at least 2 large-run values, got n={n}, N={x.size}")
     rng = _rng(seed)
-    if x.size >= 2 * n:
+    if x.size >= 10 * n:
         idx = np.argsort(rng.random((n_resamples, x.size)), axis=1)[:, :n]
     else:
         idx = rng.integers(0, x.size, (n_resamples, n))

@@ -26,12 +26,11 @@ def test_percentile_counts_ties_half():
 
 def test_predictive_subsamples_without_replacement():
     large = np.arange(100, dtype=float)
-    d = R.predictive(large, 100 // 2, np.max, n_resamples=200)
-    # 50 of 100 distinct values without replacement: the max is at least 49
-    assert d.min() >= 49 and d.max() <= 99
-    # n = N: all values, every time (with replacement when N < 2n: bootstrap)
-    b = R.predictive(large, 60, np.mean, n_resamples=200)
-    assert b.std() > 0
+    d = R.predictive(large, 10, lambda v: len(set(v.tolist())), n_resamples=200)
+    assert d.min() == 10  # 10 of 100 (N >= 10 n): without replacement, never a trial twice
+    # N < 10 n: bootstrap, with replacement (repeats happen)
+    b = R.predictive(large, 60, lambda v: len(set(v.tolist())), n_resamples=200)
+    assert b.max() < 60
     with pytest.raises(ValueError, match="at least 2"):
         R.predictive([1.0], 1)
 
