@@ -31,6 +31,43 @@ constexpr int NOISE_ROWS = 2;
 constexpr int VW = 8;  // lanes of the widest per-neuron loop; per-neuron arrays are padded to a multiple
 inline int64_t padded(int64_t n) { return (n + VW - 1) / VW * VW; }
 
+// ------------------------------------------------------------------------------------------------
+// Limits every entry point checks before it allocates (the bindings raise ValueError naming the value).
+//
+// VALUE_MAX bounds the magnitude of every number a model, a trial or a closed loop is given (weights,
+// currents, voltages, noise, per-step gains, refractory periods, readout coefficients; 10^12 in the
+// units of lsmarm.params, far beyond lsmarm.params' own ranges): with at most MAX_NEURONS neurons and
+// the exact / spinnaker decay factors in [0, 1] (checked), no sum or product a step forms can then
+// overflow, so a value turns non-finite only through the bee semantics' forward-Euler decay
+// 1 - dt/tau_syn below -1 (a growing oscillation of ie / ii, which then stay non-finite); the trial
+// checks its state every CHECK_EVERY steps and stops with NonFinite (Trial::check_state).
+constexpr double VALUE_MAX = 1e12;
+constexpr int64_t MAX_NEURONS = int64_t(1) << 28;        // synapse records hold target + padded(n) in 32 bits
+constexpr int64_t MAX_SYNAPSES = (int64_t(1) << 31) - 64;  // CSR slots and records
+constexpr int64_t MAX_DELAY_STEPS = 100000;
+constexpr int64_t MAX_CELLS = int64_t(1) << 28;  // (neuron, delay) cells: CSR buckets and spinnaker ring slots
+constexpr int MAX_THREADS = 1024;
+constexpr int64_t CHECK_EVERY = 64;  // steps between two checks of a trial's state (Trial::check_state)
+
+// a * b of non-negative sizes, or std::length_error naming `what` when it exceeds `limit`
+int64_t checked_mul(int64_t a, int64_t b, int64_t limit, const char *what);
+
+// A trial's state or output became NaN or infinite: which value (quantity, index), its value, the step
+// after which it was found (0-based), and where the bindings add them, the trial of a batch and the
+// liquid of a closed loop. The bindings raise lsmarm._kernel.NonFiniteError (ValueError and
+// FloatingPointError) with message() and these as attributes.
+struct NonFinite : std::runtime_error {
+    int64_t step = -1;
+    std::string quantity;  // "v", "ie", "ii", "command", "output"
+    int64_t index = -1;    // neuron, or joint / output
+    double value = 0.0;
+    int liquid = -1;
+    int64_t trial = -1;
+    NonFinite(int64_t step_, const std::string &q, int64_t i, double v)
+        : std::runtime_error("non-finite value"), step(step_), quantity(q), index(i), value(v) {}
+    std::string message() const;
+};
+
 // Per-neuron arrays start on a 64-byte boundary: every 8-lane load and store of the vector loops then
 // stays inside one cache line (a line-split access costs two)
 template <class T>
@@ -204,17 +241,22 @@ struct Model {
 };
 
 // Everything one trial starts from (pointers stay owned by the caller for the trial's life).
+// Trial::reset checks it against the model (std::invalid_argument): every per-neuron row n long, the
+// masks n and n_syn long (or empty), at least one noise / reset row of n columns when given.
 struct TrialConfig {
     std::vector<double> v_init, i_offset, v_reset;
     uint64_t seed = 0;
     double sigma = 0.0;
-    const double *noise = nullptr;  // (noise_rows, n) nA, row k used in step k, last row repeats
-    int64_t noise_rows = 0;
-    const double *resets = nullptr;  // (reset_rows, n) mV reset values of spikes in step k
-    int64_t reset_rows = 0;
+    const double *noise = nullptr;  // (noise_rows, noise_cols) nA, row k used in step k, last row repeats
+    int64_t noise_rows = 0, noise_cols = 0;
+    const double *resets = nullptr;  // (reset_rows, reset_cols) mV reset values of spikes in step k
+    int64_t reset_rows = 0, reset_cols = 0;
     std::vector<uint8_t> synapse_alive;  // (S,) in original order, empty = intact
     std::vector<uint8_t> neuron_alive;   // (n,), empty = intact
 };
+
+// std::invalid_argument unless cfg fits model (see TrialConfig); Trial::reset starts with it
+void check_config(const Model &model, const TrialConfig &cfg);
 
 struct LoopArgs;
 
@@ -277,6 +319,14 @@ struct Trial {
     bool bits_ok = false;
 
     void reset(const Model &model, const TrialConfig &cfg);
+    // a copy of this trial's state (pointers into its own damaged records re-pointed at the copy's)
+    Trial snapshot() const;
+    // NonFinite naming the first neuron whose v, ie or ii is NaN or infinite, and step k - 1 (the step
+    // just done); nothing when all are finite (a branch-free test of the three arrays first)
+    void check_state() const;
+    // T more steps of (T, G) inputs with the state checked after every one: how a run whose periodic
+    // check failed finds the first step (from a snapshot or a fresh reset of the run's start)
+    void replay_checked(const int64_t *active, int64_t T);
     // one step with G active input indices (validated by the caller): fills `spikes`, feeds the
     // filter and, when given, writes the filter's read after the step to frow (n,) and the step's
     // spikes as bools to srow (n,). The bee loop on AVX-512 does all of it in its own pass over the
@@ -352,9 +402,11 @@ struct ClosedLoop {
 };
 
 // trials must be reset already; command (steps+1, J); outputs (steps, R, J) or null where R = L or 1
-// (monolithic); spikes[l] (steps, n_l) bool or null
+// (monolithic); spikes[l] (steps, n_l) bool or null. Every step's outputs and command are checked, and
+// every `check_every` steps (and after the last) each liquid's state: NonFinite (liquid set) on the
+// first non-finite one found
 void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *command, double *outputs,
-                     const std::vector<uint8_t *> &spikes);
+                     const std::vector<uint8_t *> &spikes, int64_t check_every = CHECK_EVERY);
 
 int64_t encode_index(const double *grid, int64_t M, bool sorted, double value);
 

@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <cmath>
 #include <condition_variable>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <unordered_map>
@@ -149,9 +150,130 @@ void Model::index_inputs() {
 // ------------------------------------------------------------------------------------------------
 // trial
 
+int64_t checked_mul(int64_t a, int64_t b, int64_t limit, const char *what) {
+    if (a < 0 || b < 0) throw std::length_error(std::string(what) + " must be >= 0");
+    if (a != 0 && b > limit / a)
+        throw std::length_error(std::string(what) + " = " + std::to_string(a) + " x " + std::to_string(b) +
+                                " is out of range; allowed at most " + std::to_string(limit));
+    return a * b;
+}
+
+static std::string fmt_double(double x) {
+    if (std::isnan(x)) return "nan";
+    if (std::isinf(x)) return x > 0 ? "inf" : "-inf";
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.17g", x);
+    return buf;
+}
+
+std::string NonFinite::message() const {
+    static const std::unordered_map<std::string, std::string> what = {
+        {"v", "the membrane voltage"}, {"ie", "the excitatory synaptic current"},
+        {"ii", "the inhibitory synaptic current"}, {"command", "the command"}, {"output", "the readout output"}};
+    std::string s;
+    if (trial >= 0) s += "trial " + std::to_string(trial);
+    if (liquid >= 0) s += std::string(s.empty() ? "" : ", ") + "liquid " + std::to_string(liquid);
+    if (!s.empty()) s += ": ";
+    auto it = what.find(quantity);
+    s += (it == what.end() ? quantity : it->second) + " " + quantity + "[" + std::to_string(index) + "] became " +
+         fmt_double(value) + " at step " + std::to_string(step) + " (the first non-finite value of the trial)";
+    return s;
+}
+
+// every one of p[0 .. n) finite: (bits & EXP) + 2^52 carries into bit 63 exactly when the exponent is all
+// ones (NaN, infinity); the ORs of those sums vectorise on every ISA (SSE2: pand, paddq, por; measured
+// 1824 doubles, a 600-neuron trial's v, ie and ii, in about a third of the time of a compare per value)
+static bool all_finite(const double *p, int64_t n) {
+    constexpr uint64_t EXP = 0x7ff0000000000000ULL, CARRY = 0x0010000000000000ULL;
+    uint64_t acc = 0;
+    for (int64_t i = 0; i < n; ++i) {
+        uint64_t b;
+        __builtin_memcpy(&b, p + i, 8);
+        acc |= (b & EXP) + CARRY;
+    }
+    return (acc >> 63) == 0;
+}
+
+// every liquid's state (Trial::check_state), NonFinite naming the liquid
+__attribute__((noinline)) static void check_liquids(const std::vector<Trial> &trials) {
+    for (size_t l = 0; l < trials.size(); ++l) {
+        try {
+            trials[l].check_state();
+        } catch (NonFinite &e) {
+            e.liquid = (int)l;
+            throw;
+        }
+    }
+}
+
+// the first non-finite of this step's outputs (n_out x J) and command (J): NonFinite (out of line: the
+// closed loop's step only tests the values)
+[[gnu::cold, gnu::noinline]] static void throw_nonfinite_output(int64_t k, const double *out, int n_out, int J,
+                                                                  bool mono, const double *cmd) {
+    for (int l = 0; l < n_out; ++l)
+        for (int j = 0; j < J; ++j)
+            if (!std::isfinite(out[(size_t)l * J + j])) {
+                NonFinite e(k, "output", j, out[(size_t)l * J + j]);
+                e.liquid = mono ? -1 : l;
+                throw e;
+            }
+    for (int j = 0; j < J; ++j)
+        if (!std::isfinite(cmd[j])) throw NonFinite(k, "command", j, cmd[j]);
+}
+
+__attribute__((noinline)) void Trial::check_state() const {
+    const int64_t n = M->n, np_ = padded(n);
+    if (all_finite(v.data(), np_) && all_finite(syn.data(), 2 * np_)) return;
+    const double *arr[3] = {v.data(), pie(), pii()};
+    const char *name[3] = {"v", "ie", "ii"};
+    for (int64_t i = 0; i < np_; ++i)  // the first neuron, then the first quantity of it
+        for (int q = 0; q < 3; ++q)
+            if (!std::isfinite(arr[q][i])) throw NonFinite(k - 1, name[q], i, arr[q][i]);
+}
+
+Trial Trial::snapshot() const {
+    Trial c = *this;
+    if (!w_eff.empty()) {  // damaged records live in the trial itself
+        c.w = c.w_eff.data();
+        c.rec32 = c.rec32_eff.data();
+        c.rec64 = c.rec64_eff.data();
+    }
+    return c;
+}
+
+void Trial::replay_checked(const int64_t *active, int64_t T) {
+    const int64_t G = M->G;
+    for (int64_t t = 0; t < T; ++t) {
+        advance(active + t * G);
+        check_state();
+    }
+    store_fence();
+}
+
+void check_config(const Model &model, const TrialConfig &cfg) {
+    const int64_t n = model.n;
+    const auto need = [&](bool ok, const std::string &what) {
+        if (!ok)
+            throw std::invalid_argument("the trial config does not fit this model (" + std::to_string(n) + " neurons, " +
+                                        std::to_string(model.n_syn) + " synapses): " + what);
+    };
+    need((int64_t)cfg.v_init.size() == n && (int64_t)cfg.i_offset.size() == n && (int64_t)cfg.v_reset.size() == n,
+         "v_init, i_offset and v_reset have " + std::to_string(cfg.v_init.size()) + ", " +
+             std::to_string(cfg.i_offset.size()) + " and " + std::to_string(cfg.v_reset.size()) + " values");
+    need(cfg.synapse_alive.empty() || (int64_t)cfg.synapse_alive.size() == model.n_syn,
+         "synapse_alive has " + std::to_string(cfg.synapse_alive.size()) + " entries");
+    need(cfg.neuron_alive.empty() || (int64_t)cfg.neuron_alive.size() == n,
+         "neuron_alive has " + std::to_string(cfg.neuron_alive.size()) + " entries");
+    need(!cfg.noise || (cfg.noise_cols == n && cfg.noise_rows >= 1),
+         "noise is shaped (" + std::to_string(cfg.noise_rows) + ", " + std::to_string(cfg.noise_cols) + ")");
+    need(!cfg.resets || (cfg.reset_cols == n && cfg.reset_rows >= 1),
+         "reset_values are shaped (" + std::to_string(cfg.reset_rows) + ", " + std::to_string(cfg.reset_cols) + ")");
+}
+
 void Trial::reset(const Model &model, const TrialConfig &cfg) {
-    M = &model;
+    check_config(model, cfg);
     const int64_t n = model.n, np_ = padded(n);
+    M = &model;
     k = 0;
     auto padcopy = [&](avec<double> &dst, const std::vector<double> &src) {
         dst.assign(np_, 0.0);
@@ -1141,7 +1263,7 @@ static void readout_dot(const double *x, const double *C, int64_t ldc, int J, in
 }
 
 void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *command, double *outputs,
-                     const std::vector<uint8_t *> &spikes) {
+                     const std::vector<uint8_t *> &spikes, int64_t check_every) {
     const int L = cl.L, J = cl.J;
     const bool mono = cl.mode == MONOLITHIC;
     const int n_out = mono ? 1 : L;
@@ -1153,6 +1275,7 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
         for (int j = 0; j < J; ++j) fb[(size_t)l * J + j] = cl.start[j];
     int n_alive = 0;
     for (int l = 0; l < L; ++l) n_alive += cl.alive[l] ? 1 : 0;
+    int64_t since = 0;  // steps since the last state check
     for (int64_t k = 0; k < cl.steps; ++k) {
         if (mono) std::fill(acc.begin(), acc.end(), 0.0);
         int64_t gbase = 0;  // monolithic: global neuron offset of liquid l
@@ -1200,6 +1323,14 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
                 cmd[j] = s / (double)n_alive;
             }
         }
+        // the liquids' states every check_every steps and after the last (Trial::check_state), then this
+        // step's outputs and command (a few values: every step); the checks out of line
+        if (__builtin_expect(++since >= check_every || k + 1 == cl.steps, 0)) {
+            since = 0;
+            check_liquids(trials);
+        }
+        if (__builtin_expect(!all_finite(out.data(), (int64_t)n_out * J) || !all_finite(cmd.data(), J), 0))
+            throw_nonfinite_output(k, out.data(), n_out, J, mono, cmd.data());
         if (outputs) {
             double *row = outputs + (size_t)k * n_out * J;
             for (int l = 0; l < n_out; ++l)

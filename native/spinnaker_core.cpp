@@ -6,6 +6,11 @@
 // Arithmetic: mul_k = (int64 a * b) >> 15 truncated to int32 (floor, wrap); adds wrap (computed in
 // int64 and truncated, every wrap counted); decay_s1615(x, d) = (int64 x * d) >> 32 (floor); ring
 // buffers are uint16 and saturate at 0xFFFF (counted).
+//
+// Every size is checked before anything is allocated (neurons, inputs, slots, word layout, blocks, rows,
+// the decoded words), input indices before a tick changes any state; one SpinCore serves one thread
+// (native/guard.hpp: tick and run belong to the thread that last reset it, a call while another
+// thread's call runs raises RuntimeError).
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -15,6 +20,9 @@
 #include <stdexcept>
 #include <string>
 #include <vector>
+
+#include "guard.hpp"
+#include "lsm.hpp"
 
 namespace py = pybind11;
 
@@ -37,8 +45,18 @@ class SpinCore {
              py::array_t<uint32_t> init_i, int shift_e, int shift_i, int64_t slots, int ibits, int dbits,
              py::list sources)
         : n_(n), npc_(npc), n_inputs_(n_inputs), slots_(slots), ibits_(ibits), dbits_(dbits) {
-        if (n < 1 || npc < 1) throw std::invalid_argument("n and neurons_per_core must be >= 1");
-        if (slots < 1 || (slots & (slots - 1))) throw std::invalid_argument("slots must be a power of two");
+        guard_.owner = std::this_thread::get_id();
+        if (n < 1 || n > MAX_N) throw std::invalid_argument("n=" + std::to_string(n) + " is out of range; allowed [1, " + std::to_string(MAX_N) + "]");
+        if (npc < 1) throw std::invalid_argument("neurons_per_core=" + std::to_string(npc) + " is out of range; allowed >= 1");
+        if (n_inputs < 0 || n_inputs > MAX_N)
+            throw std::invalid_argument("n_inputs=" + std::to_string(n_inputs) + " is out of range; allowed [0, " + std::to_string(MAX_N) + "]");
+        if (slots < 1 || slots > MAX_SLOTS || (slots & (slots - 1)))
+            throw std::invalid_argument("slots=" + std::to_string(slots) + " is out of range; allowed a power of two in [1, " +
+                                        std::to_string(MAX_SLOTS) + "]");
+        lsm::checked_mul(2 * slots, n, MAX_RING, "ring buffer entries (2 x slots x n)");
+        if (ibits < 1 || dbits < 0 || ibits + 1 + dbits > 16)
+            throw std::invalid_argument("idx_bits=" + std::to_string(ibits) + ", delay_bits=" + std::to_string(dbits) +
+                                        " are out of range; allowed idx_bits >= 1, delay_bits >= 0, idx_bits + 1 + delay_bits <= 16");
         if (shift_e < 0 || shift_e > 15 || shift_i < 0 || shift_i > 15)
             throw std::invalid_argument("shifts must be in [0, 15]");
         shift_[0] = shift_e;
@@ -59,36 +77,62 @@ class SpinCore {
         tmp[0].resize(n);
         tmp[1].resize(n_inputs);
         const uint32_t imask = (1u << ibits) - 1u, dmask = (1u << dbits) - 1u;
+        int64_t decoded = 0;  // words decoded over all blocks (a block may reuse rows: bounded in total)
+        py::ssize_t si = 0;
         for (py::handle h : sources) {
+            const std::string where = "sources[" + std::to_string(si++) + "]";
+            if (!py::isinstance<py::tuple>(h) || py::len(h) != 5)
+                throw std::invalid_argument(where + " must be a (kind, n_pre, words, rows, blocks) tuple");
             py::tuple t = h.cast<py::tuple>();
-            const int kind = t[0].cast<int>();
-            const int64_t n_pre = t[1].cast<int64_t>();
-            auto words = t[2].cast<py::array_t<uint32_t, py::array::c_style | py::array::forcecast>>();
-            auto rows = t[3].cast<py::array_t<int64_t, py::array::c_style | py::array::forcecast>>();
-            auto blocks = t[4].cast<py::array_t<int64_t, py::array::c_style | py::array::forcecast>>();
-            if (kind != 0 && kind != 1) throw std::invalid_argument("source kind must be 0 or 1");
-            if (n_pre != (kind == 0 ? n : n_inputs)) throw std::invalid_argument("source size mismatch");
+            int kind;
+            int64_t n_pre;
+            py::array_t<uint32_t, py::array::c_style | py::array::forcecast> words;
+            py::array_t<int64_t, py::array::c_style | py::array::forcecast> rows, blocks;
+            try {
+                kind = t[0].cast<int>();
+                n_pre = t[1].cast<int64_t>();
+                words = t[2].cast<py::array_t<uint32_t, py::array::c_style | py::array::forcecast>>();
+                rows = t[3].cast<py::array_t<int64_t, py::array::c_style | py::array::forcecast>>();
+                blocks = t[4].cast<py::array_t<int64_t, py::array::c_style | py::array::forcecast>>();
+            } catch (const py::cast_error &) {
+                throw std::invalid_argument(where + ": kind and n_pre must be integers, words, rows and blocks integer arrays");
+            }
+            if (kind != 0 && kind != 1) throw std::invalid_argument(where + ": source kind must be 0 or 1");
+            if (n_pre != (kind == 0 ? n : n_inputs)) throw std::invalid_argument(where + ": source size mismatch");
             const uint32_t *W = words.data();
             const int64_t *R = rows.data();
             const int64_t nw = words.size(), nr = rows.size();
-            if (blocks.ndim() != 2 || blocks.shape(1) != 6) throw std::invalid_argument("blocks must be (B, 6)");
+            if (blocks.ndim() != 2 || blocks.shape(1) != 6) throw std::invalid_argument(where + ": blocks must be (B, 6)");
+            // first every block and row checked and the words counted, then decoded
             for (py::ssize_t b = 0; b < blocks.shape(0); ++b) {
                 const int64_t *B = blocks.data(b, 0);
                 const int64_t slo = B[2], shi = B[3], tlo = B[4], ro = B[5];
-                if (slo < 0 || shi > n_pre || ro < 0 || ro + (shi - slo) >= nr)
-                    throw std::invalid_argument("block out of range");
+                // rows ro .. ro + (shi - slo) are read (a row's words run to the next row's start)
+                if (slo < 0 || shi < slo || shi > n_pre || ro < 0 || ro >= nr || shi - slo > nr - 1 - ro || tlo < 0 || tlo >= n)
+                    throw std::invalid_argument(where + ": block " + std::to_string(b) + " out of range");
                 for (int64_t i = 0; i < shi - slo; ++i) {
                     const int64_t a = R[ro + i], e = R[ro + i + 1];
-                    if (a < 0 || e > nw || e < a) throw std::invalid_argument("row pointers out of range");
+                    if (a < 0 || e > nw || e < a) throw std::invalid_argument(where + ": row pointers out of range");
+                    decoded += e - a;
+                    if (decoded > MAX_WORDS)
+                        throw std::invalid_argument(where + ": the blocks decode to more than " + std::to_string(MAX_WORDS) + " words");
+                }
+            }
+            for (py::ssize_t b = 0; b < blocks.shape(0); ++b) {
+                const int64_t *B = blocks.data(b, 0);
+                const int64_t slo = B[2], shi = B[3], tlo = B[4], ro = B[5];
+                for (int64_t i = 0; i < shi - slo; ++i) {
+                    const int64_t a = R[ro + i], e = R[ro + i + 1];
                     auto &row = tmp[kind][slo + i];
                     for (int64_t s = a; s < e; ++s) {
                         const uint32_t w = W[s];
+                        const int64_t target = tlo + (int64_t)(w & imask);
+                        if (target >= n) throw std::invalid_argument(where + ": word target out of range");
                         Word x;
-                        x.target = (int32_t)(tlo + (int64_t)(w & imask));
+                        x.target = (int32_t)target;
                         x.weight = (uint16_t)(w >> 16);
                         x.delay = (uint16_t)((w >> (ibits + 1)) & dmask);
                         x.type = (uint8_t)((w >> ibits) & 1u);
-                        if (x.target < 0 || x.target >= n) throw std::invalid_argument("word target out of range");
                         row.push_back(x);
                     }
                 }
@@ -112,11 +156,17 @@ class SpinCore {
                py::array_t<int32_t, py::array::c_style | py::array::forcecast> i_offset,
                py::array_t<int32_t, py::array::c_style | py::array::forcecast> v_reset,
                py::array_t<uint8_t, py::array::c_style | py::array::forcecast> alive) {
-        v_ = vec<int32_t>(v_init, "v_init");
-        i_off_ = vec<int32_t>(i_offset, "i_offset");
-        v_res_ = vec<int32_t>(v_reset, "v_reset");
-        alive_ = vec<uint8_t>(alive, "alive");
+        lsm::GuardedCall use(guard_, WHAT);
+        auto v = vec<int32_t>(v_init, "v_init");
+        auto io = vec<int32_t>(i_offset, "i_offset");
+        auto vr = vec<int32_t>(v_reset, "v_reset");
+        auto al = vec<uint8_t>(alive, "alive");
+        v_ = std::move(v);
+        i_off_ = std::move(io);
+        v_res_ = std::move(vr);
+        alive_ = std::move(al);
         reset_state();
+        guard_.owner = std::this_thread::get_id();
     }
 
     // one tick; inputs: source indices firing now (-1 ignored); current: (n,) raw currents
@@ -166,23 +216,34 @@ class SpinCore {
             for (int ty = 0; ty < 2; ++ty)
                 isyn_[ty][i] = (int32_t)(((int64_t)isyn_[ty][i] * (int64_t)decay_[ty][i]) >> 32);
         }
-        // 3. delivery: this tick's spikes (ascending), then the input source spikes (ascending, once each)
+        // 3. delivery: this tick's spikes (ascending), then the input source spikes (ascending, once each;
+        // checked by the callers: -1 <= u < n_inputs)
         for (int32_t p : spikes_) deliver(0, p, mask);
         in_buf_.assign(inputs, inputs + n_in);
         std::sort(in_buf_.begin(), in_buf_.end());
         int64_t last = -1;
         for (int64_t u : in_buf_) {
             if (u < 0 || u == last) continue;
-            if (u >= n_inputs_) throw std::invalid_argument("input index " + std::to_string(u) + " out of range");
             deliver(1, u, mask);
             last = u;
         }
         ++t_;
     }
 
+    // every input index a source index or negative (ignored), before a tick changes any state
+    void check_inputs(const int64_t *in, int64_t count) const {
+        for (int64_t i = 0; i < count; ++i)
+            if (in[i] >= n_inputs_)
+                throw std::invalid_argument("input index " + std::to_string(in[i]) + " is out of range; allowed < " +
+                                            std::to_string(n_inputs_) + " (negative = none)");
+    }
+
     py::array_t<uint8_t> tick(py::array_t<int64_t, py::array::c_style | py::array::forcecast> inputs,
                               py::array_t<int32_t, py::array::c_style | py::array::forcecast> current) {
+        lsm::GuardedCall use(guard_, WHAT);
+        guard_.check_owner(WHAT);
         if (current.size() != n_) throw std::invalid_argument("current must have n elements");
+        check_inputs(inputs.data(), inputs.size());
         py::array_t<uint8_t> out(n_);
         tick_raw(inputs.data(), inputs.size(), current.data(), out.mutable_data());
         return out;
@@ -190,10 +251,13 @@ class SpinCore {
 
     py::tuple run(py::array_t<int64_t, py::array::c_style | py::array::forcecast> inputs,
                   py::array_t<int32_t, py::array::c_style | py::array::forcecast> currents, bool record_v) {
+        lsm::GuardedCall use(guard_, WHAT);
+        guard_.check_owner(WHAT);
         if (inputs.ndim() != 2 || currents.ndim() != 2 || currents.shape(0) != inputs.shape(0) ||
             currents.shape(1) != n_)
             throw std::invalid_argument("inputs must be (T, G) and currents (T, n)");
         const int64_t T = inputs.shape(0), G = inputs.shape(1);
+        check_inputs(inputs.data(), inputs.size());
         py::array_t<uint8_t> spk({T, n_});
         py::array_t<int32_t> vv(record_v ? std::vector<py::ssize_t>{(py::ssize_t)T, (py::ssize_t)n_}
                                          : std::vector<py::ssize_t>{0, (py::ssize_t)n_});
@@ -211,7 +275,8 @@ class SpinCore {
         return py::make_tuple(spk, vv);
     }
 
-    py::dict counters() const {
+    py::dict counters() {
+        lsm::GuardedCall use(guard_, WHAT);
         std::vector<int64_t> sat(n_cores_, 0), wr(n_cores_, 0), sp(n_cores_, 0);
         for (int64_t i = 0; i < n_; ++i) {
             sat[i / npc_] += sat_[i];
@@ -225,7 +290,8 @@ class SpinCore {
         return d;
     }
 
-    py::dict state() const {
+    py::dict state() {
+        lsm::GuardedCall use(guard_, WHAT);
         py::dict d;
         d["v"] = py::array_t<int32_t>(v_.size(), v_.data());
         d["isyn_exc"] = py::array_t<int32_t>(n_, isyn_[0].data());
@@ -237,6 +303,13 @@ class SpinCore {
     }
 
    private:
+    static constexpr const char *WHAT = "this SpinCore (a SpiNNaker emulator core)";
+    static constexpr int64_t MAX_N = int64_t(1) << 24;          // neurons or input sources
+    static constexpr int64_t MAX_SLOTS = int64_t(1) << 16;      // delay slots (the word's delay field has < 16 bits)
+    static constexpr int64_t MAX_RING = int64_t(1) << 30;       // ring-buffer entries (uint16)
+    static constexpr int64_t MAX_WORDS = int64_t(1) << 26;  // decoded synaptic words (12 bytes each; a description
+                                                            // array holds at most 2**26 words, 256 MiB)
+
     template <typename T>
     std::vector<T> vec(py::handle h, const char *name) const {
         auto a = py::array_t<T, py::array::c_style | py::array::forcecast>::ensure(h);
@@ -300,6 +373,7 @@ class SpinCore {
     std::vector<int32_t> spikes_;
     std::vector<int64_t> in_buf_;
     uint32_t t_ = 0;
+    lsm::ThreadGuard guard_;
 };
 
 }  // namespace

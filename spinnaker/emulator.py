@@ -32,7 +32,9 @@ A supplied noise array (nA) is converted to s16.15 per tick and used as ``curren
 
 Two cores implement the tick: :class:`NumpyCore` (slow, readable, the reference) and
 :class:`NativeCore` (the C++ integer core ``lsmarm._kernel.SpinCore``, native/spinnaker_core.cpp);
-they agree bit for bit (tests/test_spinnaker_emulator.py).
+they agree bit for bit (tests/test_spinnaker_emulator.py). A core, and a :class:`SpinnakerBackend`, serve
+one thread at a time: the trial belongs to the thread that reset it, and a second thread's call raises
+RuntimeError; the closed loop's cached cores are per thread.
 
 The host side of the closed loop (encoder, membrane filter, readout, de-normalisation, ensemble
 combination) runs once per tick in float64, exactly as :mod:`lsmarm.backends.protocol` describes.
@@ -46,6 +48,7 @@ chip's semantics, whatever ``spec.semantics`` says.
 
 from __future__ import annotations
 
+import threading
 from typing import Sequence
 
 import numpy as np
@@ -61,6 +64,8 @@ from . import description as D
 from .export import describe
 
 CORES = ("native", "numpy")
+MAX_SLOTS = 1 << 16
+"""Ring-buffer delay slots a core accepts (a word's delay field has fewer than 16 bits)."""
 OPTIONS = ("core", "neurons_per_core", "max_expected_summed_weight", "input_delay_ticks", "threads")
 _NOISE_DOMAIN = 0x5350494E  # "SPIN"
 
@@ -121,6 +126,15 @@ class _Net:
         self.slots = int(sp["delay_slots"])
         self.ibits = int(sp["idx_bits"])
         self.dbits = int(sp["delay_bits"])
+        # the sizes the cores allocate (a description built in memory is not validated by load())
+        if not (1 <= self.slots <= MAX_SLOTS and self.slots & (self.slots - 1) == 0):
+            raise ValueError(f"population {pop!r}: delay_slots={self.slots} is out of range; allowed a power of two "
+                             f"in [1, {MAX_SLOTS}]")
+        if not (self.ibits >= 1 and self.dbits >= 0 and self.ibits + 1 + self.dbits <= 16):
+            raise ValueError(f"population {pop!r}: idx_bits={self.ibits}, delay_bits={self.dbits} are out of range; "
+                             "allowed idx_bits >= 1 and idx_bits + 1 + delay_bits <= 16")
+        if not 1 <= self.n <= D.MAX_NEURONS:
+            raise ValueError(f"population {pop!r}: n={self.n} is out of range; allowed [1, {D.MAX_NEURONS}]")
         prm = desc.neuron_params(pop)
         der = desc.derived(pop)
         self.v_rest = prm["v_rest"].astype(np.int64)
@@ -341,9 +355,15 @@ def make_core(desc: D.Description, pop: str, core: str = "native"):
 
 
 class _Liquid:
-    """One liquid in a trial: its description, core, trial currents and filter."""
+    """One liquid in a trial: its description, core, trial currents and filter.
+
+    One thread at a time (:meth:`use`): the trial belongs to the thread that reset it, and a call while
+    another thread's call runs raises RuntimeError (the NumpyCore has no guard of its own; the C++ core
+    has, native/guard.hpp)."""
 
     def __init__(self, spec: LiquidSpec, code: PopulationCode | None, options: dict):
+        self._lock = threading.Lock()
+        self._owner = None
         self.spec = spec
         self.code = code
         self.options = options
@@ -356,7 +376,35 @@ class _Liquid:
         self.dt = self.desc.dt
         self.G = code.n_groups if code is not None else 0
 
+    def use(self, resetting: bool = False):
+        """Context of one call: refuses a second thread (RuntimeError); ``resetting`` makes the calling
+        thread the trial's owner."""
+        liq = self
+
+        class _Use:
+            def __enter__(self_):
+                if not liq._lock.acquire(blocking=False):
+                    raise RuntimeError("this SpinnakerBackend is in use by a call in another thread; a simulator "
+                                       "object serves one thread at a time: make one per thread (separate objects "
+                                       "run in parallel)")
+                me = threading.get_ident()
+                if not resetting and liq._owner is not None and liq._owner != me:
+                    liq._lock.release()
+                    raise RuntimeError("this SpinnakerBackend's trial was started (reset) by another thread; a "
+                                       "simulator object serves one thread at a time: make one per thread")
+                if resetting:
+                    liq._owner = me
+
+            def __exit__(self_, *exc):
+                liq._lock.release()
+
+        return _Use()
+
     def reset(self, setup: TrialSetup, steps_hint: int = 0) -> None:
+        with self.use(resetting=True):
+            self._reset(setup)
+
+    def _reset(self, setup: TrialSetup) -> None:
         spec = self.spec
         st = check_setup(setup, spec, "setup", reset_draws_used=False)
         c = st.constants if st.constants is not None else trial_constants(spec, np.random.default_rng(st.seed))
@@ -440,22 +488,24 @@ class SpinnakerBackend(Backend):
         """One tick with (G,) active input indices (sent now, acting next tick); (N,) bool spikes."""
         self._check_ready()
         L = self._liq
-        a = L.check_active(active, rows=False)
-        cur = L.currents(1)[0]
-        s = L.core.tick(a, cur)
-        L.filter.update(s)
+        with L.use():
+            a = L.check_active(active, rows=False)
+            cur = L.currents(1)[0]
+            s = L.core.tick(a, cur)
+            L.filter.update(s)
         return s
 
     def run(self, active: np.ndarray, record_v: bool = False, filtered: bool = True) -> TrialResult:
         """A whole open-loop trial of (T, G) active inputs; v in mV (s16.15 decoded, after each tick)."""
         self._check_ready()
         L = self._liq
-        a = L.check_active(active, rows=True)
-        T = a.shape[0]
-        cur = L.currents(T)
-        spk, vv = L.core.run(a, cur, record_v)
-        # the stepwise filter continues across run/step calls
-        reads = [L.filter.update(spk[r]) for r in range(T)]
+        with L.use():
+            a = L.check_active(active, rows=True)
+            T = a.shape[0]
+            cur = L.currents(T)
+            spk, vv = L.core.run(a, cur, record_v)
+            # the stepwise filter continues across run/step calls
+            reads = [L.filter.update(spk[r]) for r in range(T)]
         filt = (np.stack(reads) if T else np.zeros((0, self.spec.n))) if filtered else None
         return TrialResult(spikes=spk, filtered=filt, v=None if vv is None else D.from_s1615(vv))
 
@@ -483,7 +533,7 @@ class SpinnakerBackend(Backend):
         liqs = _ensemble(specs, task.code, options)
         for lq, st in zip(liqs, setups):
             lq.reset(st)
-        loop = HostLoop(specs, task)
+        loop = HostLoop(specs, task, f"the trial (seed {', '.join(str(st.seed) for st in setups)})")
         steps = int(task.steps)
         cur = [lq.currents(steps) for lq in liqs]
         outputs = np.zeros((steps, loop.n_out_rows, loop.J)) if record_outputs else None
@@ -514,12 +564,14 @@ _ENSEMBLE_CACHE: dict = {}
 
 def _ensemble(specs, code, options) -> list:
     """One :class:`_Liquid` per spec; the same spec object shares its description and core (serial mode
-    uses 5 copies of one liquid, which must still be 5 independent cores)."""
+    uses 5 copies of one liquid, which must still be 5 independent cores), within one thread (another
+    thread's closed loops get cores of their own)."""
     key_opts = tuple(sorted((k, repr(v)) for k, v in options.items() if k != "threads"))
     out = []
     used = {}
+    me = threading.get_ident()
     for s in specs:
-        key = (id(s), id(code), key_opts, used.get(id(s), 0))
+        key = (me, id(s), id(code), key_opts, used.get(id(s), 0))
         used[id(s)] = used.get(id(s), 0) + 1
         hit = _ENSEMBLE_CACHE.get(key)
         if hit is None or hit[0] is not s or hit[1] is not code:

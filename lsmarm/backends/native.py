@@ -46,6 +46,16 @@ Models are cached per spec, code and options; a :class:`~lsmarm.liquid.LiquidSpe
 arrays, so the cache checks that the spec still holds the same array objects (and hashes the arrays
 only when they were swapped or made writeable).
 
+Failures: every kernel entry point checks sizes against each other and against overflow, and values
+against ``lsm::VALUE_MAX`` (native/lsm.hpp), before it allocates, and raises ValueError (the hostile
+callers of ``lsmarm._kernel`` in tests/test_hostile_kernel.py). A trial whose state (v, ie, ii), output or
+command becomes NaN or infinite stops with :class:`~lsmarm.backends.protocol.NonFiniteError` naming the
+trial (``setups[b] (seed s)``), the liquid, the value and its first step: the loops test the outputs and
+commands every step and the state every 64 steps (a vectorised test of the three arrays, no cost
+measurable in ``make bench``), and on a finding replay the trial with every step checked. One
+:class:`NativeBackend` serves one thread (its trial belongs to the thread that reset it; a second thread's
+call raises RuntimeError); separate backends, and the batch class methods, run in parallel.
+
 Damage: ``Damage.synapse_alive`` zeroes weights, ``Damage.neuron_alive`` freezes neurons (never
 updated, never spike, filter 0; their recorded ``v`` stays the initial value),
 ``ClosedLoopTask.column_alive`` drops liquids from the mean (their block of a monolithic state is 0);
@@ -67,8 +77,8 @@ from ..liquid import LiquidSpec, TrialConstants, constant_ranges, constants_from
 from ..params import check_delay_rule, check_semantics, delay_steps
 from ..readout import FILTER_TAU_MS, filter_decay
 from .hostloop import run_stepwise
-from .protocol import (Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_ensemble, check_seed,
-                       check_setup, real_vector)
+from .protocol import (Backend, ClosedLoopResult, ClosedLoopTask, NonFiniteError, TrialResult, TrialSetup,
+                       check_ensemble, check_seed, check_setup, real_vector)
 
 SEMANTICS_CODE = {"bee": 0, "exact": 1, "spinnaker": 2}
 MODE_CODE = {"single": 0, "parallel": 1, "modular": 1, "serial": 2, "monolithic": 3}
@@ -315,6 +325,17 @@ def _config(model, spec: LiquidSpec, setup: TrialSetup, sem: str, name: str = "s
                                   syn_alive, neu_alive)
 
 
+def _nonfinite(e, trial: str) -> NonFiniteError:
+    """The kernel's NonFiniteError as the protocol's, naming the trial by its setup (``setups[b] (seed s)``)."""
+    return NonFiniteError(trial, e.step, e.quantity, e.index, e.value, e.liquid)
+
+
+def _trial_name(b: int, trial: Sequence[TrialSetup]) -> str:
+    """``setups[b] (seed s)`` (the seeds of the liquids when they differ)."""
+    seeds = sorted({st.seed for st in trial}) if trial and all(isinstance(st, TrialSetup) for st in trial) else []
+    return f"setups[{b}]" + (f" (seed {', '.join(map(str, seeds))})" if seeds else "")
+
+
 def _threads(threads) -> int:
     if threads is None:
         try:
@@ -362,15 +383,28 @@ class NativeBackend(Backend):
         return self._trial.v
 
     def reset(self, setup: TrialSetup) -> None:
-        """Start a trial: constants, state, noise source and damage from ``setup``."""
+        """Start a trial: constants, state, noise source and damage from ``setup``.
+
+        One NativeBackend serves one thread: the trial belongs to the thread that reset it (``step`` and
+        ``run`` from another raise RuntimeError), and a call while another thread's call runs raises
+        RuntimeError; make one backend per thread (separate backends run in parallel)."""
         self._trial.reset(_config(self._model, self.spec, setup, self.semantics))
+        self._name = f"setup (seed {setup.seed})"
         self._ready = True
 
+    def _stopped(self, e) -> NonFiniteError:
+        self._ready = False  # a new reset starts the next trial
+        return _nonfinite(e, self._name)
+
     def step(self, active: np.ndarray) -> np.ndarray:
-        """Advance one step with the (G,) active input indices (-1 = silent); return (N,) bool spikes."""
+        """Advance one step with the (G,) active input indices (-1 = silent); return (N,) bool spikes.
+        A state that becomes NaN or infinite raises :class:`~lsmarm.backends.protocol.NonFiniteError`."""
         self._check_ready()
         a = _active(active, self._model.G, 1)
-        return self._trial.step(a)
+        try:
+            return self._trial.step(a)
+        except _kernel.NonFiniteError as e:
+            raise self._stopped(e) from None
 
     def read_filter(self) -> np.ndarray:
         """(N,) membrane-filter read at the time of the last step (zeros before the first step)."""
@@ -381,10 +415,16 @@ class NativeBackend(Backend):
         """A whole open-loop trial of (T, G) active inputs from the current state, in one native call.
 
         Returns spikes (T, N) bool (None when ``record_spikes`` is False), filtered (T, N) read after
-        each step at t = k dt (None unless ``filtered``), v (T, N) mV after each step (if ``record_v``)."""
+        each step at t = k dt (None unless ``filtered``), v (T, N) mV after each step (if ``record_v``).
+        A state that becomes NaN or infinite stops the trial with
+        :class:`~lsmarm.backends.protocol.NonFiniteError` naming the first step (the kernel checks every
+        64 steps and replays the run to find it)."""
         self._check_ready()
         a = _active(active, self._model.G, 2)
-        spk, v, f = self._trial.run(a, bool(record_spikes), bool(record_v), bool(filtered))
+        try:
+            spk, v, f = self._trial.run(a, bool(record_spikes), bool(record_v), bool(filtered))
+        except _kernel.NonFiniteError as e:
+            raise self._stopped(e) from None
         return TrialResult(spikes=spk, filtered=f, v=v)
 
     # ----- ensembles and batches
@@ -421,7 +461,8 @@ class NativeBackend(Backend):
                 raise ValueError(f"setups[{b}] must hold one TrialSetup per liquid ({L}), got {len(trial)}")
         if not task.joint_position:
             return [run_stepwise(cls, specs, task, trial, record_outputs=record_outputs, record_spikes=record_spikes,
-                                 threads=1, **opts) for trial in setups]
+                                 threads=1, trial_name=_trial_name(b, trial), **opts)
+                    for b, trial in enumerate(setups)]
         checked = task.check(specs)
         code = task.code
         models = []
@@ -438,9 +479,12 @@ class NativeBackend(Backend):
         for b, trial in enumerate(setups):
             cfgs.append([_config(m, s, st, sem, f"setups[{b}][{li}]")
                          for li, ((m, sem), s, st) in enumerate(zip(models, specs, trial))])
-        command, outputs, spikes = _kernel.lsm_closed_loop(
-            [m for m, _ in models], MODE_CODE[task.mode], grid, coefs, np.array(icpts), checked.bias, checked.span,
-            checked.start, checked.steps, checked.alive, cfgs, th, bool(record_outputs), bool(record_spikes))
+        try:
+            command, outputs, spikes = _kernel.lsm_closed_loop(
+                [m for m, _ in models], MODE_CODE[task.mode], grid, coefs, np.array(icpts), checked.bias, checked.span,
+                checked.start, checked.steps, checked.alive, cfgs, th, bool(record_outputs), bool(record_spikes))
+        except _kernel.NonFiniteError as e:
+            raise _nonfinite(e, _trial_name(e.trial, setups[e.trial])) from None
         return [ClosedLoopResult(command=command[b], outputs=None if outputs is None else outputs[b],
                                  spikes=None if spikes[b] is None else list(spikes[b]))
                 for b in range(len(cfgs))]
@@ -487,8 +531,11 @@ class NativeBackend(Backend):
             for b, (s, a) in enumerate(zip(spec_list, acts)):
                 if out.shape[1:] != (a.shape[0], s.n):
                     raise ValueError(f"out[{b}] must be shaped {(a.shape[0], s.n)}, got {out.shape[1:]}")
-        spk, vv, ff = _kernel.lsm_batch_open_loop(models, cfgs, acts, th, bool(record_spikes), bool(record_v),
-                                                  bool(filtered) and out is None, out)
+        try:
+            spk, vv, ff = _kernel.lsm_batch_open_loop(models, cfgs, acts, th, bool(record_spikes), bool(record_v),
+                                                      bool(filtered) and out is None, out)
+        except _kernel.NonFiniteError as e:
+            raise _nonfinite(e, _trial_name(e.trial, [setups[e.trial]])) from None
         res = []
         for b in range(B):
             f = out[b] if out is not None else ff[b]
