@@ -321,12 +321,15 @@ class TeacherForcing:
 class Ensemble:
     """One closed-loop test trial: the liquids, the task and each liquid's noise / damage.
 
-    Liquid l of a trial of seed s starts from ``TrialSetup(seed=child_seeds(s, L)[l], ...)``."""
+    Liquid l of a trial of seed s starts from ``TrialSetup(seed=child_seeds(s, L)[l], ...)``. noise: optional
+    per-liquid supplied noise arrays ((steps, N) nA, ``TrialSetup.noise``; None entries draw their own), so
+    that two backends can run a trial on the very same noise."""
 
     specs: Sequence[LiquidSpec]
     task: ClosedLoopTask
     noise_sigma: float | None = None
     damage: Sequence[Damage | None] | None = None
+    noise: Sequence[np.ndarray | None] | None = None
     backend: str = "native"
     options: dict = field(default_factory=dict)
 
@@ -366,7 +369,11 @@ def run_ensemble(ens: Ensemble, seed: int) -> ClosedLoopResult:
     damage = list(ens.damage) if ens.damage is not None else [None] * L
     if len(damage) != L:
         raise ValueError(f"damage must hold one entry per liquid ({L}), got {len(damage)}")
-    setups = [TrialSetup(seed=s, noise_sigma=ens.noise_sigma, damage=d) for s, d in zip(child_seeds(seed, L), damage)]
+    noise = list(ens.noise) if ens.noise is not None else [None] * L
+    if len(noise) != L:
+        raise ValueError(f"noise must hold one entry per liquid ({L}), got {len(noise)}")
+    setups = [TrialSetup(seed=s, noise_sigma=ens.noise_sigma, damage=d, noise=z)
+              for s, d, z in zip(child_seeds(seed, L), damage, noise)]
     return backends.get(ens.backend).closed_loop(list(ens.specs), ens.task, setups, **{"threads": 1, **ens.options})
 
 
