@@ -26,7 +26,8 @@ from typing import Sequence
 import numpy as np
 
 from .params import (BEE_PARAMS, BRIAN_ERA_PARAMS, CURRENT_NA, DELAY_MS, STP_TIME_MS, STP_U, VOLTAGE_MV, WEIGHT_NA,
-                     ConnectionParams, LIFParams, check_bool, check_delay_rule, check_semantics, delay_steps)
+                     ConnectionParams, LIFParams, check_bool, check_delay_rule, check_refractory, check_semantics,
+                     delay_steps)
 
 GRID = (20, 5, 6)
 N_NEURONS = 600
@@ -99,7 +100,8 @@ class LiquidSpec:
       the ranges in ``params`` (:func:`trial_constants`).
     - params: a :class:`LIFParams`; semantics: one of ``SEMANTICS``; delay_rule: one of ``DELAY_RULES``;
       stp, v_reset_per_spike (draw a new reset voltage from ``params.v_reset`` at every spike, chapter 3):
-      bools; meta: a dict.
+      bools; refractory: the ``exact`` semantics' refractoriness, one of ``REFRACTORY_RULES`` ("hold", the
+      thesis's text; "brian1.4", what Brian 1.4 ran: :mod:`lsmarm.params`); meta: a dict.
     """
 
     positions: np.ndarray
@@ -119,6 +121,7 @@ class LiquidSpec:
     v_reset: np.ndarray | None = None
     v_reset_per_spike: bool = False
     meta: dict = field(default_factory=dict)
+    refractory: str = "hold"
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, LIFParams):
@@ -164,6 +167,9 @@ class LiquidSpec:
         check_delay_rule(self.delay_rule)
         self.stp = check_bool("stp", self.stp)
         self.v_reset_per_spike = check_bool("v_reset_per_spike", self.v_reset_per_spike)
+        check_refractory(self.refractory)
+        if self.refractory != "hold" and self.semantics != "exact":
+            raise ValueError(f"refractory={self.refractory!r} is a rule of the 'exact' semantics, not {self.semantics!r}")
         if not isinstance(self.meta, dict):
             raise ValueError(f"meta must be a dict, got {type(self.meta).__name__}")
         self._freeze()
@@ -233,6 +239,8 @@ class LiquidSpec:
             "params": dataclasses.asdict(self.params), "semantics": self.semantics, "stp": self.stp,
             "delay_rule": self.delay_rule, "v_reset_per_spike": self.v_reset_per_spike, "meta": self.meta,
         }
+        if self.refractory != "hold":  # (files of "hold" specs are unchanged)
+            header["refractory"] = self.refractory
         arrays = {k: getattr(self, k) for k in ("positions", "inhibitory", "pre", "post", "weight",
                                                 "delay", "U", "D", "F")}
         for k in ("i_offset", "v_reset"):
@@ -270,7 +278,7 @@ class LiquidSpec:
                 arrays = {k: z[k] for k in z.files if k != "header"}
                 return cls(params=params, semantics=header["semantics"], stp=header["stp"],
                            delay_rule=header["delay_rule"], v_reset_per_spike=header["v_reset_per_spike"],
-                           meta=header["meta"], **arrays)
+                           meta=header["meta"], refractory=header.get("refractory", "hold"), **arrays)
             except (ValueError, TypeError, KeyError, AttributeError) as e:
                 raise ValueError(f"{path}: not a valid LiquidSpec ({type(e).__name__}: {e})") from None
 
@@ -449,8 +457,84 @@ def bee_initial_v(seed: int, threads: int = 5, params: LIFParams = BEE_PARAMS) -
 
 def brian_era_liquid(seed: int = 93200, params: LIFParams = BRIAN_ERA_PARAMS,
                      conn: ConnectionParams | None = None, stp: bool = True,
-                     delay_rule: str = "truncate") -> LiquidSpec:
+                     delay_rule: str = "truncate", refractory: str = "hold") -> LiquidSpec:
     """Re-create the chapter-3 liquid (thesis section 3.2.3; the author's IJCNN2017 simulation_2DoF_Arm_md.py
+    and lsm_connections_probability.py; stored as output_L_L_RDC2.pickle) from its structure seed:
+    :func:`brian_era_liquid_loop` bit for bit (tested), in half a second instead of ten.
+
+    The author's builder makes 360,000 pairs of numpy calls on one ``RandomState``: per ordered pair
+    (i, j) four legacy Gaussians (U, D, F, W) then one uniform. The legacy Gaussian is the polar method
+    on pairs of the stream's doubles (rejecting r2 >= 1 or r2 == 0; it returns f x2 and keeps f x1 for the
+    next call), so four Gaussians are two accepted polar pairs and the pair's uniform is the double after
+    them. We draw the doubles in one call, find every position's next accepted polar pair by a reversed
+    running minimum, walk the pairs' positions (two list look-ups per pair) and compute the Gaussians of
+    the accepted synapses only, with the same floating-point operations as numpy's C code.
+    Returns an ``"exact"`` spec with STP (``stp``), nominal delays (EE 1.5 ms, others 0.8 ms, ``delay_rule``),
+    a reset voltage redrawn at every spike and the refractoriness ``refractory`` (:mod:`lsmarm.params`);
+    i_offset is drawn per trial."""
+    conn = conn or ConnectionParams()
+    rs = np.random.RandomState(int(seed))
+    n = N_NEURONS
+    pos = brian_era_positions()
+    pool = list(range(n))
+    inh = np.zeros(n, dtype=bool)
+    for _ in range(N_INHIBITORY):
+        inh[pool.pop(rs.randint(0, len(pool)))] = True
+    d2 = ((pos[:, None, :] - pos[None, :, :]) ** 2).sum(-1)
+    tix = _type_index(inh[:, None], inh[None, :])
+    p = _table(conn, "C")[tix] * np.exp(-d2 / conn.lam ** 2)
+    pairs = n * n
+    draws = rs.random_sample(7 * pairs)  # ~6.1 doubles per pair are used; 7 leaves a margin of ~300 SD
+    x = 2.0 * draws - 1.0
+    r2 = x[:-1] * x[:-1] + x[1:] * x[1:]
+    accepted = (r2 < 1.0) & (r2 != 0.0)
+    m = accepted.size
+    never = draws.size + 8
+    nxt = np.full(m + 4, never, dtype=np.int64)
+    cand = np.where(accepted, np.arange(m), never)
+    for parity in (0, 1):
+        nxt[parity:m:2] = np.minimum.accumulate(cand[parity::2][::-1])[::-1]
+    look = nxt.tolist()
+    first, second = [0] * pairs, [0] * pairs
+    s = 0
+    for k in range(pairs):
+        a = look[s]
+        b = look[a + 2]
+        first[k] = a
+        second[k] = b
+        s = b + 3
+    if s > draws.size:
+        raise RuntimeError("brian_era_liquid: the stream's margin ran out (cannot happen for 7 doubles per pair)")
+    first, second = np.array(first), np.array(second)
+    keep = np.flatnonzero(draws[second + 2] <= p.ravel())
+    pre, post = keep // n, keep % n
+
+    def polar(at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x1, x2 = x[at], x[at + 1]
+        rr = x1 * x1 + x2 * x2
+        f = np.sqrt(-2.0 * np.log(rr) / rr)
+        return f * x2, f * x1
+
+    z = [*polar(first[keep]), *polar(second[keep])]
+    t = tix[pre, post]
+    sd = conn.weight_sd
+    vals = []
+    for name, zk in zip(("U", "D", "F", "A"), z):
+        mean = _table(conn, name)
+        mean = (np.abs(mean) if name == "A" else mean)[t]
+        vals.append(np.abs(mean + (mean * sd) * zk))
+    U, D, F, w = vals
+    return LiquidSpec(positions=pos, inhibitory=inh, pre=pre, post=post, weight=np.where(inh[pre], -w, w),
+                      delay=_table(conn, "delay")[t], U=U, D=D, F=F, params=params, semantics="exact", stp=stp,
+                      delay_rule=delay_rule, v_reset_per_spike=True, refractory=refractory,
+                      meta={"builder": "brian_era_liquid", "seed": int(seed)})
+
+
+def brian_era_liquid_loop(seed: int = 93200, params: LIFParams = BRIAN_ERA_PARAMS,
+                          conn: ConnectionParams | None = None, stp: bool = True,
+                          delay_rule: str = "truncate", refractory: str = "hold") -> LiquidSpec:
+    """The readable form of :func:`brian_era_liquid` (the same spec bit for bit, tested; about 10 s): re-create the
+    chapter-3 liquid (thesis section 3.2.3; the author's IJCNN2017 simulation_2DoF_Arm_md.py
     and lsm_connections_probability.py) from its structure seed.
 
     One RandomState: 120 inhibitory neurons popped from [0..599]; then for every ordered pair (i, j)
@@ -494,7 +578,7 @@ def brian_era_liquid(seed: int = 93200, params: LIFParams = BRIAN_ERA_PARAMS,
     return LiquidSpec(
         positions=pos, inhibitory=inh, pre=pre, post=post, weight=np.array(W), delay=delay,
         U=np.array(U), D=np.array(D), F=np.array(F), params=params, semantics="exact", stp=stp,
-        delay_rule=delay_rule, v_reset_per_spike=True,
+        delay_rule=delay_rule, v_reset_per_spike=True, refractory=refractory,
         meta={"builder": "brian_era_liquid", "seed": int(seed)},
     )
 

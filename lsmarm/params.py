@@ -31,6 +31,17 @@ Step semantics (the one place every backend reads them from):
        to ``v_reset_i``) and are held one step.
     Transmission delays in whole steps (Brian 1.4 truncation by default, ``int(d/dt)``, so 0 steps at
     2 ms; Brian2 rounding ``int(d/dt + 0.5)`` as an option); optional Tsodyks-Markram STP.
+    The refractoriness of lines 1 and 4 is ``spec.refractory``: ``"hold"`` (the above; the thesis's text,
+    Table 2.1's 3 / 2 ms, read as a one-step hold at dt = 2 ms) or ``"brian1.4"``, the rule the chapter-3
+    runs had (Brian 1.4.4's NeuronGroup with the author's string reset: brian/neurongroup.py update,
+    brian/reset.py StringReset): no hold -- every live neuron integrates at every step (line 1 always);
+    a spike of step k needs ``v > v_thresh`` and ``next_allowed <= k dt_s`` (``dt_s = dt * 0.001``, the
+    clock's time in seconds), and an allowed spike sets ``next_allowed = k dt_s + (max(tau_refrac) * 0.001
+    - dt_s / 2)`` (initially -1), the same float expressions as Brian 1.4's (at dt = 2 ms the test fails
+    for 26 of the first 1000 steps after a spike on the previous step); a suppressed crossing is neither
+    delivered nor reset. Line 4: spiking neurons are not held; with ``spec.v_reset_per_spike`` every
+    neuron spiking in step k resets to ONE value drawn for the step (the draw of neuron 0 of that step's
+    row), else to ``v_reset_i``.
 
 ``"spinnaker"`` -- float64 model of sPyNNaker 7.4.1's IF_curr_exp tick (neural_modelling c_main.c,
     neuron_impl_standard.h, neuron_model_lif_impl.h, exp_synapse_utils.h; see :mod:`spinnaker`). Tick k:
@@ -52,6 +63,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 SEMANTICS = ("bee", "exact", "spinnaker")
+REFRACTORY_RULES = ("hold", "brian1.4")
+"""Refractoriness of the ``exact`` semantics (see the module docstring)."""
 DELAY_RULES = ("truncate", "round")
 CONNECTION_TYPES = ("EE", "EI", "IE", "II")
 
@@ -278,6 +291,20 @@ def check_semantics(semantics: str) -> str:
     if not isinstance(semantics, str) or semantics not in SEMANTICS:
         raise ValueError(f"semantics={semantics!r} is not allowed; choose one of {SEMANTICS}")
     return semantics
+
+
+def check_refractory(rule: str) -> str:
+    """Return ``rule`` if it is one of :data:`REFRACTORY_RULES`, else raise ``ValueError``."""
+    if not isinstance(rule, str) or rule not in REFRACTORY_RULES:
+        raise ValueError(f"refractory={rule!r} is not allowed; choose one of {REFRACTORY_RULES}")
+    return rule
+
+
+def brian14_times(params: "LIFParams") -> tuple[float, float]:
+    """(dt_s, gap) of the ``"brian1.4"`` refractoriness in seconds, computed as Brian 1.4 did: the clock's dt
+    ``dt * ms`` and ``max_refractory - dt/2`` with max_refractory = max(tau_refrac_E, tau_refrac_I) * ms."""
+    dt_s = float(params.dt) * 0.001
+    return dt_s, max(float(params.tau_refrac_E), float(params.tau_refrac_I)) * 0.001 - 0.5 * dt_s
 
 
 def check_delay_rule(rule: str) -> str:

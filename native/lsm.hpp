@@ -217,6 +217,11 @@ struct Model {
     std::vector<SynRec64> rec64;
     bool stp = false;
     bool reset_redraw = false;  // exact: reset voltage redrawn from U[vr_lo, vr_hi) at every spike
+    // exact, Brian 1.4 as it ran (lsmarm.params, refractory "brian1.4"): no hold; a neuron that spiked at
+    // step j may spike at step k only when next_allowed = j b14_dt + b14_gap <= k b14_dt (Brian 1.4's float
+    // test, times in seconds); with reset_redraw one reset value per step for every neuron spiking in it
+    bool b14 = false;
+    double b14_dt = 0.0, b14_gap = 0.0;
     double vr_lo = 0.0, vr_hi = 0.0;
     // input projection (CSR by input neuron)
     int64_t n_inputs = 0;

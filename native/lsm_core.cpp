@@ -283,7 +283,7 @@ void Trial::reset(const Model &model, const TrialConfig &cfg) {
     padcopy(ioff, cfg.i_offset);
     padcopy(vr, cfg.v_reset);
     syn.assign(2 * np_, 0.0);
-    timer.assign(np_, 0.0);
+    timer.assign(np_, model.b14 ? -1.0 : 0.0);  // b14: next allowed spike time (s), Brian 1.4's -1
     hold.assign((size_t)np_ + 8, 0);
     amask.assign(np_, 0);
     all_alive = true;
@@ -1004,9 +1004,35 @@ bool Trial::step_bee(const int64_t *active, const double *nz, double *frow, bool
 void Trial::step_exact(const int64_t *active, const double *nz) {
     const Model &m = *M;
     const int64_t n = m.n;
-    const LoopArgs a = loop_args(nz, nullptr, nullptr);
-    run_loop(isa_level(), a, spikes, exact_avx512, exact_avx2, exact_sse2, *this);
     double *pv = v.data(), *pt = timer.data();
+    if (m.b14) {
+        // Brian 1.4 as it ran (lsmarm.params): every live neuron integrates (no hold); a spike needs
+        // v > v_thresh and next_allowed <= t (t = k b14_dt, s); an allowed spike sets next_allowed = t + gap
+        const double *c = m.c.data();
+        const double Pmm = c[0], Pme = c[1], Pmi = c[2], Pmc = c[3], Pee = c[4], Pii = c[5];
+        const double vrest = m.v_rest, vth = m.v_thresh, ts = (double)k * m.b14_dt;
+        double *pe = pie(), *ph = pii();
+        const double *io = ioff.data();
+        int64_t *sf = sflag.data();
+        for (int64_t i = 0; i < n; ++i) {
+            if (!amask[i]) {
+                sf[i] = 0;
+                continue;
+            }
+            const double vn = vrest + (pv[i] - vrest) * Pmm + pe[i] * Pme + ph[i] * Pmi + (io[i] + nz[i]) * Pmc;
+            pv[i] = vn;
+            pe[i] = pe[i] * Pee;
+            ph[i] = ph[i] * Pii;
+            const bool spk = vn > vth && pt[i] <= ts;
+            if (spk) pt[i] = ts + m.b14_gap;
+            sf[i] = spk ? -1 : 0;
+        }
+        bits_ok = false;
+        collect_spikes();
+    } else {
+        const LoopArgs a = loop_args(nz, nullptr, nullptr);
+        run_loop(isa_level(), a, spikes, exact_avx512, exact_avx2, exact_sse2, *this);
+    }
     const double tnow = (double)k * m.dt;
     if (m.dmax == 0) {
         if (m.stp)
@@ -1025,6 +1051,21 @@ void Trial::step_exact(const int64_t *active, const double *nz) {
         }
     }
     add_input(active, pie());
+    if (m.reset_redraw && m.b14) {
+        // one value per step for every neuron that spiked in it (Brian 1.4's StringReset): the step's draw
+        // for neuron 0
+        if (spikes.size() > 0) {
+            const double r = resets ? resets[std::min(k, reset_rows - 1) * n]
+                                    : m.vr_lo + (m.vr_hi - m.vr_lo) * u53(wy_at(kr, (uint64_t)k * (uint64_t)n));
+            for (int32_t i : spikes) pv[i] = r;
+        }
+        return;
+    }
+    if (m.b14) {
+        const double *pvr = vr.data();
+        for (int32_t i : spikes) pv[i] = pvr[i];
+        return;
+    }
     if (m.reset_redraw) {
         if (resets) {
             const double *row = resets + std::min(k, reset_rows - 1) * n;

@@ -312,7 +312,7 @@ void register_lsm(py::module_ &m) {
         .def(py::init([](int sem, Arr<double> c, double dt, double v_rest, double v_thresh, Arr<double> tref, Arr<bool> inh,
                          I64 pre, I64 post, Arr<double> w, I64 dsteps, Arr<double> U, Arr<double> D, Arr<double> F, bool stp,
                          bool reset_redraw, double vr_lo, double vr_hi, I64 in_start, I64 in_post, Arr<double> in_w, int G,
-                         double filter_decay) {
+                         double filter_decay, double b14_dt, double b14_gap) {
                  if (sem < 0 || sem > 2) throw py::value_error("semantics code must be 0, 1 or 2");
                  auto md = std::make_shared<lsm::Model>();
                  md->sem = sem;
@@ -399,12 +399,22 @@ void register_lsm(py::module_ &m) {
                  if (!(filter_decay >= 0.0 && filter_decay <= 1.0))
                      throw py::value_error("filter_decay=" + std::to_string(filter_decay) + " is out of range; allowed [0, 1]");
                  md->fdecay = filter_decay;
+                 if (b14_dt != 0.0 || b14_gap != 0.0) {
+                     if (sem != lsm::EXACT) throw py::value_error("the Brian 1.4 refractoriness (b14_dt > 0) is a rule of the exact semantics only");
+                     if (!(std::isfinite(b14_dt) && b14_dt > 0 && b14_dt <= 1e3))
+                         throw py::value_error("b14_dt=" + num(b14_dt) + " is out of range; allowed (0, 1000] s");
+                     if (!(std::isfinite(b14_gap) && b14_gap >= 0 && b14_gap <= 1e3))
+                         throw py::value_error("b14_gap=" + num(b14_gap) + " is out of range; allowed [0, 1000] s");
+                     md->b14 = true;
+                     md->b14_dt = b14_dt;
+                     md->b14_gap = b14_gap;
+                 }
                  return md;
              }),
              py::arg("semantics"), py::arg("constants"), py::arg("dt"), py::arg("v_rest"), py::arg("v_thresh"), py::arg("tref"),
              py::arg("inhibitory"), py::arg("pre"), py::arg("post"), py::arg("weight"), py::arg("delay_steps"), py::arg("U"),
              py::arg("D"), py::arg("F"), py::arg("stp"), py::arg("reset_redraw"), py::arg("vr_lo"), py::arg("vr_hi"),
-             py::arg("in_start"), py::arg("in_post"), py::arg("in_weight"), py::arg("G"), py::arg("filter_decay"))
+             py::arg("in_start"), py::arg("in_post"), py::arg("in_weight"), py::arg("G"), py::arg("filter_decay"), py::arg("b14_dt") = 0.0, py::arg("b14_gap") = 0.0)
         .def_property_readonly("filter_decay", [](const lsm::Model &md) { return md.fdecay; })
         .def_property_readonly("n", [](const lsm::Model &md) { return md.n; })
         .def_property_readonly("n_synapses", [](const lsm::Model &md) { return md.n_syn; })

@@ -50,6 +50,17 @@ def test_brian_era_liquid_structure(brian_era_spec):
     assert np.all(s.U >= 0) and np.all(s.D >= 0) and np.all(s.F >= 0)
 
 
+def test_brian_era_liquid_is_its_readable_loop_bit_for_bit(brian_era_spec):
+    """The fast builder against the readable loop of the author's construction (one RandomState, per ordered
+    pair U, D, F, W then the acceptance draw)."""
+    from lsmarm.liquid import brian_era_liquid_loop
+
+    slow = brian_era_liquid_loop(93200)
+    for name in ("positions", "inhibitory", "pre", "post", "weight", "delay", "U", "D", "F"):
+        assert np.array_equal(getattr(slow, name), getattr(brian_era_spec, name)), name
+    assert slow.checksum() == brian_era_spec.checksum() and slow.meta == brian_era_spec.meta
+
+
 def test_spec_roundtrip(tmp_path, bee_spec):
     p = bee_spec.save(tmp_path / "liq.npz")
     back = LiquidSpec.load(p)

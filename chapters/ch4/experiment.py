@@ -31,8 +31,8 @@ import numpy as np
 from lsmarm.backends import ClosedLoopTask, InputMap, JointPositionPlant
 from lsmarm.encoding import PopulationCode, arm2dof_code, arm2dof_index_noise
 from lsmarm.experiment import Condition, Ensemble, Experiment, RunResult, TeacherForcing
-from lsmarm.liquid import N_INHIBITORY, N_NEURONS, LiquidSpec, brian_era_positions
-from lsmarm.params import BRIAN_ERA_PARAMS, ConnectionParams, LIFParams
+from lsmarm.liquid import N_NEURONS, LiquidSpec, brian_era_liquid
+from lsmarm.params import BRIAN_ERA_PARAMS, LIFParams
 from lsmarm.readout import RidgeAccumulator
 
 from .config import BOUNDS, Ch4Config
@@ -56,75 +56,9 @@ from 8 substeps' by under 1e-11 m, at a quarter of the cost."""
 
 def chapter3_liquid(seed: int = 93200, params: LIFParams = BRIAN_ERA_PARAMS, stp: bool = True,
                     delay_rule: str = "truncate") -> LiquidSpec:
-    """:func:`lsmarm.liquid.brian_era_liquid` bit for bit (tested), in half a second instead of ten.
-
-    The library's builder makes 360,000 pairs of numpy calls on one ``RandomState``: per ordered pair
-    (i, j) four legacy Gaussians (U, D, F, W) then one uniform. The legacy Gaussian is the polar method
-    on pairs of the stream's doubles (rejecting r2 >= 1 or r2 == 0; it returns f x2 and keeps f x1 for the
-    next call), so four Gaussians are two accepted polar pairs and the pair's uniform is the double after
-    them. We draw the doubles in one call, find every position's next accepted polar pair by a reversed
-    running minimum, walk the pairs' positions (two list look-ups per pair) and compute the Gaussians of
-    the accepted synapses only, with the same floating-point operations as numpy's C code."""
-    conn = ConnectionParams()
-    rs = np.random.RandomState(int(seed))
-    n = N_NEURONS
-    pos = brian_era_positions()
-    pool = list(range(n))
-    inh = np.zeros(n, dtype=bool)
-    for _ in range(N_INHIBITORY):
-        inh[pool.pop(rs.randint(0, len(pool)))] = True
-
-    def table(name: str) -> np.ndarray:
-        return np.array([getattr(conn, name)[k] for k in ("EE", "EI", "IE", "II")], dtype=np.float64)
-
-    d2 = ((pos[:, None, :] - pos[None, :, :]) ** 2).sum(-1)
-    tix = 2 * inh[:, None].astype(np.int64) + inh[None, :].astype(np.int64)
-    p = table("C")[tix] * np.exp(-d2 / conn.lam ** 2)
-    pairs = n * n
-    draws = rs.random_sample(7 * pairs)  # ~6.1 doubles per pair are used; 7 leaves a margin of ~300 SD
-    x = 2.0 * draws - 1.0
-    r2 = x[:-1] * x[:-1] + x[1:] * x[1:]
-    accepted = (r2 < 1.0) & (r2 != 0.0)
-    m = accepted.size
-    never = draws.size + 8
-    nxt = np.full(m + 4, never, dtype=np.int64)
-    cand = np.where(accepted, np.arange(m), never)
-    for parity in (0, 1):
-        nxt[parity:m:2] = np.minimum.accumulate(cand[parity::2][::-1])[::-1]
-    look = nxt.tolist()
-    first, second = [0] * pairs, [0] * pairs
-    s = 0
-    for k in range(pairs):
-        a = look[s]
-        b = look[a + 2]
-        first[k] = a
-        second[k] = b
-        s = b + 3
-    if s > draws.size:
-        raise RuntimeError("chapter3_liquid: the stream's margin ran out (cannot happen for 7 doubles per pair)")
-    first, second = np.array(first), np.array(second)
-    keep = np.flatnonzero(draws[second + 2] <= p.ravel())
-    pre, post = keep // n, keep % n
-
-    def polar(at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        x1, x2 = x[at], x[at + 1]
-        rr = x1 * x1 + x2 * x2
-        f = np.sqrt(-2.0 * np.log(rr) / rr)
-        return f * x2, f * x1
-
-    z = [*polar(first[keep]), *polar(second[keep])]
-    t = tix[pre, post]
-    sd = conn.weight_sd
-    vals = []
-    for name, zk in zip(("U", "D", "F", "A"), z):
-        mean = table(name)
-        mean = (np.abs(mean) if name == "A" else mean)[t]
-        vals.append(np.abs(mean + (mean * sd) * zk))
-    U, D, F, w = vals
-    return LiquidSpec(positions=pos, inhibitory=inh, pre=pre, post=post, weight=np.where(inh[pre], -w, w),
-                      delay=table("delay")[t], U=U, D=D, F=F, params=params, semantics="exact", stp=stp,
-                      delay_rule=delay_rule, v_reset_per_spike=True,
-                      meta={"builder": "brian_era_liquid", "seed": int(seed)})
+    """Chapter 3's liquid, :func:`lsmarm.liquid.brian_era_liquid` (the fast builder, bit for bit the author's
+    construction; the refractoriness this chapter's runs used: the one-step hold)."""
+    return brian_era_liquid(seed, params, stp=stp, delay_rule=delay_rule)
 
 
 def scaled_params(scale: float) -> LIFParams:

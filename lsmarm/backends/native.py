@@ -74,7 +74,7 @@ import numpy as np
 from .. import _kernel
 from ..encoding import PopulationCode
 from ..liquid import LiquidSpec, TrialConstants, constant_ranges, constants_from_draws
-from ..params import check_delay_rule, check_semantics, delay_steps
+from ..params import brian14_times, check_delay_rule, check_semantics, delay_steps
 from ..readout import FILTER_TAU_MS, filter_decay
 from .hostloop import run_stepwise
 from .protocol import (Backend, ClosedLoopResult, ClosedLoopTask, NonFiniteError, TrialResult, TrialSetup,
@@ -190,7 +190,7 @@ _SPEC_ARRAYS = ("inhibitory", "pre", "post", "weight", "delay", "U", "D", "F")
 
 def _settings(spec: LiquidSpec) -> tuple:
     """The spec's non-array fields a model is built from."""
-    return spec.params, spec.semantics, spec.stp, spec.delay_rule, spec.v_reset_per_spike
+    return spec.params, spec.semantics, spec.stp, spec.delay_rule, spec.v_reset_per_spike, spec.refractory
 
 
 def _fingerprint(spec: LiquidSpec) -> int:
@@ -238,6 +238,14 @@ def _parse_options(spec: LiquidSpec, options: dict) -> tuple:
     return sem, rule, tau
 
 
+def _brian14(spec: LiquidSpec, sem: str) -> dict:
+    """The kernel's b14_dt / b14_gap (s) of the "brian1.4" refractoriness (lsmarm.params.brian14_times), {} else."""
+    if sem != "exact" or spec.refractory != "brian1.4":
+        return {}
+    dt_s, gap = brian14_times(spec.params)
+    return {"b14_dt": dt_s, "b14_gap": gap}
+
+
 def _model(spec: LiquidSpec, code: PopulationCode | None, sem: str, rule: str, tau: float):
     if not isinstance(spec, LiquidSpec):
         raise ValueError(f"spec must be a LiquidSpec, got {type(spec).__name__}")
@@ -262,7 +270,8 @@ def _model(spec: LiquidSpec, code: PopulationCode | None, sem: str, rule: str, t
         v_thresh=float(p.v_thresh), tref=refractory(spec, sem), inhibitory=spec.inhibitory, pre=spec.pre, post=spec.post,
         weight=spec.weight, delay_steps=kernel_delay_steps(spec, sem, rule), U=spec.U, D=spec.D, F=spec.F,
         stp=bool(spec.stp), reset_redraw=redraw, vr_lo=float(p.v_reset[0]), vr_hi=float(p.v_reset[1]),
-        in_start=in_start, in_post=in_post, in_weight=in_w, G=int(G), filter_decay=filter_decay(p.dt, tau))
+        in_start=in_start, in_post=in_post, in_weight=in_w, G=int(G), filter_decay=filter_decay(p.dt, tau),
+        **_brian14(spec, sem))
     per_spec[key] = (fp, code, m, arrays, settings)
     return m
 

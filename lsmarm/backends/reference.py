@@ -37,7 +37,7 @@ from ..encoding import PopulationCode
 from ..liquid import Damage, LiquidSpec, TrialConstants, trial_constants
 from ..readout import FILTER_TAU_MS, MembraneFilter
 from .hostloop import run_stepwise
-from ..params import check_delay_rule, check_semantics, delay_steps
+from ..params import brian14_times, check_delay_rule, check_semantics, delay_steps
 from .native import draw_noise, draw_resets
 from .protocol import Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup, check_ensemble, check_setup
 
@@ -117,6 +117,10 @@ class ReferenceStepper:
         self.ie = np.zeros(n)
         self.ii = np.zeros(n)
         self.timer = np.zeros(n)
+        self.b14 = self.sem == "exact" and spec.refractory == "brian1.4"
+        if self.b14:  # the next allowed spike time (s), Brian 1.4's -1 at the start
+            self.b14_dt, self.b14_gap = brian14_times(p)
+            self.next_allowed = np.full(n, -1.0)
         self.noise = np.asarray(noise, dtype=np.float64)
         if self.noise.ndim != 2 or self.noise.shape[1] != n:
             raise ValueError(f"noise must be shaped (steps, {n})")
@@ -229,6 +233,8 @@ class ReferenceStepper:
     def _step_exact(self, active, nz):
         c = self.c
         al = self.alive
+        if self.b14:
+            return self._step_brian14(active, nz)
         held = self.timer > 0.0
         vn = (self.v_rest + (self.v - self.v_rest) * c[0] + self.ie * c[1] + self.ii * c[2]
               + (self.i_offset + nz) * c[3])
@@ -238,6 +244,16 @@ class ReferenceStepper:
         self.timer = np.where(al, 0.0, self.timer)
         self.ie = np.where(al, self.ie * c[4], self.ie)
         self.ii = np.where(al, self.ii * c[5], self.ii)
+        self._deliver_exact(spk, active)
+        if self.redraw:
+            self.v = np.where(spk, self._row(self.reset_draws), self.v)
+        else:
+            self.v = np.where(spk, self.v_reset, self.v)
+        self.timer = np.where(spk, 1.0, self.timer)
+        return spk
+
+    def _deliver_exact(self, spk, active):
+        """The exact semantics' synapse slot: the spikes of step k - d for d = dmax .. 0, then the input."""
         self.history.append(spk)
         tnow = self.k * self.dt
         for d in range(self.dmax, -1, -1):
@@ -250,11 +266,25 @@ class ReferenceStepper:
             else:
                 self._deliver_static(sel, self.ie, self.ii)
         self._input(active, self.ie)
+
+    def _step_brian14(self, active, nz):
+        """The exact semantics with the "brian1.4" refractoriness (lsmarm.params): no hold, Brian 1.4's
+        next-allowed-spike-time test, one reset value per step."""
+        c = self.c
+        al = self.alive
+        vn = (self.v_rest + (self.v - self.v_rest) * c[0] + self.ie * c[1] + self.ii * c[2]
+              + (self.i_offset + nz) * c[3])
+        self.v = np.where(al, vn, self.v)
+        ts = float(self.k) * self.b14_dt
+        spk = al & (self.v > self.v_thresh) & (self.next_allowed <= ts)
+        self.next_allowed = np.where(spk, ts + self.b14_gap, self.next_allowed)
+        self.ie = np.where(al, self.ie * c[4], self.ie)
+        self.ii = np.where(al, self.ii * c[5], self.ii)
+        self._deliver_exact(spk, active)
         if self.redraw:
-            self.v = np.where(spk, self._row(self.reset_draws), self.v)
+            self.v = np.where(spk, self._row(self.reset_draws)[0], self.v)
         else:
             self.v = np.where(spk, self.v_reset, self.v)
-        self.timer = np.where(spk, 1.0, self.timer)
         return spk
 
     def _step_spinnaker(self, active, nz):
