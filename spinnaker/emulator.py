@@ -25,10 +25,27 @@ Counters, like sPyNNaker's provenance, per core of the population: ``saturations
 additions that saturated), ``wraps`` (adds or multiplies of the neuron update whose int32 result
 wrapped; the chip does not count these, it just wraps), ``spikes``.
 
-The noise is the NoisyCurrentSource arithmetic ``current = mean + mul_k(stdev, z)`` with ``z`` the
-s16.15 rounding of a standard normal draw from a deterministic generator (numpy PCG64 seeded by the
-trial seed; the chip itself uses mars_kiss64 and an inverse-CDF approximation, which we do not copy).
-A supplied noise array (nA) is converted to s16.15 per tick and used as ``current`` directly.
+The noise is the NoisyCurrentSource arithmetic ``current = mean + mul_k(stdev, z)``. Option ``noise``:
+
+- ``"pcg"`` (the default, as before): ``z`` the s16.15 rounding of a standard normal draw from numpy
+  PCG64 seeded by (trial seed, "SPIN");
+- ``"chip"``: the chip's own generator, :mod:`spinnaker.chip_noise` (spinn_common 7.4.1's mars_kiss64
+  and inverse-CDF Gaussian, 16 bits in, s16.15 out), one 4-word state per noise source, one draw per
+  neuron of a core per tick in neuron order. Option ``noise_sources``: ``"core"`` (one source per
+  core's slice, each with its own seed ``chip_noise.source_seed(trial seed, core)``: what the
+  exported script injects with ``PopulationView.inject``) or ``"population"`` (one source for the
+  population: sPyNNaker writes the same seed, ``source_seed(trial seed, 0)``, to every core, so the
+  cores' streams start alike and neurons i and i + 256 of two full cores get the same noise every
+  tick). :func:`noise_seeds` gives the seeds, which the exported script records.
+
+A supplied noise array (nA) is converted to s16.15 per tick and used as ``current`` directly
+(:func:`trial_noise` gives either generator's currents as such an array, so that the float model can
+run a trial on the very same noise).
+
+Membrane recording (option ``v_recording``): ``"after"`` (the default) records V after each tick's
+update; ``"before"`` is the board's convention (sPyNNaker records V at the start of
+``neuron_do_timestep_update``, neuron_impl_standard.h, before the state update): tick t's record is
+the V that tick t - 1 left (the initial v at tick 0).
 
 Two cores implement the tick: :class:`NumpyCore` (slow, readable, the reference) and
 :class:`NativeCore` (the C++ integer core ``lsmarm._kernel.SpinCore``, native/spinnaker_core.cpp);
@@ -39,7 +56,15 @@ RuntimeError; the closed loop's cached cores are per thread.
 The host side of the closed loop (encoder, membrane filter, readout, de-normalisation, ensemble
 combination) runs once per tick in float64, exactly as :mod:`lsmarm.backends.protocol` describes.
 An input chosen after tick k-1's readout is sent by the input source at tick k and, with the
-minimum delay of one tick, acts at tick k+1.
+minimum delay of one tick, acts at tick k+1. Two closed-loop options model a host on a real machine:
+
+- ``host_latency`` d (ticks, 0 = lock step as above, up to 64): the input the host computes from the
+  spikes of tick k - 1 is sent by the input source at tick k + d (the first d ticks send the
+  start posture's input, which the host sends before the run);
+- ``packet_loss`` p in [0, 1): every spike packet is lost with probability p, independently: an
+  input spike the host sends (the source does not fire it) and a liquid spike sent to the host (the
+  host's filter misses it; the liquid's own recurrent delivery is on chip and unaffected). The losses
+  are drawn from PCG64 seeded by (the liquids' trial seeds, "LOSS").
 
 Bee-to-SpiNNaker differences (Euler vs closed-form exponentials, the one-step threshold delay, the
 clamp, ...) are listed in :data:`spinnaker.description.BEE_DIFFERENCES`; the emulator always runs the
@@ -60,14 +85,21 @@ from lsmarm.backends.protocol import (Backend, ClosedLoopResult, ClosedLoopTask,
 from lsmarm.backends.hostloop import HostLoop
 from lsmarm.readout import FILTER_TAU_MS, MembraneFilter
 
+from . import chip_noise
 from . import description as D
 from .export import describe
 
 CORES = ("native", "numpy")
 MAX_SLOTS = 1 << 16
 """Ring-buffer delay slots a core accepts (a word's delay field has fewer than 16 bits)."""
-OPTIONS = ("core", "neurons_per_core", "max_expected_summed_weight", "input_delay_ticks", "threads")
+OPTIONS = ("core", "neurons_per_core", "max_expected_summed_weight", "input_delay_ticks", "threads", "noise",
+           "noise_sources", "v_recording", "host_latency", "packet_loss")
+NOISE_KINDS = ("pcg", "chip")
+NOISE_SOURCES = ("core", "population")
+V_RECORDING = ("after", "before")
+MAX_LATENCY = 64
 _NOISE_DOMAIN = 0x5350494E  # "SPIN"
+_LOSS_DOMAIN = 0x4C4F5353  # "LOSS"
 
 _I32 = 2 ** 31
 _M32 = 2 ** 32
@@ -104,6 +136,32 @@ def noise_currents(rng: np.random.Generator, steps: int, n: int, mean_raw: int, 
 def noise_generator(seed: int) -> np.random.Generator:
     """The emulator's noise generator of a trial: PCG64 seeded by (seed, "SPIN")."""
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(seed) & 0xFFFFFFFFFFFFFFFF, _NOISE_DOMAIN])))
+
+
+def noise_seeds(seed: int, n_cores: int, sources: str = "core") -> list[tuple[int, int, int, int]]:
+    """The 4-word mars_kiss64 state each core's noise source starts from in a trial of ``seed``:
+    ``"core"``: one source per core's slice, seeds ``source_seed(seed, c)``; ``"population"``: one source,
+    its seed ``source_seed(seed, 0)`` on every core (what sPyNNaker does with one source)."""
+    if sources not in NOISE_SOURCES:
+        raise ValueError(f"noise_sources={sources!r} is not allowed; choose one of {NOISE_SOURCES}")
+    return [chip_noise.source_seed(seed, c if sources == "core" else 0) for c in range(int(n_cores))]
+
+
+def trial_noise(seed: int, steps: int, n: int, sigma: float, noise: str = "pcg", sources: str = "core",
+                neurons_per_core: int = 256) -> np.ndarray:
+    """(steps, n) float64 nA: the NoisyCurrentSource currents the emulator draws for a trial of ``seed``
+    with stdev ``sigma`` nA (the s16.15 values decoded, so ``TrialSetup(noise=...)`` with this array gives
+    the emulator the very same bits, and the float model the same noise)."""
+    if noise not in NOISE_KINDS:
+        raise ValueError(f"noise={noise!r} is not allowed; choose one of {NOISE_KINDS}")
+    stdev = int(D.to_s1615(sigma, "noise_sigma"))
+    if noise == "pcg":
+        if sources != "core":
+            raise ValueError("noise_sources='population' needs noise='chip' (the PCG64 noise has no sources)")
+        return D.from_s1615(noise_currents(noise_generator(seed), int(steps), int(n), 0, stdev))
+    sizes = [len(range(lo, min(int(n), lo + int(neurons_per_core)))) for lo in range(0, int(n), int(neurons_per_core))]
+    parts = chip_noise.core_currents(noise_seeds(seed, len(sizes), sources), int(steps), sizes, 0, stdev)
+    return D.from_s1615(np.concatenate(parts, axis=1))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -371,6 +429,8 @@ class _Liquid:
                              max_expected_summed_weight=options.get("max_expected_summed_weight"),
                              input_delay_ticks=options.get("input_delay_ticks", 1))
         self.core_name = options.get("core", "native")
+        self.noise = options.get("noise", "pcg")
+        self.noise_sources = options.get("noise_sources", "core")
         self.core = make_core(self.desc, "liquid0", self.core_name)
         self._intact = self.core
         self.dt = self.desc.dt
@@ -427,6 +487,10 @@ class _Liquid:
         self.stdev = int(D.to_s1615(st.sigma, "noise_sigma"))
         self.supplied = None if st.noise is None else D.to_s1615(st.noise, "noise")
         self.rng = noise_generator(st.seed)
+        self.seed = st.seed
+        self.kiss = (noise_seeds(st.seed, self.core.net.n_cores, self.noise_sources)
+                     if self.noise == "chip" else None)
+        self.kiss_start = None if self.kiss is None else list(self.kiss)
         self.k = 0
         self.filter = MembraneFilter(spec.n, dt=self.dt, tau=FILTER_TAU_MS)
 
@@ -436,6 +500,11 @@ class _Liquid:
         if self.supplied is not None:
             rows = np.minimum(np.arange(k0, k0 + steps), self.supplied.shape[0] - 1)
             out = self.supplied[rows]
+        elif self.kiss is not None:
+            net = self.core.net
+            sizes = [hi - lo for lo, hi in net.cores]
+            out = np.concatenate(chip_noise.core_currents(self.kiss, steps, sizes, 0, self.stdev), axis=1)
+            self.kiss = [chip_noise.kiss_jump(s, steps * m) for s, m in zip(self.kiss, sizes)]
         else:
             out = noise_currents(self.rng, steps, self.spec.n, 0, self.stdev)
         self.k += steps
@@ -460,6 +529,17 @@ def _check_options(options: dict) -> dict:
     unknown = set(options) - set(OPTIONS)
     if unknown:
         raise ValueError(f"unknown option(s) {sorted(unknown)}; allowed: {', '.join(OPTIONS)}")
+    for name, allowed in (("noise", NOISE_KINDS), ("noise_sources", NOISE_SOURCES), ("v_recording", V_RECORDING)):
+        if name in options and options[name] not in allowed:
+            raise ValueError(f"{name}={options[name]!r} is not allowed; choose one of {allowed}")
+    if options.get("noise_sources", "core") != "core" and options.get("noise", "pcg") != "chip":
+        raise ValueError("noise_sources='population' needs noise='chip' (the PCG64 noise has no sources)")
+    d = options.get("host_latency", 0)
+    if isinstance(d, (bool, np.bool_)) or not isinstance(d, (int, np.integer)) or not 0 <= d <= MAX_LATENCY:
+        raise ValueError(f"host_latency={d!r} is out of range; allowed integers in [0, {MAX_LATENCY}] ticks")
+    p = options.get("packet_loss", 0.0)
+    if isinstance(p, (bool, np.bool_)) or not isinstance(p, (int, float, np.integer, np.floating)) or not 0 <= p < 1:
+        raise ValueError(f"packet_loss={p!r} is out of range; allowed [0, 1)")
     return options
 
 
@@ -468,9 +548,12 @@ class SpinnakerBackend(Backend):
 
     options: ``core`` ("native" C++ | "numpy" reference), ``neurons_per_core`` (256),
     ``max_expected_summed_weight`` ((exc, inh) nA, default the worst case), ``input_delay_ticks`` (1),
-    ``threads`` (accepted for the protocol; the emulator runs on one thread). The emulator always runs
-    the chip's semantics (see the module docstring); ``spec.semantics`` is recorded, not used.
-    After a trial, :meth:`counters` gives the provenance-like counters per core."""
+    ``threads`` (accepted for the protocol; the emulator runs on one thread), ``noise`` ("pcg" | "chip"),
+    ``noise_sources`` ("core" | "population"), ``v_recording`` ("after" | "before", the board's) and, for
+    closed loops, ``host_latency`` (ticks) and ``packet_loss`` (probability): see the module docstring.
+    The emulator always runs the chip's semantics; ``spec.semantics`` is recorded, not used.
+    After a trial, :meth:`counters` gives the provenance-like counters per core and
+    :meth:`noise_seeds` the chip-noise sources' seeds."""
 
     name = "spinnaker"
 
@@ -503,7 +586,10 @@ class SpinnakerBackend(Backend):
             a = L.check_active(active, rows=True)
             T = a.shape[0]
             cur = L.currents(T)
+            v0 = L.core.state()["v"] if record_v and self.options.get("v_recording", "after") == "before" else None
             spk, vv = L.core.run(a, cur, record_v)
+            if v0 is not None and T:
+                vv = np.concatenate([np.asarray(v0, np.int32)[None, :], np.asarray(vv)[:-1]])
             # the stepwise filter continues across run/step calls
             reads = [L.filter.update(spk[r]) for r in range(T)]
         filt = (np.stack(reads) if T else np.zeros((0, self.spec.n))) if filtered else None
@@ -518,14 +604,23 @@ class SpinnakerBackend(Backend):
         """Per core of the liquid: saturations, wraps, spikes (int64 arrays)."""
         return self._liq.core.counters()
 
+    def noise_seeds(self) -> list | None:
+        """The 4-word seeds the trial's chip-noise sources started from, per core (None: not chip noise)."""
+        self._check_ready()
+        return None if self._liq.kiss_start is None else [tuple(s) for s in self._liq.kiss_start]
+
     @classmethod
     def closed_loop(cls, specs: Sequence[LiquidSpec], task: ClosedLoopTask, setups: Sequence[TrialSetup],
                     record_outputs: bool = False, record_spikes: bool = False, **options) -> ClosedLoopResult:
         """One closed-loop trial (protocol semantics, any plant) with every liquid on the emulator and the
-        host loop in float64. ``extras``: ``counters`` (per liquid the per-core counters) and, with the
-        option ``record_inputs=True``, ``inputs`` ((steps, L, G) input indices sent per tick)."""
+        host loop in float64 (``host_latency`` and ``packet_loss`` model the host's link). ``extras``:
+        ``counters`` (per liquid the per-core counters), ``noise_seeds`` (per liquid the chip-noise seeds
+        per core, or None), ``lost`` (input and output spikes lost) and, with the option
+        ``record_inputs=True``, ``inputs`` ((steps, L, G) input indices sent per tick, after losses)."""
         record_inputs = bool(options.pop("record_inputs", False))
         _check_options(options)
+        latency = int(options.get("host_latency", 0))
+        loss = float(options.get("packet_loss", 0.0))
         specs = check_ensemble(specs, task)
         L = len(specs)
         if len(setups) != L:
@@ -539,8 +634,22 @@ class SpinnakerBackend(Backend):
         outputs = np.zeros((steps, loop.n_out_rows, loop.J)) if record_outputs else None
         rasters = [np.zeros((steps, s.n), dtype=bool) for s in specs] if record_spikes else None
         inputs = np.zeros((steps, L, task.code.n_groups), dtype=np.int64) if record_inputs else None
+        lossy = np.random.default_rng(np.random.SeedSequence([int(st.seed) & 0xFFFFFFFFFFFFFFFF for st in setups]
+                                                             + [_LOSS_DOMAIN])) if loss > 0 else None
+        lost = np.zeros(2, dtype=np.int64)  # inputs, outputs
+        pending = []  # inputs computed, not yet sent (host latency)
+        first = None
         for k in range(steps):
             act = loop.active(k)
+            if latency:
+                if first is None:
+                    first = act
+                pending.append(act)
+                act = pending.pop(0) if len(pending) > latency else first
+            if lossy is not None:
+                drop = (lossy.random(act.shape) < loss) & (act >= 0)
+                lost[0] += int(drop.sum())
+                act = np.where(drop, -1, act)
             if inputs is not None:
                 inputs[k] = act
             states = []
@@ -548,11 +657,16 @@ class SpinnakerBackend(Backend):
                 s = lq.core.tick(act[li], cur[li][k])
                 if rasters is not None:
                     rasters[li][k] = s
+                if lossy is not None:
+                    heard = s & (lossy.random(s.shape[0]) >= loss)
+                    lost[1] += int(s.sum() - heard.sum())
+                    s = heard
                 states.append(lq.filter.update(s))
             outs = loop.step(k, states)
             if outputs is not None:
                 outputs[k] = outs
-        extras = {"counters": [lq.core.counters() for lq in liqs]}
+        extras = {"counters": [lq.core.counters() for lq in liqs], "lost": lost,
+                  "noise_seeds": [lq.kiss_start for lq in liqs]}
         if inputs is not None:
             extras["inputs"] = inputs
         return ClosedLoopResult(command=loop.command, outputs=outputs, spikes=rasters, state=loop.states,
