@@ -398,6 +398,9 @@ class Experiment:
     prefix: str = "experiment"
     seed_key: str | None = None
     desc: str = "experiment"
+    test_batch_size: int = 1
+    """Test trials per stored batch (a chapter of many short trials stores them in larger batches: the store
+    writes its manifest per batch; seeds derive from the trial index, so results do not depend on it)."""
 
     def __init__(self, config: ChapterConfig, author_data: str | Path | None = None):
         self.config = config
@@ -465,7 +468,8 @@ class Experiment:
         self.readouts = readouts
         conds = self.test_conditions()
         n = {c.name: self.test_trials(c) for c in conds}
-        done = run_trials(closed_loop_trial, store, self, {c.name: c for c in conds}, n, workers=workers, batch_size=1,
+        done = run_trials(closed_loop_trial, store, self, {c.name: c for c in conds}, n, workers=workers,
+                          batch_size=int(self.test_batch_size),
                           progress=progress, root_seed=root, desc=f"{self.desc} tests", seed_key=self.seed_key,
                           repair=repair)
         seconds = time.perf_counter() - t0
