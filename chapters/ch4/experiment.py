@@ -247,53 +247,10 @@ def chapter3_lines(config: Ch4Config) -> tuple[dict[int, Ch3Line], PopulationCod
     tch = {n: teacher(n, config.movement_ms, DT_MS) for n in config.lines}
     taus = np.concatenate([t.tau for t in tch.values()])
     code = arm2dof_code(taus.min(axis=0), taus.max(axis=0))
-    out = {}
-    for n, t in tch.items():
-        T = len(t.q)
-        vals = np.full((T + 1, 6), np.nan)
-        vals[:T, 0:2] = t.xy[-1]
-        k = np.arange(T)
-        late = k >= CH3_DELAY_STEPS
-        vals[np.flatnonzero(late), 2:4] = t.q[k[late] - CH3_DELAY_STEPS]
-        vals[1:T, 4:6] = t.tau[: T - 1]
-        vals[0, 4:6] = 0.0
-        out[n] = Ch3Line(n, t, vals)
+    from lsmarm.robots.planar2dof import reach_training_values
+
+    out = {n: Ch3Line(n, t, reach_training_values(t, CH3_DELAY_STEPS)) for n, t in tch.items()}
     return out, code
-
-
-class Ch3Cycle:
-    """Chapter 3's training trials of one readout for both torques (trial k is line ``order[k % L]``):
-    inputs with index noise at the torques only (Set B), rows X = every state, y = the torque of the step
-    (0 for the silent last step), with the noisy OLS's noise."""
-
-    def __init__(self, lines: dict[int, Ch3Line], code: PopulationCode, x_noise: float, y_noise: float):
-        self.order = list(lines)
-        self.lines = lines
-        self.code = code
-        self.clean = {n: code.indices(s.values) for n, s in lines.items()}
-        self.x_noise, self.y_noise = x_noise, y_noise
-        self.trial = 0
-        self.pending = None
-
-    def inputs(self, rng: np.random.Generator) -> np.ndarray:
-        if self.pending is not None:
-            raise RuntimeError("Ch3Cycle.inputs called twice without rows: the training loop changed")
-        n = self.order[self.trial % len(self.order)]
-        self.trial += 1
-        self.pending = (n, rng)
-        return arm2dof_index_noise(self.clean[n], self.code, CH3_NOISY_GROUPS, rng)
-
-    def rows(self, filtered: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if self.pending is None:
-            raise RuntimeError("Ch3Cycle.rows called before inputs: the training loop changed")
-        n, rng = self.pending
-        self.pending = None
-        tau = self.lines[n].teacher.tau
-        y = np.vstack([tau, np.zeros((1, tau.shape[1]))])
-        if filtered.shape[0] != y.shape[0]:
-            raise RuntimeError(f"chapter-3 line {n}: {filtered.shape[0]} states for {y.shape[0]} targets")
-        X = filtered + rng.normal(0.0, self.x_noise, filtered.shape)
-        return X, y + rng.normal(0.0, self.y_noise, y.shape)
 
 
 def chapter3_spec(config: Ch4Config) -> LiquidSpec:
@@ -334,7 +291,10 @@ class Ch4Experiment(Experiment):
         cfg = self.config
         est = functools.partial(RidgeAccumulator, 0.0)  # alpha 0: ordinary least squares with intercept
         if condition.mode == "ch3":
-            cyc = Ch3Cycle(self.ch3_lines, self.ch3_code, cfg.x_noise, cfg.y_noise)
+            from lsmarm.robots.planar2dof import ReachTraining
+
+            cyc = ReachTraining({n: ln.teacher for n, ln in self.ch3_lines.items()}, self.ch3_code, CH3_DELAY_STEPS,
+                                CH3_NOISY_GROUPS, cfg.x_noise, cfg.y_noise)
             return TeacherForcing(specs=[self.ch3_spec], code=self.ch3_code,
                                   trials=CH3_TRAIN_TRIALS * len(self.ch3_lines), inputs=cyc.inputs, rows=cyc.rows,
                                   estimator=est, backend=cfg.backend)

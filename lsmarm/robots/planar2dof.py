@@ -277,7 +277,32 @@ def teacher(number: int, mt_ms: float = 500.0, dt_ms: float = DT_MS) -> Teacher:
     """Teacher data for chapter-3 line ``number`` (1-4) with movement time ``mt_ms`` (thesis
     section 3.2.2)."""
     dt_ms = _check_dt(dt_ms)
-    xy = arm_line(number, mt_ms, dt_ms)
+    return _teacher_of(number, arm_line(number, mt_ms, dt_ms), mt_ms, dt_ms)
+
+
+def rotated_end(number: int, angle: float) -> np.ndarray:
+    """The end (2,) m of chapter-3 line ``number`` rotated by ``angle`` rad about its start (thesis Figure
+    3.13: the generalisation targets, +-pi/16)."""
+    if number not in ARM_LINES:
+        raise ValueError(f"number={number} is out of range; allowed {sorted(ARM_LINES)}")
+    a, b = (np.asarray(v, dtype=np.float64) for v in ARM_LINES[number])
+    c, s_ = np.cos(angle), np.sin(angle)
+    d = b - a
+    return a + np.array([c * d[0] - s_ * d[1], s_ * d[0] + c * d[1]])
+
+
+def teacher_to(number: int, end, mt_ms: float = 500.0, dt_ms: float = DT_MS) -> Teacher:
+    """Teacher data of a minimum-jerk line from line ``number``'s start to ``end`` (2,) m (the
+    generalisation lines of thesis section 3.2.5.1)."""
+    from ..tasks import minimum_jerk
+
+    dt_ms = _check_dt(dt_ms)
+    if number not in ARM_LINES:
+        raise ValueError(f"number={number} is out of range; allowed {sorted(ARM_LINES)}")
+    return _teacher_of(number, minimum_jerk(ARM_LINES[number][0], end, mt_ms, dt_ms), mt_ms, dt_ms)
+
+
+def _teacher_of(number: int, xy: np.ndarray, mt_ms: float, dt_ms: float) -> Teacher:
     q = inverse_kinematics(xy)
     qq = np.concatenate([q, q[-1:], q[-1:]])
     dt = dt_ms * 1e-3
@@ -378,3 +403,67 @@ class ReachInputMap(InputMap):
         xy = self.targets[min(k, self.targets.shape[0] - 1)]
         theta = self.history[k - self.delay] if k >= self.delay else np.full(2, np.nan)
         return np.concatenate([xy, theta, np.asarray(feedback, dtype=np.float64)])
+
+
+# ----------------------------------------------------------------------------------- training
+
+
+def reach_training_values(tch: Teacher, delay_steps: int) -> np.ndarray:
+    """The (T + 1, 6) values chapter 3's six input groups encode in a teacher-forced trial of ``tch`` (T samples;
+    the author's IJCNN2017 training notebooks): the destination every step, the joints silent (NaN) for
+    ``delay_steps`` and then theta(k - delay), the teacher torque tau(k - 1) (0 at k = 0), and one silent
+    step at the end."""
+    if isinstance(delay_steps, bool) or int(delay_steps) != delay_steps or int(delay_steps) < 0:
+        raise ValueError(f"delay_steps={delay_steps!r} is out of range; allowed integers in [0, inf)")
+    d = int(delay_steps)
+    T = len(tch.q)
+    vals = np.full((T + 1, 6), np.nan)
+    vals[:T, 0:2] = tch.xy[-1]
+    k = np.arange(T)
+    late = k >= d
+    vals[np.flatnonzero(late), 2:4] = tch.q[k[late] - d]
+    vals[1:T, 4:6] = tch.tau[: T - 1]
+    vals[0, 4:6] = 0.0
+    return vals
+
+
+class ReachTraining:
+    """Chapter 3's teacher-forced training trials of one readout for both torques (thesis section 3.2.5; the
+    author's IJCNN2017 notebooks): trial k is line ``order[k % L]``; ``inputs(rng)`` gives its input indices
+    (:func:`reach_training_values` on ``code``) with the index noise randint(-1, 2) on ``noisy_groups``;
+    ``rows(filtered)`` its rows X = every state + N(0, x_noise), y = the torque of the step (0 for the silent
+    last step) + N(0, y_noise), drawn from the trial's generator. The training loop calls inputs then rows
+    once per trial, in order; anything else is refused."""
+
+    def __init__(self, teachers: dict, code, delay_steps: int, noisy_groups, x_noise: float, y_noise: float):
+        from ..encoding import arm2dof_index_noise
+
+        self._noise = arm2dof_index_noise
+        self.order = list(teachers)
+        self.teachers = teachers
+        self.code = code
+        self.groups = tuple(int(g) for g in noisy_groups)
+        self.clean = {n: code.indices(reach_training_values(t, delay_steps)) for n, t in teachers.items()}
+        self.x_noise, self.y_noise = float(x_noise), float(y_noise)
+        self.trial = 0
+        self.pending = None
+
+    def inputs(self, rng: np.random.Generator) -> np.ndarray:
+        if self.pending is not None:
+            raise RuntimeError("ReachTraining.inputs called twice without rows: the training loop changed")
+        n = self.order[self.trial % len(self.order)]
+        self.trial += 1
+        self.pending = (n, rng)
+        return self._noise(self.clean[n], self.code, self.groups, rng)
+
+    def rows(self, filtered: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.pending is None:
+            raise RuntimeError("ReachTraining.rows called before inputs: the training loop changed")
+        n, rng = self.pending
+        self.pending = None
+        tau = self.teachers[n].tau
+        y = np.vstack([tau, np.zeros((1, tau.shape[1]))])
+        if filtered.shape[0] != y.shape[0]:
+            raise RuntimeError(f"chapter-3 line {n}: {filtered.shape[0]} states for {y.shape[0]} targets")
+        X = filtered + rng.normal(0.0, self.x_noise, filtered.shape)
+        return X, y + rng.normal(0.0, self.y_noise, y.shape)
