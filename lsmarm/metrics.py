@@ -50,6 +50,26 @@ def dtw(a, b) -> float:
     return float(_kernel.dtw(_as_path("a", a), _as_path("b", b)))
 
 
+def dtw_many(reference, paths, threads: int | None = None) -> np.ndarray:
+    """``dtw(reference, p)`` for every ``p`` in ``paths`` (m), on ``threads`` threads (None = the cores this
+    process may use): the kernel's DTW releases the GIL, and each cost is independent of the others, so the
+    result does not depend on ``threads``."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from .runner import default_workers
+
+    ref = _as_path("reference", reference)
+    paths = [_as_path(f"paths[{i}]", p) for i, p in enumerate(paths)]
+    threads = default_workers() if threads is None else int(threads)
+    if threads < 1:
+        raise ValueError(f"threads={threads} is out of range; allowed [1, inf)")
+    if threads == 1 or len(paths) < 2:
+        return np.array([float(_kernel.dtw(ref, p)) for p in paths], dtype=np.float64)
+    with ThreadPoolExecutor(min(threads, len(paths))) as pool:
+        return np.fromiter(pool.map(lambda p: float(_kernel.dtw(ref, p)), paths), dtype=np.float64,
+                           count=len(paths))
+
+
 def dtw_reference(a, b) -> float:
     """Pure-numpy DTW with the same recurrence, O(n m) memory; for tests."""
     a, b = _as_path("a", a), _as_path("b", b)

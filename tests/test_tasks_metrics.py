@@ -4,7 +4,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from lsmarm.metrics import dtw, dtw_reference, error_distance, nce, path_length, summarise, welch, z_max_delta
+from lsmarm.metrics import (dtw, dtw_many, dtw_reference, error_distance, nce, path_length, summarise, welch,
+                            z_max_delta)
 from lsmarm.tasks import ARM_LINES, arm_line, baxter_line, minimum_jerk, shape_path
 
 
@@ -100,3 +101,42 @@ def test_stats():
     assert z_max_delta([0.7399, 0.7410, 0.7390], 0.7399) == pytest.approx(0.0011)
     with pytest.raises(ValueError, match="at least 2"):
         welch([1], [2, 3])
+
+
+def test_dtw_many_equals_one_at_a_time_on_any_number_of_threads(rng):
+    ref = rng.normal(size=(60, 2))
+    paths = [rng.normal(size=(int(n), 2)) for n in rng.integers(1, 80, 9)]
+    one = np.array([dtw(ref, p) for p in paths])
+    for threads in (1, 2, 5):
+        assert np.array_equal(dtw_many(ref, paths, threads=threads), one)
+    assert dtw_many(ref, []).shape == (0,)
+    with pytest.raises(ValueError, match=r"threads=0 is out of range"):
+        dtw_many(ref, paths, threads=0)
+    with pytest.raises(ValueError, match=r"paths\[1\] contains NaN"):
+        dtw_many(ref, [paths[0], np.full((3, 2), np.nan)])
+
+
+def _write_marker(folder, name):
+    import os
+
+    p = folder / name
+    p.write_text(str(os.getpid()))
+    return [p]
+
+
+def _fail():
+    raise RuntimeError("figure job failed")
+
+
+def test_draw_all_runs_every_job_in_order_and_propagates_errors(tmp_path):
+    from functools import partial
+
+    from lsmarm.plotting import draw_all
+
+    jobs = [partial(_write_marker, tmp_path, f"f{i}") for i in range(5)]
+    for processes in (1, 2):
+        assert draw_all(jobs, processes) == [tmp_path / f"f{i}" for i in range(5)]
+    with pytest.raises(RuntimeError, match="figure job failed"):
+        draw_all([jobs[0], _fail], 2)
+    with pytest.raises(ValueError, match=r"processes=0 is out of range"):
+        draw_all(jobs, 0)

@@ -211,16 +211,6 @@ def fig_start_patterns(exp, folder: Path) -> list[Path]:
     return _save(fig, folder, "fig4_input_patterns")
 
 
-_JOB: tuple | None = None
-
-
-def _draw(name: str) -> list[Path]:
-    view, analysis, folder = _JOB
-    fn = globals()[name]
-    return fn(view, folder) if name in ("fig_lines", "fig_start_patterns") else (
-        fn(view, analysis, folder) if name in ("fig_joint_curves", "fig_drawn_lines") else fn(analysis, folder))
-
-
 @dataclass
 class FigureView:
     """What the figures read of an experiment: its configuration, lines and input code."""
@@ -231,24 +221,17 @@ class FigureView:
 
 
 def make_all(result, analysis: dict, folder: str | Path, processes: int = 2) -> list[Path]:
-    """Every figure of the chapter (drawn by ``processes`` forked processes where the platform forks; the
-    figures are independent and matplotlib's text layout dominates the chapter's output time); returns
-    the files written."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    """Every figure of the chapter, drawn by ``processes`` forked processes where the platform forks
+    (:func:`lsmarm.plotting.draw_all`); returns the files written."""
+    from functools import partial
 
-    global _JOB
-    exp = result.experiment
-    names = ["fig_joint_curves", "fig_drawn_lines", "fig_deviation", "fig_error", "fig_start_patterns", "fig_lines"]
+    from lsmarm.plotting import draw_all
+
+    exp, folder = result.experiment, Path(folder)
+    view = FigureView(exp.config, exp.lines, exp.code)
+    jobs = [partial(fig_joint_curves, view, analysis, folder), partial(fig_drawn_lines, view, analysis, folder),
+            partial(fig_deviation, analysis, folder), partial(fig_error, analysis, folder),
+            partial(fig_start_patterns, view, folder), partial(fig_lines, view, folder)]
     if analysis["ch3"]:
-        names.insert(2, "fig_chapter3")
-    _JOB = (FigureView(exp.config, exp.lines, exp.code), analysis, Path(folder))
-    try:
-        if processes > 1 and "fork" in multiprocessing.get_all_start_methods():
-            with ProcessPoolExecutor(processes, mp_context=multiprocessing.get_context("fork")) as pool:
-                done = list(pool.map(_draw, names))
-        else:
-            done = [_draw(n) for n in names]
-    finally:
-        _JOB = None
-    return [p for paths in done for p in paths]
+        jobs.insert(2, partial(fig_chapter3, analysis, folder))
+    return draw_all(jobs, processes)

@@ -24,7 +24,7 @@ from lsmarm.backends import ClosedLoopTask
 from lsmarm.encoding import baxter_code, baxter_index_noise, normalisation, normalise
 from lsmarm.experiment import Condition, Ensemble, Experiment, Readout, RunResult, TeacherForcing
 from lsmarm.liquid import bee_liquid, maass_liquid
-from lsmarm.metrics import dtw, welch
+from lsmarm.metrics import dtw_many, welch
 from lsmarm.readout import RidgeAccumulator, baxter_training_rows
 from lsmarm.runner import spawn_generators
 from lsmarm.tasks import shape_path
@@ -225,8 +225,8 @@ def analyse(result: RunResult) -> dict[str, dict]:
         offset = setup.reference[0] - tips["parallel"][0, 0, :2]
         z0 = start_tip(setup)[2]
         ref = setup.reference
-        raw = {m: np.array([dtw(ref, t[:, :2] + offset) for t in tips[m]]) for m in MODES}
-        draw = {m: np.array([dtw(ref, moving_path(t[:, :2]) + offset) for t in tips[m]]) for m in MODES}
+        raw = {m: dtw_many(ref, [t[:, :2] + offset for t in tips[m]]) for m in MODES}
+        draw = {m: dtw_many(ref, [moving_path(t[:, :2]) + offset for t in tips[m]]) for m in MODES}
         top = max(raw[m][:n].max() for m in MODES)
         zdelta = {m: 1000.0 * np.abs(tips[m][:, :, 2] - z0).max(axis=1) for m in MODES}
         out[shape] = {
@@ -259,7 +259,7 @@ def extra_outputs(result: RunResult, analysis: dict, folder: str | Path, author_
         for m in MODES:
             cmds = list(result.stack("command", shape=shape, mode=m)[: a["n"]])
             reps = [baxter.replay(c) for c in cmds]
-            costs = np.array([dtw(setup.reference, r.tip[:, :2] + a["offset"]) for r in reps])
+            costs = dtw_many(setup.reference, [r.tip[:, :2] + a["offset"] for r in reps])
             err = np.concatenate([r.tip_error for r in reps])
             replay_dtw[(shape, m)] = costs
             lines.append(f"| {shape} | {m} | {a['raw'][m].mean():.2f} | {costs.mean():.2f} | "

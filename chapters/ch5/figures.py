@@ -173,21 +173,26 @@ def fig_baxter_render(folder: Path, result, a) -> list[Path]:
 
 
 def make_all(result, analysis: dict, folder: str | Path) -> tuple[list[Path], list[str]]:
-    """Every chapter-5 figure this run's shapes allow; returns (paths, warnings)."""
+    """Every chapter-5 figure this run's shapes allow, drawn by forked processes
+    (:func:`lsmarm.plotting.draw_all`); returns (paths, warnings)."""
+    from functools import partial
+
+    from lsmarm.plotting import draw_all
+
     folder = Path(folder)
-    paths: list[Path] = []
     warnings: list[str] = []
     shapes = result.experiment.shapes
-    paths += fig_shapes(folder)
+    jobs = [partial(fig_shapes, folder)]
     if "triangle" in shapes:
-        paths += fig_triangle_teacher(folder, shapes["triangle"])
-    paths += fig_normalisation(folder, shapes["triangle"] if "triangle" in shapes else shapes[next(iter(shapes))])
+        jobs.append(partial(fig_triangle_teacher, folder, shapes["triangle"]))
+    jobs.append(partial(fig_normalisation, folder,
+                        shapes["triangle"] if "triangle" in shapes else shapes[next(iter(shapes))]))
     for shape, a in analysis.items():
         for m in MODES:
-            paths += fig_overlay(folder, shape, m, shapes[shape], a)
-            paths += fig_xy_time(folder, shape, m, shapes[shape], a)
-            paths += fig_z(folder, shape, m, a)
-        paths += fig_dtw(folder, shape, shapes[shape], a)
+            jobs += [partial(fig_overlay, folder, shape, m, shapes[shape], a),
+                     partial(fig_xy_time, folder, shape, m, shapes[shape], a), partial(fig_z, folder, shape, m, a)]
+        jobs.append(partial(fig_dtw, folder, shape, shapes[shape], a))
+    paths = draw_all(jobs)
     if "square" in analysis:
         try:
             paths += fig_baxter_render(folder, result, analysis)

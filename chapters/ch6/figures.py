@@ -172,25 +172,29 @@ def fig_curve(folder: Path, analysis: dict) -> list[Path]:
 
 
 def make_all(result, analysis: dict, folder: str | Path) -> tuple[list[Path], list[str]]:
-    """Every chapter-6 figure this run's systems and levels allow; returns (paths, warnings)."""
+    """Every chapter-6 figure this run's systems and levels allow, drawn by forked processes
+    (:func:`lsmarm.plotting.draw_all`); returns (paths, warnings)."""
+    from functools import partial
+
+    from lsmarm.plotting import draw_all
+
     folder = Path(folder)
     setup = result.experiment.setup
-    paths: list[Path] = []
     warnings: list[str] = []
     spec = setup.specs[0]
-    paths += fig_snr(folder, float(spec.params.v_thresh - spec.params.v_reset[0]))
-    paths += fig_joints(folder, setup, analysis)
+    jobs = [partial(fig_snr, folder, float(spec.params.v_thresh - spec.params.v_reset[0])),
+            partial(fig_joints, folder, setup, analysis)]
     levels = analysis["levels"]
     both = set(analysis["systems"]) == {"modular", "monolithic"}
     if both:
         for letter, want in zip("abc", FIGURE_6_5_LEVELS):
             hit = [a for a in levels if abs(a - want) < 1e-6]
             if hit:
-                paths += fig_dtw_level(folder, analysis, hit[0], letter, setup.reference)
+                jobs.append(partial(fig_dtw_level, folder, analysis, hit[0], letter, setup.reference))
             else:
                 warnings.append(f"Figure 6.5{letter} skipped: A_noise {want:g} was not run")
     for s, number in (("modular", "6.6"), ("monolithic", "6.7")):
         if s in analysis["systems"]:
-            paths += fig_3d(folder, _level(analysis, s, levels[-1]), number)
-    paths += fig_curve(folder, analysis)
-    return paths, warnings
+            jobs.append(partial(fig_3d, folder, _level(analysis, s, levels[-1]), number))
+    jobs.append(partial(fig_curve, folder, analysis))
+    return draw_all(jobs), warnings

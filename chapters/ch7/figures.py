@@ -107,15 +107,18 @@ def fig_shapes(folder: Path, analysis: dict) -> list[Path]:
 
 
 def make_all(result, analysis: dict, folder: str | Path) -> tuple[list[Path], list[str]]:
-    """Every chapter-7 figure this run's experiments allow; returns (paths, warnings)."""
+    """Every chapter-7 figure this run's experiments allow, drawn by forked processes
+    (:func:`lsmarm.plotting.draw_all`); returns (paths, warnings)."""
+    from functools import partial
+
+    from lsmarm.plotting import draw_all
+
     folder = Path(folder)
     rule = result.config.error_bars
-    paths: list[Path] = []
     warnings: list[str] = []
-    for e in analysis["experiments"]:
-        paths += fig_curve(folder, analysis, e, rule)
+    jobs = [partial(fig_curve, folder, analysis, e, rule) for e in analysis["experiments"]]
     if "column" in analysis["experiments"]:
-        paths += fig_shapes(folder, analysis)
+        jobs.append(partial(fig_shapes, folder, analysis))
     else:
         warnings.append("Figure 7.6 skipped: the single-column experiment was not run")
-    return paths, warnings
+    return draw_all(jobs), warnings
