@@ -274,6 +274,93 @@ def claim_row(quantity: str, thesis_text: str, value, holds: bool | None, defini
                extra={"definition": definition, **extra})
 
 
+def hodges_lehmann(x: Sequence[float]) -> float:
+    """The Hodges-Lehmann location of a sample: the median of its Walsh averages (x_i + x_j) / 2, i <= j."""
+    v = np.asarray(x, dtype=np.float64)
+    if v.size == 0:
+        raise ValueError("hodges_lehmann needs at least one value")
+    i, j = np.triu_indices(v.size)
+    return float(np.median((v[i] + v[j]) / 2.0))
+
+
+def wilson_interval(k: int, n: int, level: float = LEVEL) -> tuple[float, float]:
+    """The Wilson score interval of a proportion k / n."""
+    from scipy import stats
+
+    if n < 1 or not 0 <= k <= n:
+        raise ValueError(f"wilson_interval needs 0 <= k <= n and n >= 1, got k={k}, n={n}")
+    z = float(stats.norm.ppf(1 - (1 - level) / 2))
+    p = k / n
+    den = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, mid - half), min(1.0, mid + half))
+
+
+@dataclass(frozen=True)
+class Equivalence:
+    """A paired equivalence test of ``new`` against ``ref`` on the per-pair log ratio r = ln(new / ref):
+    two one-sided Wilcoxon signed-rank tests (TOST) of the location of r against ln(1 - margin) and
+    ln(1 + margin), p = the larger one-sided p; the Hodges-Lehmann location of r as the ratio
+    exp(HL) with its bootstrap 90 % interval (the interval TOST at 0.05 corresponds to), and the
+    two-sided signed-rank p of r = 0 (a difference at all)."""
+
+    ratio: float
+    ratio_low: float
+    ratio_high: float
+    p_tost: float
+    p_lower: float
+    p_upper: float
+    p_difference: float
+    margin: float
+    n: int
+    equivalent: bool
+
+
+def paired_equivalence(ref: Sequence[float], new: Sequence[float], margin: float = 0.10, alpha: float = ALPHA,
+                       seed: int = 0, n_resamples: int = N_RESAMPLES) -> Equivalence:
+    """TOST equivalence of paired positive costs at +-``margin`` (relative), robust to a few pairs whose
+    ratio is far off (ranks and the Hodges-Lehmann location, see :class:`Equivalence`)."""
+    from scipy import stats
+
+    a, b = np.asarray(ref, dtype=np.float64), np.asarray(new, dtype=np.float64)
+    if a.shape != b.shape or a.ndim != 1 or a.size < 2:
+        raise ValueError(f"paired_equivalence needs two paired samples of the same length >= 2, got {a.shape}, {b.shape}")
+    if not (np.all(a > 0) and np.all(b > 0)):
+        raise ValueError("paired_equivalence needs positive costs (the log ratio)")
+    if not 0 < margin < 1:
+        raise ValueError(f"margin={margin} is out of range; allowed (0, 1)")
+    r = np.log(b / a)
+    lo, hi = math.log(1 - margin), math.log(1 + margin)
+    p_low = float(stats.wilcoxon(r - lo, alternative="greater").pvalue)
+    p_high = float(stats.wilcoxon(r - hi, alternative="less").pvalue)
+    p_diff = 1.0 if np.all(r == 0) else float(stats.wilcoxon(r, alternative="two-sided").pvalue)
+    hl = hodges_lehmann(r)
+    rng = _rng(seed + 3)
+    boot = np.array([hodges_lehmann(r[rng.integers(0, r.size, r.size)]) for _ in range(min(n_resamples, 1000))])
+    q = np.quantile(boot, [alpha, 1 - alpha])
+    p = max(p_low, p_high)
+    return Equivalence(math.exp(hl), math.exp(q[0]), math.exp(q[1]), p, p_low, p_high, p_diff, margin, int(r.size),
+                       bool(p < alpha))
+
+
+def equivalence_row(quantity: str, ref: Sequence[float], new: Sequence[float], margin: float = 0.10,
+                    alpha: float = ALPHA, definition: str = "", seed: int = 0, **extra) -> Row:
+    """A row deciding whether ``new`` is within +-``margin`` of ``ref`` (paired, :func:`paired_equivalence`):
+    ``equivalent`` when the TOST p is below ``alpha``, else ``not shown equivalent``; the ratio's interval
+    and whether a difference is significant follow."""
+    e = paired_equivalence(ref, new, margin, alpha, seed)
+    pct = f"{100 * margin:.0f} %"
+    word = f"equivalent within +-{pct}" if e.equivalent else f"not shown equivalent within +-{pct}"
+    diff = "a difference is significant" if e.p_difference < alpha else "no significant difference"
+    verdict = (f"{word}: ratio {e.ratio:.3f} [{e.ratio_low:.3f}, {e.ratio_high:.3f}], TOST p = {e.p_tost:.2g}; "
+               f"{diff} (signed-rank p = {e.p_difference:.2g})")
+    return Row(quantity, f"|ratio - 1| <= {margin:g}", e.ratio, verdict, median=float(np.median(np.asarray(new) / np.asarray(ref))),
+               interval=(e.ratio_low, e.ratio_high), n=e.n, kind="comparison",
+               note="ours: Hodges-Lehmann ratio new / ref of paired costs; interval: bootstrap 90 %",
+               extra={"equivalence": asdict(e), "definition": definition, **extra})
+
+
 # --------------------------------------------------------------------------------------------------
 # writing
 

@@ -116,3 +116,25 @@ def test_claim_row_and_report_files(tmp_path):
     s = json.loads(sjs.read_text())
     assert s["conclusions"][0]["every_seed"] is False
     assert "| six times better | holds | does not hold | no |" in smd.read_text()
+
+
+def test_paired_equivalence_on_hand_cases():
+    from chapters.reporting import equivalence_row, hodges_lehmann, paired_equivalence, wilson_interval
+
+    x = np.linspace(10.0, 30.0, 30)
+    e = paired_equivalence(x, x * 1.02)  # every ratio 1.02: well inside +-10 %
+    assert e.equivalent and abs(e.ratio - 1.02) < 1e-12 and e.p_tost < 1e-6
+    assert not paired_equivalence(x, x * 1.2).equivalent  # every ratio 1.2: outside
+    assert not paired_equivalence(x[:3], x[:3]).equivalent  # 3 pairs: the signed-rank p cannot go below 1/8
+    # robust: 3 of 30 pairs far off do not move the verdict
+    y = x * 1.01
+    y[:3] *= 5.0
+    assert paired_equivalence(x, y).equivalent
+    # Walsh averages of 1, 2, 10: 1, 1.5, 5.5, 2, 6, 10; sorted 1, 1.5, 2, 5.5, 6, 10 -> median 3.75
+    assert hodges_lehmann([1.0, 2.0, 10.0]) == 3.75
+    lo, hi = wilson_interval(5, 100)  # the roots q of (0.05 - q)^2 = z^2 q (1 - q) / 100, z = 1.95996
+    assert lo == pytest.approx(0.02154, abs=1e-4) and hi == pytest.approx(0.11175, abs=1e-4)
+    r = equivalence_row("q", x, x * 1.02)
+    assert r.verdict.startswith("equivalent within +-10 %") and r.kind == "comparison"
+    with pytest.raises(ValueError, match="margin"):
+        paired_equivalence(x, x, margin=1.5)
