@@ -13,7 +13,7 @@ export MPLBACKEND ?= Agg
 .PHONY: help install test test-slow demo chapter3 chapter4 chapter5 chapter6 chapter7 figures bench \
         equivalence spinnaker export clean mutants reliability
 
-NOT_BUILT := chapter3 chapter7
+NOT_BUILT := chapter7
 
 help: ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 14
@@ -42,6 +42,10 @@ demo: install ## quick chapter-5 demo: the square, parallel vs serial, reduced t
 $(NOT_BUILT): install
 	@echo "make $@: not built yet (see the open issues); nothing was run" >&2; exit 2
 
+chapter3: install ## chapter 3 at the thesis's counts (sets A-M, brian1.4 refractoriness): figures/ch3/; and the key rows with the thesis's text's hold: figures/ch3/hold/
+	$(PY) -m chapters.ch3 --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SEEDS),--seeds $(SEEDS))
+	$(PY) -m chapters.ch3 --hold --out $(OUT) $(if $(WORKERS),--workers $(WORKERS))
+
 chapter4: install ## chapter 4 at the thesis's counts (+ a large run of 50 per line and our chapter-3 Set B): figures/ch4/ (report, figures 4.2-4.6, playback files); SEEDS=0,1,2 for per-seed conclusions
 	$(PY) -m chapters.ch4 --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SEEDS),--seeds $(SEEDS))
 
@@ -57,6 +61,12 @@ chapter6: install ## chapter 6 at the thesis's counts: figures/ch6/ (the author'
 	  $(PY) -m chapters.ch6 --readouts author --level-max 1.0 --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)); \
 	else echo "(author data not found: skipping the author-readout run; set LSMARM_AUTHOR_DATA)"; fi
 	$(PY) -m chapters.ch6 --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SEEDS),--seeds $(SEEDS))
+
+chapter7: install ## chapter 7 at the thesis's counts: figures/ch7/ (Tables 7.1-7.4, figures 7.3-7.7; readouts from chapter 6's result folder, trained there when absent; the author's ICONIP2016 readouts in author-readouts/ when the data is there); SEEDS=0,1,2 for per-seed conclusions
+	@if [ -n "$$LSMARM_AUTHOR_DATA" ]; then \
+	  $(PY) -m chapters.ch7 --readouts author --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)); \
+	else echo "(author data not found: skipping the author-readout run; set LSMARM_AUTHOR_DATA)"; fi
+	$(PY) -m chapters.ch7 --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SEEDS),--seeds $(SEEDS))
 
 figures: install ## regenerate the robot figures (chapter figures come with make chapterN)
 	$(PY) -m lsmarm.robots.figures --out figures/robots

@@ -161,8 +161,10 @@ class Ch3Config(ChapterConfig):
 
 
 THESIS = Ch3Config()
-HOLD = Ch3Config(refractory="hold")
-"""The thesis's text (Table 2.1's 3 / 2 ms as a one-step hold, a reset drawn per spike)."""
+HOLD = Ch3Config(refractory="hold", sets=GROUP1, noise_levels=(1.0,), kill_levels=(0,), readout_trials=0,
+                 generalisation_trials=0)
+"""The thesis's text (Table 2.1's 3 / 2 ms as a one-step hold, a reset drawn per spike) for the key rows: Group 1
+at 1x, intact (firing rates, Set B's NCE, the set ranking)."""
 DEMO = Ch3Config(sets=("A", "B", "C", "D"), test_trials=4, noise_levels=(1.0, 10.0), kill_levels=(0, 60),
                  readout_trials=2, generalisation_trials=0, group2_trials=2)
 BRIAN2 = Ch3Config(backend="brian2", sets=("B", "D"), train_trials=3, test_trials=4, noise_levels=(1.0,),
