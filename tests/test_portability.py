@@ -2,7 +2,6 @@
 results against those written before it moved onto the experiment layer, and its command line."""
 
 import json
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -14,9 +13,6 @@ from chapters.portability.experiment import ROWS, RowExperiment, membrane_error
 from lsmarm.encoding import baxter_code, normalisation
 from lsmarm.liquid import bee_liquid
 
-from .helpers.digests import blas_signature, digests
-
-BASELINE = json.loads((Path(__file__).parent / "data" / "regression_baseline.json").read_text())
 
 
 def test_emulator_tracks_float_spinnaker_semantics():
@@ -40,25 +36,65 @@ def test_rows_are_chapter5_experiments_with_the_rows_semantics():
     cfg = PortabilityConfig(quick=True)
     row = RowExperiment("b", cfg)
     assert row.config.train_trials == 10 and row.config.test_trials == 4
+    assert PortabilityConfig(trials=150).test_trials == 150
     assert {s.semantics for s in row.shapes["square"].specs} == {ROWS["b"]["semantics"]}
     assert row.store_name().startswith("spinnaker-study-b-quick-")
     assert [c.name for c in row.test_conditions()] == ["square-parallel"]
     assert RowExperiment("d", cfg, tests=False).test_conditions() == []
+    # paired rows: one seed key for every row; the stores differ
+    assert RowExperiment("c", cfg).seed_key == row.seed_key == "spinnaker-study"
+    assert RowExperiment("c-lat3", cfg).options() == {"host_latency": 3, "packet_loss": 0.0}
+    assert RowExperiment("c-loss", cfg).options()["packet_loss"] == cfg.packet_loss
+    assert RowExperiment("b", cfg).options() == {}
+    with pytest.raises(ValueError, match="row 'c' uses row 'b'"):
+        PortabilityConfig(rows=("c",))
+    with pytest.raises(ValueError, match="row="):
+        RowExperiment("z", cfg)
 
 
-def test_quick_study_gives_the_results_written_before_the_experiment_layer(tmp_path, capsys):
-    """``python -m chapters.portability --quick`` stores, trial for trial and bit for bit, what
-    ``python -m spinnaker.study --quick`` stored before the study moved onto the experiment layer
-    (tests/data/regression_baseline.json; rows b-d train readouts with BLAS, so their bits are only
-    comparable on the BLAS kernel that wrote the baseline)."""
-    if blas_signature() != BASELINE["blas"]:
-        pytest.skip(f"the baseline's readouts were fitted by BLAS {BASELINE['blas']}, this machine has "
-                    f"{blas_signature()}: their last bits cannot be compared here")
-    assert CHAPTER.main(["--quick", "--out", str(tmp_path / "r"), "--figures", str(tmp_path / "f"), "--workers", "1",
-                         "--quiet"]) == 0
-    assert "(c) vs (b):" in capsys.readouterr().out
-    got = digests(tmp_path / "r")
-    assert got.keys() == BASELINE["study_quick"].keys()
-    assert got == BASELINE["study_quick"]
+def test_paired_rows_run_on_the_same_noise():
+    """Rows (b) and (c) give a trial the same supplied noise arrays (the emulator's PCG64 currents), (c-chip)
+    the chip's; the float row gets them too."""
+    from lsmarm.experiment import Condition, child_seeds
+    from spinnaker.emulator import trial_noise
+
+    cfg = PortabilityConfig(quick=True)
+    rows = {r: RowExperiment(r, cfg, given={}) for r in ("b-chip", "c-chip", "c")}
+    cond = Condition(shape="square", mode="parallel")
+    for exp in rows.values():  # readouts are not needed to build the trial's noise
+        exp.readouts = {Condition("train", shape="square", liquid=k): _zero_readout() for k in range(5)}
+    ens = {r: e.ensemble(cond, 0, 1234) for r, e in rows.items()}
+    assert all(np.array_equal(x, y) for x, y in zip(ens["b-chip"].noise, ens["c-chip"].noise))
+    s0 = child_seeds(1234, 5)[0]
+    assert np.array_equal(ens["c"].noise[0][:50], trial_noise(s0, 50, 600, 1.0))
+    assert np.array_equal(ens["c-chip"].noise[0][:50], trial_noise(s0, 50, 600, 1.0, "chip"))
+    assert ens["c"].backend == "spinnaker" and ens["b-chip"].backend == "native"
+
+
+def _zero_readout():
+    from lsmarm.experiment import Readout
+
+    return Readout(np.zeros((4, 600)), np.zeros(4))
+
+
+def test_quick_study_is_paired_and_decides(tmp_path, capsys):
+    """``python -m chapters.portability --quick`` on rows b, c, c-lat1: the rows' trials have the same seeds,
+    the report carries an equivalence verdict per pair, the divergence and the resource table."""
+    assert CHAPTER.main(["--quick", "--rows", "b", "c", "c-lat1", "--out", str(tmp_path / "r"), "--figures",
+                         str(tmp_path / "f"), "--workers", "1", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "DTW (c) / (b)" in out and "equivalent within +-10 %" in out
+    seeds = {}
+    for m in (tmp_path / "r").glob("*/manifest.json"):
+        man = json.loads(m.read_text())
+        seeds[man["experiment"]] = man["seeds"]["square-parallel"]
+    assert len(seeds) == 3 and len({json.dumps(v, sort_keys=True) for v in seeds.values()}) == 1
     report = json.loads((tmp_path / "f" / "report.json").read_text())
-    assert set(report["dtw"]) == set(ROWS) and report["quick"] is True
+    assert set(report["dtw"]) == {"b", "c", "c-lat1"} and report["quick"] is True
+    verdicts = [r["verdict"] for r in report["rows"]]
+    assert len(verdicts) == 2 and all("equivalent within +-10 %" in v for v in verdicts)
+    assert all("divergence" in r["extra"] for r in report["rows"])
+    res = json.loads((tmp_path / "f" / "resources.json").read_text())
+    assert res["totals"]["cores"] == 5 * 3 + 5 * 3  # per liquid: 600 neurons on 3 cores, 600 input sources on 3
+    md = (tmp_path / "f" / "report.md").read_text()
+    assert "## Divergence" in md and "## Resources of the square controller" in md

@@ -1,9 +1,9 @@
-"""The portability study's configuration: which trial counts, which root seed.
+"""The portability study's configuration: trial counts, root seed, rows, the divergence threshold.
 
-The study runs chapter 5's square (thesis section 5.2: five liquids, parallel mode) in four rows
+The study runs chapter 5's square (thesis section 5.2: five liquids, parallel mode) in paired rows
 (see :mod:`chapters.portability.experiment`); its counts are the study's own (the thesis ran no
-SpiNNaker experiment): 100 training trials per liquid and 20 closed-loop tests per row, or with
-``quick`` 10 and 4 (a smoke run).
+SpiNNaker experiment): 100 training trials per liquid and ``trials`` (100) paired closed-loop tests
+per row, or with ``quick`` 10 and 4 (a smoke run).
 """
 
 from __future__ import annotations
@@ -12,6 +12,10 @@ from dataclasses import dataclass
 
 from lsmarm.experiment import ChapterConfig, param
 
+ROW_NAMES = ("a", "b", "c", "d", "b-chip", "c-chip", "b-pop", "c-pop", "c-lat1", "c-lat2", "c-lat3", "c-lat4",
+             "c-lat5", "c-loss")
+"""Every row of the study (:data:`chapters.portability.experiment.ROWS` says what each is)."""
+
 
 @dataclass(frozen=True)
 class PortabilityConfig(ChapterConfig):
@@ -19,6 +23,19 @@ class PortabilityConfig(ChapterConfig):
 
     quick: bool = param(False, "a smoke run: 10 training trials per liquid and 4 tests per row")
     seed: int = param(0, "root seed of every derived seed", low=0, high=2 ** 32 - 1)
+    trials: int = param(100, "paired closed-loop test trials per row (without --quick)", low=2, high=100000)
+    rows: tuple = param(ROW_NAMES, "the rows to run (a row needs the row whose readouts it uses)", choices=ROW_NAMES)
+    divergence_mm: float = param(5.0, "a pair of trials diverges when its two pen-tip paths are ever farther apart",
+                                 unit="mm", low=0.0, low_open=True, high=1000.0)
+    packet_loss: float = param(0.01, "packet-loss probability of row c-loss", low=0.0, high=1.0, high_open=True)
+
+    def check(self) -> None:
+        from .experiment import ROWS
+
+        for r in self.rows:
+            src = ROWS[r].get("readouts_of")
+            if src is not None and src not in self.rows:
+                raise ValueError(f"rows={list(self.rows)}: row {r!r} uses row {src!r}'s readouts; add {src!r}")
 
     @property
     def train_trials(self) -> int:
@@ -26,7 +43,7 @@ class PortabilityConfig(ChapterConfig):
 
     @property
     def test_trials(self) -> int:
-        return 4 if self.quick else 20
+        return 4 if self.quick else int(self.trials)
 
 
 STUDY = PortabilityConfig()

@@ -1,16 +1,28 @@
-"""The portability study (``make spinnaker``): the chapter-5 square on the SpiNNaker emulator.
+"""The portability study (``make spinnaker``): chapter 5's square on SpiNNaker's fixed-point arithmetic,
+in paired rows.
 
-For the chapter-5 square with its five liquids, ``test_trials`` parallel closed-loop trials of:
+For the chapter-5 square with its five liquids, ``test_trials`` parallel closed-loop trials of each row:
 
 (a) native float kernel, ``bee`` semantics, readouts trained on it (the thesis);
 (b) native float kernel, ``spinnaker`` semantics (sPyNNaker's tick in float64), readouts retrained on it;
 (c) the emulator (fixed point, chip arithmetic) with (b)'s readouts;
-(d) the emulator with readouts retrained on emulator spikes.
+(d) the emulator with readouts retrained on emulator spikes;
+(b-chip), (c-chip): (b) and (c) on the chip's own noise (mars_kiss64 + spinn_common's Gaussian), one
+    noise source per core's slice; (b-pop), (c-pop): the same with one source for the population
+    (every core starts from the same seed);
+(c-lat1) ... (c-lat5): (c) with a host latency of d = 1 ... 5 ticks; (c-loss): (c) with packet loss.
 
-(a) -> (b) measures the semantics (Euler vs exponential, the threshold delay, the clamp, ...), (b) -> (c)
-the quantisation alone, (d) what retraining on the chip recovers. Each row is chapter 5's experiment
-(:class:`chapters.ch5.experiment.Ch5Experiment`: teacher, training rows, Ridge, seeds) with its own
-semantics, backend and result store (resumable); its seeds derive from the row's store name.
+**Paired rows.** Every row's trial seeds derive from the study's one seed key (``spinnaker-study``),
+not from the row's store, so trial k of every row starts from the same seed: the same per-liquid
+seeds, hence the same per-trial constants (v_init, i_offset, v_reset drawn from the liquid's seed),
+and the same noise, which is computed once per trial from the liquid seeds
+(:func:`spinnaker.emulator.trial_noise`: the emulator's PCG64 noise, or the chip's generator) and
+supplied to both the float model and the emulator as the same array (its s16.15 values decoded, so
+the emulator gets the very same bits). The pairs (b, c), (b-chip, c-chip), (b-pop, c-pop) therefore
+differ in the arithmetic only; the condition rows differ from (c) in their one condition.
+
+Each row is chapter 5's experiment (:class:`chapters.ch5.experiment.Ch5Experiment`: teacher, training
+rows, Ridge) with its own semantics, backend and result store (resumable).
 """
 
 from __future__ import annotations
@@ -23,22 +35,38 @@ import numpy as np
 
 from chapters.ch5.config import Ch5Config
 from chapters.ch5.experiment import Ch5Experiment
-from lsmarm.experiment import Condition, Experiment, RunResult
+from lsmarm.experiment import Condition, Ensemble, Experiment, RunResult, child_seeds
 from lsmarm.results import experiment_name
 
 from .config import PortabilityConfig
 
+_NATIVE = {"backend": "native", "semantics": "spinnaker"}
+_EMU = {"backend": "spinnaker", "semantics": "spinnaker"}
 ROWS = {
-    "a": {"backend": "native", "semantics": "bee", "train": True,
-          "label": "(a) native float, bee semantics (thesis)"},
-    "b": {"backend": "native", "semantics": "spinnaker", "train": True,
-          "label": "(b) native float, spinnaker semantics, retrained"},
-    "c": {"backend": "spinnaker", "semantics": "spinnaker", "train": False, "readouts_of": "b",
-          "label": "(c) emulator, (b)'s readouts"},
-    "d": {"backend": "spinnaker", "semantics": "spinnaker", "train": True,
-          "label": "(d) emulator, retrained on emulator spikes"},
+    "a": {"backend": "native", "semantics": "bee", "train": True, "label": "(a) native float, bee semantics (thesis)"},
+    "b": {**_NATIVE, "train": True, "label": "(b) native float, spinnaker semantics, retrained"},
+    "c": {**_EMU, "readouts_of": "b", "label": "(c) emulator, (b)'s readouts"},
+    "d": {**_EMU, "train": True, "label": "(d) emulator, retrained on emulator spikes"},
+    "b-chip": {**_NATIVE, "readouts_of": "b", "noise": "chip", "label": "(b-chip) float, chip noise per core"},
+    "c-chip": {**_EMU, "readouts_of": "b", "noise": "chip", "label": "(c-chip) emulator, chip noise per core"},
+    "b-pop": {**_NATIVE, "readouts_of": "b", "noise": "chip", "sources": "population",
+              "label": "(b-pop) float, chip noise, one source per population"},
+    "c-pop": {**_EMU, "readouts_of": "b", "noise": "chip", "sources": "population",
+              "label": "(c-pop) emulator, chip noise, one source per population"},
+    **{f"c-lat{d}": {**_EMU, "readouts_of": "b", "latency": d, "label": f"(c-lat{d}) emulator, host latency {d} ticks"}
+       for d in range(1, 6)},
+    "c-loss": {**_EMU, "readouts_of": "b", "loss": True, "label": "(c-loss) emulator, packet loss"},
 }
 GOAL = 0.10
+SEED_KEY = "spinnaker-study"
+PAIRS = (("b", "c", "the arithmetic (PCG64 noise)"), ("b-chip", "c-chip", "the arithmetic (chip noise, per core)"),
+         ("b-pop", "c-pop", "the arithmetic (chip noise, one source)"))
+"""The float / fixed-point pairs: the same trials, the arithmetic alone differs."""
+CONDITIONS = (("c", "c-chip", "the chip's noise generator"), ("c-chip", "c-pop", "one noise source per population"),
+              *((("c", f"c-lat{d}", f"host latency {d} ticks")) for d in range(1, 6)),
+              ("c", "c-loss", "packet loss"), ("a", "b", "the semantics (bee -> spinnaker)"),
+              ("c", "d", "retraining on emulator spikes"))
+"""The condition pairs: (reference row, row, what differs)."""
 
 
 def row_config(row: str, config: PortabilityConfig) -> Ch5Config:
@@ -48,14 +76,17 @@ def row_config(row: str, config: PortabilityConfig) -> Ch5Config:
 
 
 class RowExperiment(Ch5Experiment):
-    """One row of the study: chapter 5's square in parallel mode with the row's semantics and backend.
+    """One row of the study: chapter 5's square in parallel mode with the row's semantics, backend, noise
+    and host link; seeds from the study's seed key (paired rows).
 
-    given: readouts of another row (row c runs row b's); tests=False trains only (the export)."""
+    given: readouts of another row (rows using ``readouts_of``); tests=False trains only (the export)."""
 
-    seed_key = None
+    seed_key = SEED_KEY
     modes = ("parallel",)
 
     def __init__(self, row: str, config: PortabilityConfig, given: dict | None = None, tests: bool = True):
+        if row not in ROWS:
+            raise ValueError(f"row={row!r} is not allowed; choose one of {tuple(ROWS)}")
         self.row, self.study, self._given, self._tests = row, config, given, tests
         self.desc = f"study ({row})"
         super().__init__(row_config(row, config))
@@ -67,13 +98,24 @@ class RowExperiment(Ch5Experiment):
                        for k, v in self.shapes.items()}
 
     def store_config(self) -> dict:
-        # the row's seeds derive from its store's name, a hash of this: large_trials (always 0 here) is left
-        # out so that the rows keep the seeds they had before chapter 5 gained its large runs
         cfg = {k: v for k, v in self.config.to_dict().items() if k != "large_trials"}
-        return {**cfg, "row": self.row}
+        return {**cfg, "row": self.row, "options": self.options(), "noise": self.noise_kind(),
+                "seed_key": SEED_KEY}
 
     def store_name(self) -> str:
         return experiment_name(f"spinnaker-study-{self.row}{'-quick' if self.study.quick else ''}", self.store_config())
+
+    def noise_kind(self) -> tuple[str, str]:
+        r = ROWS[self.row]
+        return r.get("noise", "pcg"), r.get("sources", "core")
+
+    def options(self) -> dict:
+        """The emulator's host-link options of this row."""
+        r = ROWS[self.row]
+        if r["backend"] != "spinnaker":
+            return {}
+        return {"host_latency": int(r.get("latency", 0)),
+                "packet_loss": float(self.study.packet_loss if r.get("loss") else 0.0)}
 
     def training_conditions(self) -> list[Condition]:
         return [] if self._given is not None else super().training_conditions()
@@ -84,18 +126,32 @@ class RowExperiment(Ch5Experiment):
     def test_conditions(self) -> list[Condition]:
         return super().test_conditions() if self._tests else []
 
+    def ensemble(self, condition: Condition, trial: int, seed: int) -> Ensemble:
+        """Chapter 5's trial with the row's noise supplied as arrays (the same for every row of a kind)."""
+        from spinnaker.emulator import trial_noise
+
+        ens = super().ensemble(condition, trial, seed)
+        kind, sources = self.noise_kind()
+        steps = int(ens.task.steps)
+        ens.noise = [trial_noise(s, steps, spec.n, spec.params.i_noise if ens.noise_sigma is None else ens.noise_sigma,
+                                 kind, sources) for s, spec in zip(child_seeds(seed, len(ens.specs)), ens.specs)]
+        ens.options = self.options()
+        return ens
+
     def record(self, condition: Condition, trial: int, result) -> dict:
         out = super().record(condition, trial, result)
         counters = result.extras.get("counters")
         if counters is not None:
             for k in ("saturations", "wraps", "spikes"):
                 out[k] = np.stack([c[k] for c in counters])
+        if "lost" in result.extras:
+            out["lost"] = np.asarray(result.extras["lost"], dtype=np.int64)
         return out
 
 
 class Study(Experiment):
-    """The four rows, run in order (row c needs row b's readouts); the result's ``parts`` holds each
-    row's :class:`RunResult`."""
+    """The configured rows, run in order (a row using another's readouts runs after it); the result's
+    ``parts`` holds each row's :class:`RunResult`."""
 
     desc = "study"
 
@@ -103,10 +159,11 @@ class Study(Experiment):
             **options) -> RunResult:
         t0 = time.perf_counter()
         parts: dict[str, RunResult] = {}
-        for row, r in ROWS.items():
-            given = None if r["train"] else parts[r["readouts_of"]].readouts
+        for row in [r for r in ROWS if r in self.config.rows]:
+            src = ROWS[row].get("readouts_of")
+            given = None if src is None else parts[src].readouts
             parts[row] = RowExperiment(row, self.config, given).run(out, workers, progress, **options)
-        last = parts["d"]
+        last = next(iter(parts.values()))
         setup = last.experiment.shapes["square"]
         membrane = membrane_error(setup, self.config.seed)
         return RunResult(self.config, last.store, self, {}, {}, time.perf_counter() - t0, parts=parts,
