@@ -11,7 +11,7 @@ export LSMARM_AUTHOR_DATA ?= $(AUTHOR_DATA)
 export MPLBACKEND ?= Agg
 
 .PHONY: help install test test-slow demo chapter3 chapter4 chapter5 chapter6 chapter7 figures bench \
-        equivalence spinnaker export clean mutants reliability
+        equivalence spinnaker export clean mutants reliability spinnaker-env
 
 NOT_BUILT := chapter7
 
@@ -27,8 +27,28 @@ $(STAMP): pyproject.toml native/CMakeLists.txt $(wildcard native/*.cpp native/*.
 
 install: $(STAMP) ## create .venv (if missing) and install lsmarm with its test extra (builds the C++ kernel)
 
-test: install ## the fast test suite (what CI runs)
+# sPyNNaker 7.4.1 needs its own Python 3.11 environment (created once, cached in $(SPINNAKER_VENV)/); make test
+# maps both exported PyNN scripts on its virtual board and fails when the environment cannot be created
+PYTHON311      ?= python3.11
+SPINNAKER_VENV ?= .venv-spinnaker
+SPINNAKER_PY   := $(SPINNAKER_VENV)/bin/python
+SPINNAKER_STAMP := $(SPINNAKER_VENV)/.lsmarm-spynnaker-installed
+SPINNAKER_PKGS := "spynnaker==1!7.4.1" "pynn==0.13.0" "numpy<2.4"
+
+$(SPINNAKER_STAMP):
+	@command -v $(PYTHON311) >/dev/null || { echo "error: $(PYTHON311) not found: the sPyNNaker environment needs Python 3.11 (PYTHON311=...)" >&2; exit 1; }
+	rm -rf $(SPINNAKER_VENV)
+	$(PYTHON311) -m venv $(SPINNAKER_VENV)
+	$(SPINNAKER_PY) -m pip install -q --upgrade pip
+	$(SPINNAKER_PY) -m pip install -q $(SPINNAKER_PKGS)
+	@touch $@
+
+spinnaker-env: $(SPINNAKER_STAMP) ## the separate Python 3.11 environment with sPyNNaker 7.4.1 (cached in .venv-spinnaker/)
+
+test: install $(SPINNAKER_STAMP) ## the fast test suite and the sPyNNaker virtual-board mapping of both exported scripts (what CI runs)
 	$(PY) -m pytest -q
+	LSMARM_SPYNNAKER_PYTHON=$(abspath $(SPINNAKER_PY)) $(PY) -m pytest -q -m spinnaker tests/test_spinnaker_pynn.py
+
 
 test-slow: install ## the slow tests make test leaves out (the kill-and-resume reliability probes)
 	$(PY) -m pytest -q -m slow
