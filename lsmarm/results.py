@@ -644,6 +644,7 @@ class ResultStore:
         self._holder_pid: int | None = None
         self._finalizer = None
         self._problem: str | None = None
+        self._known = None  # the manifest file this store last read or wrote: (inode, mtime_ns, size)
         self.manifest: dict = {}
         problem = None
         for _ in range(10):
@@ -759,18 +760,35 @@ class ResultStore:
                 "set the files aside and recompute their trials with --repair (run_trials(..., repair=True) / "
                 "ResultStore.repair())")
 
+    def _stat_key(self):
+        try:
+            st = self.manifest_path.stat()
+        except OSError:
+            return None
+        return st.st_ino, st.st_mtime_ns, st.st_size
+
     def _current(self) -> dict:
-        """The manifest as it is on disk now (other processes write it), checked against this store."""
+        """The manifest as it is on disk now (other processes write it), checked against this store. While
+        this store holds the folder's lock nobody else writes it: if the file is the one this store last
+        wrote or read (same inode, time and size), the manifest in memory is it, and is not read again
+        (a run of thousands of batches would otherwise parse its growing manifest once per batch)."""
+        if self._holding and self._known is not None and self._known == self._stat_key():
+            return self.manifest
+        self._known = None
         stored, problem = self._read_manifest()
         if stored is None:
             self._problem = problem
             raise ManifestError(self._manifest_message(problem))
         self._problem = None
         self.manifest = self._accept(stored)
+        self._known = self._stat_key()
         return self.manifest
 
     def _write_manifest(self) -> None:
-        _atomic_write(self.manifest_path, json.dumps(self.manifest, indent=1, sort_keys=True).encode())
+        """Write the manifest (atomically). JSON without indentation: the pure-Python indenting encoder took
+        40 ms for a 500 kB manifest, the C encoder 8 ms; ``python -m json.tool`` shows it indented."""
+        _atomic_write(self.manifest_path, json.dumps(self.manifest, sort_keys=True).encode())
+        self._known = self._stat_key()
 
     def _batch_files(self) -> list[tuple[str, str]]:
         """(condition, file) of every batch file (``*.npz``) in the folder's condition folders."""
@@ -793,6 +811,7 @@ class ResultStore:
         self.folder.mkdir(parents=True, exist_ok=True)
         self._lock = _folder_lock(self.folder)
         self._lock.acquire(self.wait)
+        self._known = None  # read before the lock was ours: read it again
         self._holder_pid = os.getpid()
         self._finalizer = weakref.finalize(self, self._lock.release)
         with self._lock.mutex:

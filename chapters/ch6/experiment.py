@@ -101,6 +101,7 @@ class Ch6Experiment(Experiment):
     prefix = "ch6"
     seed_key = "ch6"
     desc = "ch6"
+    test_batch_size = 10  # a 2000-step trial takes about 20 ms: ten per stored batch keep the store's cost small
 
     def prepare(self) -> None:
         self.setup = prepare(self.config, self.author_data)
@@ -128,7 +129,7 @@ class Ch6Experiment(Experiment):
             inputs=functools.partial(baxter_index_noise, clean, self.code),
             rows=functools.partial(baxter_training_rows, theta=s.teacher, bias=s.bias, range_=s.span),
             estimator=functools.partial(RidgeAccumulator, cfg.alpha), noise_sigma=cfg.noise_sigma,
-            backend=cfg.backend)
+            backend=cfg.backend, input_noise=cfg.train_input)
 
     def given_readouts(self) -> dict:
         if self.config.readouts != "author":
