@@ -299,8 +299,11 @@ class TeacherForcing:
     """How one readout is trained from teacher-forced (open-loop) trials.
 
     specs: the liquid(s) whose filtered states, concatenated in order, are the readout's inputs (one
-    for a per-liquid readout, several for a monolithic one; every liquid sees the same input).
+    for a per-liquid readout, several for a monolithic one).
     inputs(rng) -> (T, G) active input indices of one trial (the rng draws its input noise).
+    input_noise: ``shared`` (every liquid of a trial sees the same input indices) or ``per-liquid``
+    (liquid l draws its own from ``child_seeds(input seed, L)[l]``: the same teacher values, independent
+    input noise, as when each liquid's training trials are simulated separately and concatenated).
     rows(filtered) -> (X, y) training rows of one trial. estimator() -> an accumulator with
     ``partial_fit(X, y)`` and ``readout() -> (readout with coef_ / intercept_, fit dict)``.
     Trial i of a readout of seed s uses ``child_seeds(s, trials)[i]``, split by ``child_seeds`` into
@@ -315,6 +318,15 @@ class TeacherForcing:
     noise_sigma: float | None = None
     backend: str = "native"
     options: dict = field(default_factory=dict)
+    input_noise: str = "shared"
+
+    def __post_init__(self):
+        if self.input_noise not in INPUT_NOISE:
+            raise ValueError(f"input_noise={self.input_noise!r} is not allowed; choose one of {INPUT_NOISE}")
+
+
+INPUT_NOISE = ("shared", "per-liquid")
+"""How the liquids of one training trial get their input noise (:class:`TeacherForcing`)."""
 
 
 @dataclass
@@ -352,9 +364,12 @@ def _fit_readout(tf: TeacherForcing, seed: int) -> dict[str, np.ndarray]:
     acc = tf.estimator()
     for s in child_seeds(seed, int(tf.trials)):
         seeds = child_seeds(s, L + 1)
-        active = tf.inputs(np.random.default_rng(seeds[L]))
+        if tf.input_noise == "per-liquid" and L > 1:
+            actives = [tf.inputs(np.random.default_rng(k)) for k in child_seeds(seeds[L], L)]
+        else:
+            actives = [tf.inputs(np.random.default_rng(seeds[L]))] * L
         states = []
-        for sim, net_seed in zip(sims, seeds[:L]):
+        for sim, net_seed, active in zip(sims, seeds[:L], actives):
             sim.reset(TrialSetup(seed=net_seed, noise_sigma=tf.noise_sigma))
             states.append(sim.run(active, filtered=True).filtered)
         acc.partial_fit(*tf.rows(states[0] if L == 1 else np.hstack(states)))

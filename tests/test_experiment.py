@@ -260,3 +260,46 @@ def test_declared_fields_property_based():
             assert Ch5Config(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in cfg.to_dict().items()}) == cfg
 
     check()
+
+
+class _Recorder:
+    """A training input function that records the first draw of every rng it is given."""
+
+    def __init__(self, active):
+        self.active, self.firsts = active, []
+
+    def __call__(self, rng):
+        self.firsts.append(rng.integers(0, 2 ** 62))
+        return self.active
+
+
+def test_teacher_forcing_input_noise_shared_or_per_liquid():
+    """``shared``: every liquid of a training trial gets the one input draw; ``per-liquid``: liquid l gets
+    its own from ``child_seeds(input seed, L)[l]``, which changes the monolithic fit; one liquid: the same."""
+    from lsmarm.equivalence import closed_loop_task, square_spec
+    from lsmarm.experiment import TeacherForcing, fit_readout
+    from lsmarm.readout import RidgeAccumulator
+
+    spec = square_spec()
+    code = closed_loop_task(10, "parallel", 2).code
+    rng = np.random.default_rng(0)
+    active = code.indices(rng.uniform(0, 1, (60, 4)))
+    y = rng.normal(size=(59, 4))
+    rows = lambda f: (f[1:], y)  # noqa: E731
+    fits = {}
+    for how in ("shared", "per-liquid"):
+        rec = _Recorder(active)
+        tf = TeacherForcing(specs=[spec, spec], code=code, trials=2, inputs=rec, rows=rows,
+                            estimator=RidgeAccumulator, input_noise=how)
+        fits[how] = fit_readout(tf, 11)
+        s = child_seeds(11, 2)
+        input_seeds = [child_seeds(t, 3)[2] for t in s]
+        want = ([np.random.default_rng(k).integers(0, 2 ** 62) for k in input_seeds] if how == "shared" else
+                [np.random.default_rng(j).integers(0, 2 ** 62) for k in input_seeds for j in child_seeds(k, 2)])
+        assert rec.firsts == want
+    assert fits["shared"]["coef"].shape == (4, 1200)
+    one = {how: fit_readout(TeacherForcing(specs=[spec], code=code, trials=2, inputs=_Recorder(active), rows=rows,
+                                           input_noise=how), 11) for how in ("shared", "per-liquid")}
+    assert np.array_equal(one["shared"]["coef"], one["per-liquid"]["coef"])
+    with pytest.raises(ValueError, match=r"input_noise='each' is not allowed"):
+        TeacherForcing(specs=[spec], code=code, trials=1, inputs=rec, rows=rows, input_noise="each")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from lsmarm.experiment import ChapterConfig, param
+from lsmarm.experiment import INPUT_NOISE, ChapterConfig, param
 
 SYSTEMS = ("modular", "monolithic")
 """Modular: five liquids, each with its own readout, all fed the mean output (thesis Figure 6.1, the
@@ -132,6 +132,9 @@ class Ch6Config(ChapterConfig):
                     "exactly vertical", choices=IK_ORIENTATIONS)
     teacher: str = param("ik", "train on our Baxter IK joints or the author's V-REP joints (author data)",
                          choices=TEACHERS)
+    train_input: str = param("shared", "the Monolithic's training input noise: shared by the five liquids of a "
+                             "trial, or drawn per liquid (as the author's separately simulated trials)",
+                             choices=INPUT_NOISE)
 
     def check(self) -> None:
         if self.level_max < self.level_min:

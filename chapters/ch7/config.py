@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from lsmarm.experiment import ChapterConfig, param
+from lsmarm.experiment import INPUT_NOISE, ChapterConfig, param
 
 SYSTEMS = ("modular", "monolithic")
 """Chapter 6's two systems (thesis section 7.2.1: "the same specifications presented in Chapter 6")."""
@@ -159,6 +159,8 @@ class Ch7Config(ChapterConfig):
     ik: str = param("start", "teacher pen orientation of chapter 6's training", choices=IK_ORIENTATIONS)
     teacher: str = param("ik", "chapter 6's teacher: our Baxter IK joints or the author's V-REP joints (author "
                          "data)", choices=TEACHERS)
+    train_input: str = param("shared", "chapter 6's Monolithic training input noise: shared by the five liquids "
+                             "of a trial, or drawn per liquid", choices=INPUT_NOISE)
     seed: int = param(0, "root seed of every derived seed (chapter 6's training uses the same root)", low=0,
                       high=2 ** 32 - 1)
     error_bars: str = param("sem", "figure error bars: the standard error over the trials of a level, or the "

@@ -143,6 +143,7 @@ def ch6_config(config: Ch7Config):
     return CH6_THESIS.replace(systems=tuple(config.systems), train_trials=config.train_trials,
                               train_steps=config.train_steps, noise_sigma=config.noise_sigma, alpha=config.alpha,
                               readouts=config.readouts, seed=config.seed, ik=config.ik, teacher=config.teacher,
+                              train_input=config.train_input,
                               backend="native")
 
 
