@@ -13,11 +13,8 @@ export MPLBACKEND ?= Agg
 .PHONY: help install test test-slow demo chapter3 chapter4 chapter5 chapter6 chapter7 figures bench \
         equivalence spinnaker export clean mutants reliability spinnaker-env
 
-NOT_BUILT := chapter7
-
 help: ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 14
-	@echo "not built yet (exit non-zero): $(NOT_BUILT)"
 
 $(STAMP): pyproject.toml native/CMakeLists.txt $(wildcard native/*.cpp native/*.hpp)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -49,7 +46,6 @@ test: install $(SPINNAKER_STAMP) ## the fast test suite and the sPyNNaker virtua
 	$(PY) -m pytest -q
 	LSMARM_SPYNNAKER_PYTHON=$(abspath $(SPINNAKER_PY)) $(PY) -m pytest -q -m spinnaker tests/test_spinnaker_pynn.py
 
-
 test-slow: install ## the slow tests make test leaves out (the kill-and-resume reliability probes)
 	$(PY) -m pytest -q -m slow
 
@@ -58,9 +54,6 @@ mutants: install ## the mutation check: curated mutations of critical formulas, 
 
 demo: install ## quick chapter-5 demo: the square, parallel vs serial, reduced training
 	$(PY) -m chapters.ch5 --demo --out $(OUT) $(if $(WORKERS),--workers $(WORKERS))
-
-$(NOT_BUILT): install
-	@echo "make $@: not built yet (see the open issues); nothing was run" >&2; exit 2
 
 chapter3: install ## chapter 3 at the thesis's counts (sets A-M, brian1.4 refractoriness): figures/ch3/; and the key rows with the thesis's text's hold: figures/ch3/hold/
 	$(PY) -m chapters.ch3 --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SEEDS),--seeds $(SEEDS))
