@@ -1,8 +1,10 @@
-"""PyNN export: the script's data reproduce the description; the marked test maps it with sPyNNaker.
+"""PyNN export: the scripts' data reproduce the description; the marked test maps both scripts (the
+recorded-trial replay and the live closed loop) with sPyNNaker on a virtual board.
 
-The ``spinnaker``-marked test needs sPyNNaker (the optional ``spinnaker`` extra) importable here, or
-``LSMARM_SPYNNAKER_PYTHON`` pointing at an interpreter that has it (the script only needs numpy and
-PyNN); otherwise it is skipped.
+The ``spinnaker``-marked test runs with ``LSMARM_SPYNNAKER_PYTHON`` pointing at an interpreter that has
+sPyNNaker 7.4.1 (``make test`` creates one in .venv-spinnaker/ and sets it; the test then fails, never
+skips, when that interpreter cannot run the scripts), or with sPyNNaker importable here; otherwise it
+is skipped (``pytest -m spinnaker`` by hand).
 """
 
 import importlib.util
@@ -17,7 +19,8 @@ import pytest
 from lsmarm.encoding import baxter_code
 from lsmarm.liquid import bee_liquid
 from spinnaker.export import describe
-from spinnaker.pynn_export import SPYNNAKER_CFG, network_arrays, write_pynn_script
+from spinnaker.emulator import noise_seeds
+from spinnaker.pynn_export import SPYNNAKER_CFG, network_arrays, write_live_script, write_pynn_script
 
 SQUARE0 = [8504, 6373, 6528, 9820, 4728]
 
@@ -50,16 +53,30 @@ def test_script_data_reproduce_description(desc, tmp_path):
     # parameters decode the s16.15 bits exactly
     assert np.array_equal(data["liquid0.v_thresh"], np.full(600, 15.0))
     assert data["liquid0.noise_stdev"] == 1.0
+    # one noise source per core's slice, with recorded seeds (default: the emulator's for trial seed 0)
+    assert data["liquid0.core_slices"].tolist() == [[0, 256], [256, 512], [512, 600]]
+    assert [tuple(s) for s in data["liquid0.noise_seeds"].tolist()] == noise_seeds(0, 3, "core")
+    seeds = json.loads((tmp_path / "noise_seeds.json").read_text())["liquid0"]["seeds"]
+    assert seeds == data["liquid0.noise_seeds"].tolist() and len({tuple(x) for x in seeds}) == 3
+    mine = [[(1, 2, 3, 4)] * 3]
+    assert network_arrays(desc, [act], noise_seeds=mine)["liquid0.noise_seeds"].tolist() == [[1, 2, 3, 4]] * 3
+    live = write_live_script(tmp_path)
+    compile(live.read_text(), str(live), "exec")
+    assert "SpikeInjector" in (tmp_path / "pynn_network.py").read_text()
 
 
 def test_network_arrays_checks_inputs(desc):
     with pytest.raises(ValueError, match="one"):
         network_arrays(desc, [None, None])
+    with pytest.raises(ValueError, match="noise_seeds"):
+        network_arrays(desc, None, noise_seeds=[[(1, 2, 3)]])
 
 
 def _spynnaker_python():
     env = os.environ.get("LSMARM_SPYNNAKER_PYTHON")
-    if env:
+    if env:  # set (make test): it must work
+        r = subprocess.run([env, "-c", "import spynnaker, pyNN.spiNNaker"], capture_output=True, text=True)
+        assert r.returncode == 0, f"LSMARM_SPYNNAKER_PYTHON={env} cannot import sPyNNaker: {r.stderr[-2000:]}"
         return env
     if importlib.util.find_spec("spynnaker") is not None:
         return sys.executable
@@ -87,3 +104,9 @@ def test_spynnaker_virtual_board_maps_and_chooses_our_shifts(desc, tmp_path):
     ours = desc.synapse_params("liquid0")["shifts"]
     assert got[False] == ours
     assert got[True] is not None and all(s >= o for s, o in zip(got[True], ours))  # its own rule is no tighter
+    # the live closed-loop script maps too: SpikeInjector inputs, live output, per-core noise sources
+    live = write_live_script(path.parent)
+    r = subprocess.run([py, str(live), "--map-only"], cwd=path.parent, env=env, capture_output=True, text=True,
+                       timeout=1200)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert json.loads(r.stdout.strip().splitlines()[-1]) == {"mapped": ["liquid0"]}
