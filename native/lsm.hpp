@@ -415,6 +415,27 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
 
 int64_t encode_index(const double *grid, int64_t M, bool sorted, double value);
 
+// the chapter-3 closed loop (lsmarm.robots.planar2dof.TorquePlant + ReachInputMap, mode single): one liquid,
+// six input groups (x_dest, y_dest, theta1, theta2, tau1, tau2), the planar arm integrated by RK4 with the
+// step's torque held. Step k: encode targets[min(k, R - 1)], theta = state[k - delay] (silent for k < delay),
+// the previous output (start at k = 0); step the liquid; out = bias + (fx . coef + intercept) * range; for
+// k > 0 integrate the arm `substeps` RK4 steps of h seconds (the same operations as planar2dof._rk4_step)
+struct TorqueLoop {
+    int64_t steps = 1, M = 1, R = 1, delay = 0;
+    int substeps = 1;
+    double h = 0.0;
+    std::vector<double> grid;  // 6 x M
+    bool grid_sorted = true;
+    avec<double> coef;          // 2 x n
+    double intercept[2] = {0, 0}, bias[2] = {0, 0}, range[2] = {1, 1}, start[2] = {0, 0};
+    double q0[2] = {0, 0}, qd0[2] = {0, 0};
+    std::vector<double> targets;  // R x 2
+    double arm[8] = {0};          // L1, L2, LC1, LC2, M1, M2, I1, I2
+};
+
+// trial reset already; command (steps + 1, 2), states (steps + 1, 4), spikes (steps, n) bool or null
+void run_torque_loop(const TorqueLoop &tl, Trial &trial, double *command, double *states, uint8_t *spikes);
+
 // run fn(i) for i in [0, n) on `threads` workers; rethrows the first exception
 void parallel_for(int64_t n, int threads, const std::function<void(int64_t)> &fn);
 

@@ -1385,6 +1385,101 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
     }
 }
 
+// the arm's q'' (planar2dof._accel, the same operations in the same order)
+static inline void arm_accel(const double *A, const double *q, const double *qd, const double *tau, double *acc) {
+    const double L1 = A[0], LC1 = A[2], LC2 = A[3], M1 = A[4], M2 = A[5], I1 = A[6], I2 = A[7];
+    const double c2 = std::cos(q[1]), s2 = std::sin(q[1]);
+    const double m11 = I1 + I2 + M1 * (LC1 * LC1) + M2 * (L1 * L1 + LC2 * LC2 + 2 * L1 * LC2 * c2);
+    const double m12 = I2 + M2 * (LC2 * LC2 + L1 * LC2 * c2);
+    const double m22 = I2 + M2 * (LC2 * LC2);
+    const double h = M2 * L1 * LC2 * s2;
+    const double r1 = tau[0] + h * (qd[1] * qd[1] + 2 * qd[0] * qd[1]);
+    const double r2 = tau[1] - h * (qd[0] * qd[0]);
+    const double det = m11 * m22 - m12 * m12;
+    acc[0] = (m22 * r1 - m12 * r2) / det;
+    acc[1] = (m11 * r2 - m12 * r1) / det;
+}
+
+// one RK4 step of h s with the torque held (planar2dof._rk4_step)
+static void arm_rk4(const double *A, double *q, double *v, const double *tau, double h) {
+    double k1q[2], k1v[2], k2q[2], k2v[2], k3q[2], k3v[2], k4q[2], k4v[2], t[2], u[2];
+    const double hh = 0.5 * h;
+    for (int j = 0; j < 2; ++j) k1q[j] = v[j];
+    arm_accel(A, q, v, tau, k1v);
+    for (int j = 0; j < 2; ++j) {
+        t[j] = q[j] + hh * k1q[j];
+        u[j] = v[j] + hh * k1v[j];
+        k2q[j] = u[j];
+    }
+    arm_accel(A, t, u, tau, k2v);
+    for (int j = 0; j < 2; ++j) {
+        t[j] = q[j] + hh * k2q[j];
+        u[j] = v[j] + hh * k2v[j];
+        k3q[j] = u[j];
+    }
+    arm_accel(A, t, u, tau, k3v);
+    for (int j = 0; j < 2; ++j) {
+        t[j] = q[j] + h * k3q[j];
+        u[j] = v[j] + h * k3v[j];
+        k4q[j] = u[j];
+    }
+    arm_accel(A, t, u, tau, k4v);
+    const double h6 = h / 6;
+    for (int j = 0; j < 2; ++j) {
+        q[j] = q[j] + h6 * (k1q[j] + 2 * k2q[j] + 2 * k3q[j] + k4q[j]);
+        v[j] = v[j] + h6 * (k1v[j] + 2 * k2v[j] + 2 * k3v[j] + k4v[j]);
+    }
+}
+
+void run_torque_loop(const TorqueLoop &tl, Trial &T, double *command, double *states, uint8_t *spikes) {
+    const int64_t n = T.M->n, M = tl.M;
+    double fb[2] = {tl.start[0], tl.start[1]}, val[6];
+    int64_t act[6];
+    std::vector<double> acc((size_t)2 * DOTW);
+    double q[2] = {tl.q0[0], tl.q0[1]}, v[2] = {tl.qd0[0], tl.qd0[1]};
+    command[0] = tl.start[0];
+    command[1] = tl.start[1];
+    states[0] = q[0], states[1] = q[1], states[2] = v[0], states[3] = v[1];
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    int64_t since = 0;
+    for (int64_t k = 0; k < tl.steps; ++k) {
+        const double *tg = tl.targets.data() + 2 * std::min(k, tl.R - 1);
+        val[0] = tg[0];
+        val[1] = tg[1];
+        val[2] = k >= tl.delay ? states[4 * (k - tl.delay)] : nan;
+        val[3] = k >= tl.delay ? states[4 * (k - tl.delay) + 1] : nan;
+        val[4] = fb[0];
+        val[5] = fb[1];
+        for (int g = 0; g < 6; ++g) {
+            const int64_t i = encode_index(tl.grid.data() + (size_t)g * M, M, tl.grid_sorted, val[g]);
+            act[g] = i < 0 ? -1 : g * M + i;
+        }
+        T.advance(act, nullptr, spikes ? reinterpret_cast<bool *>(spikes + (size_t)k * n) : nullptr);
+        std::fill(acc.begin(), acc.end(), 0.0);
+        readout_dot(T.fx.data(), tl.coef.data(), n, 2, n, 0, acc.data());
+        double out[2];
+        for (int j = 0; j < 2; ++j)
+            out[j] = tl.bias[j] + (dot_combine(acc.data() + DOTW * j) + tl.intercept[j]) * tl.range[j];
+        if (__builtin_expect(++since >= CHECK_EVERY || k + 1 == tl.steps, 0)) {
+            since = 0;
+            T.check_state();
+        }
+        if (__builtin_expect(!all_finite(out, 2), 0)) throw_nonfinite_output(k, out, 1, 2, false, out);
+        command[2 * (k + 1)] = out[0];
+        command[2 * (k + 1) + 1] = out[1];
+        fb[0] = out[0];
+        fb[1] = out[1];
+        if (k > 0)
+            for (int s = 0; s < tl.substeps; ++s) arm_rk4(tl.arm, q, v, out, tl.h);
+        double *st = states + 4 * (k + 1);
+        st[0] = q[0], st[1] = q[1], st[2] = v[0], st[3] = v[1];
+        if (__builtin_expect(!all_finite(st, 4), 0)) {
+            for (int j = 0; j < 4; ++j)
+                if (!std::isfinite(st[j])) throw NonFinite(k, "state", j, st[j]);
+        }
+    }
+}
+
 // ------------------------------------------------------------------------------------------------
 
 // Workers that stay between calls (starting threads cost 70-180 us per batch call, 1-2 % of an

@@ -794,6 +794,101 @@ void register_lsm(py::module_ &m) {
         py::arg("record_outputs") = false, py::arg("record_spikes") = false);
 
     m.def(
+        "lsm_torque_loop",
+        [](ModelPtr model, std::vector<ConfigPtr> cfgs, Arr<double> grid, Arr<double> coef, Arr<double> intercept,
+           Arr<double> bias, Arr<double> range, Arr<double> start, int64_t steps, Arr<double> q0, Arr<double> qd0,
+           Arr<double> targets, int64_t delay, int substeps, double h, Arr<double> arm, int threads, bool record_spikes) {
+            need_obj(model, "model", "LsmModel");
+            need_threads(threads);
+            lsm::TorqueLoop tl;
+            if (grid.ndim() != 2 || grid.shape(0) != 6 || grid.shape(1) < 1)
+                throw py::value_error("grid must be shaped (6, M >= 1), got " + shape_str(grid));
+            if (model->G != 6 || model->n_inputs != 6 * grid.shape(1))
+                throw py::value_error("the model's code must have 6 groups of M = " + std::to_string(grid.shape(1)) + " inputs");
+            tl.M = grid.shape(1);
+            tl.grid.assign(grid.data(), grid.data() + grid.size());
+            need_finite(tl.grid.data(), grid.size(), "grid");
+            for (int j = 0; j < 6; ++j)
+                for (int64_t i = 1; i < tl.M; ++i)
+                    if (!(tl.grid[j * tl.M + i - 1] <= tl.grid[j * tl.M + i])) tl.grid_sorted = false;
+            const int64_t n = model->n;
+            if (coef.ndim() != 2 || coef.shape(0) != 2 || coef.shape(1) != n)
+                throw py::value_error("coef must be shaped (2, " + std::to_string(n) + "), got " + shape_str(coef));
+            need_finite(coef.data(), coef.size(), "coef");
+            tl.coef.assign(coef.data(), coef.data() + coef.size());
+            const auto two = [](Arr<double> a, const char *name, double *dst) {
+                const std::vector<double> v = vec_f(a, 2, name);
+                dst[0] = v[0];
+                dst[1] = v[1];
+            };
+            two(intercept, "intercept", tl.intercept);
+            two(bias, "bias", tl.bias);
+            two(range, "range", tl.range);
+            two(start, "start", tl.start);
+            two(q0, "q0", tl.q0);
+            two(qd0, "qd0", tl.qd0);
+            if (steps < 1 || steps > (int64_t(1) << 40))
+                throw py::value_error("steps=" + std::to_string(steps) + " is out of range; allowed [1, 2**40]");
+            tl.steps = steps;
+            if (targets.ndim() != 2 || targets.shape(1) != 2 || targets.shape(0) < 1)
+                throw py::value_error("targets must be shaped (R >= 1, 2), got " + shape_str(targets));
+            tl.R = targets.shape(0);
+            tl.targets.assign(targets.data(), targets.data() + targets.size());
+            need_finite(tl.targets.data(), targets.size(), "targets");
+            if (delay < 0) throw py::value_error("delay=" + std::to_string(delay) + " is out of range; allowed [0, inf)");
+            tl.delay = delay;
+            if (substeps < 1 || substeps > 4096) throw py::value_error("substeps must be in [1, 4096]");
+            tl.substeps = substeps;
+            if (!(std::isfinite(h) && h > 0 && h <= 1e3)) throw py::value_error("h=" + num(h) + " is out of range; allowed (0, 1000] s");
+            tl.h = h;
+            {
+                const std::vector<double> a = vec_f(arm, 8, "arm");
+                for (int j = 0; j < 8; ++j) tl.arm[j] = a[j];
+            }
+            const size_t B = cfgs.size();
+            for (size_t b = 0; b < B; ++b) {
+                const std::string name = "configs[" + std::to_string(b) + "]";
+                need_obj(cfgs[b], name, "LsmTrialConfig");
+                fit_config(*model, *cfgs[b], name);
+            }
+            elements({(int64_t)B, steps + 1, 4}, "trials x steps x state");
+            if (record_spikes) elements({(int64_t)B, steps, n}, "trials x steps x neurons");
+            py::array_t<double> command({(py::ssize_t)B, (py::ssize_t)steps + 1, (py::ssize_t)2});
+            py::array_t<double> states({(py::ssize_t)B, (py::ssize_t)steps + 1, (py::ssize_t)4});
+            py::list spikes;
+            std::vector<uint8_t *> sp(B, nullptr);
+            for (size_t b = 0; b < B; ++b) {
+                if (record_spikes) {
+                    auto a = bool_rows(steps, n);
+                    sp[b] = reinterpret_cast<uint8_t *>(a.mutable_data());
+                    spikes.append(a);
+                } else {
+                    spikes.append(py::none());
+                }
+            }
+            double *pc = command.mutable_data(), *ps = states.mutable_data();
+            {
+                py::gil_scoped_release rel;
+                lsm::parallel_for((int64_t)B, threads, [&](int64_t b) {
+                    lsm::Trial tr;
+                    tr.reset(*model, *cfgs[b]);
+                    try {
+                        lsm::run_torque_loop(tl, tr, pc + (size_t)b * (steps + 1) * 2, ps + (size_t)b * (steps + 1) * 4, sp[b]);
+                    } catch (lsm::NonFinite &e) {
+                        e.trial = b;
+                        throw;
+                    }
+                });
+            }
+            return py::make_tuple(command, states, spikes);
+        },
+        py::arg("model"), py::arg("configs"), py::arg("grid"), py::arg("coef"), py::arg("intercept"), py::arg("bias"),
+        py::arg("range"), py::arg("start"), py::arg("steps"), py::arg("q0"), py::arg("qd0"), py::arg("targets"),
+        py::arg("delay"), py::arg("substeps"), py::arg("h"), py::arg("arm"), py::arg("threads") = 1,
+        py::arg("record_spikes") = false,
+        "The chapter-3 torque-driven planar arm's closed loop (lsm::run_torque_loop), B trials on `threads` workers.");
+
+    m.def(
         "lsm_draw_noise",
         [](uint64_t seed, int64_t steps, int64_t n, double sigma, int64_t step0) {
             if (steps < 0 || n < 1 || step0 < 0) throw py::value_error("steps and step0 must be >= 0, n >= 1");

@@ -154,7 +154,11 @@ def chapter3_loops():
     spec = chapter3_spec()
     steps = 150
     out = {}
-    for name in ("native", "reference", "brian2"):
+    # the native kernel's own closed_loop runs this task in its C++ fast path (tests/test_torque_loop.py); here
+    # its host path, whose readout is numpy's, like the other two
+    out["native"] = run_stepwise(backends.get("native"), [spec], _torque_task(steps), [_shared_setup(spec, steps)],
+                                 record_outputs=True, record_spikes=True)
+    for name in ("reference", "brian2"):
         out[name] = backends.get(name).closed_loop([spec], _torque_task(steps), [_shared_setup(spec, steps)],
                                                    record_outputs=True, record_spikes=True)
     return out

@@ -339,6 +339,21 @@ def _nonfinite(e, trial: str) -> NonFiniteError:
     return NonFiniteError(trial, e.step, e.quantity, e.index, e.value, e.liquid)
 
 
+def _torque_form(task: ClosedLoopTask, L: int):
+    """(plant form, input form) when the task is the chapter-3 torque loop the kernel runs in C++: one liquid in
+    ``single`` mode, a plant and input map that describe themselves as ``planar2dof_torque`` and ``reach``
+    (``kernel_form()``, lsmarm.robots.planar2dof.TorquePlant and ReachInputMap) over a 6-group code; else None
+    (the host path)."""
+    pf = getattr(task.plant, "kernel_form", None)
+    mf = getattr(task.input_map, "kernel_form", None)
+    if L != 1 or task.mode != "single" or pf is None or mf is None or task.code.n_groups != 6:
+        return None
+    plant, inputs = pf(), mf()
+    if plant.get("plant") != "planar2dof_torque" or inputs.get("inputs") != "reach":
+        return None
+    return plant, inputs
+
+
 def _trial_name(b: int, trial: Sequence[TrialSetup]) -> str:
     """``setups[b] (seed s)`` (the seeds of the liquids when they differ)."""
     seeds = sorted({st.seed for st in trial}) if trial and all(isinstance(st, TrialSetup) for st in trial) else []
@@ -468,6 +483,10 @@ class NativeBackend(Backend):
         for b, trial in enumerate(setups):
             if len(trial) != L:
                 raise ValueError(f"setups[{b}] must hold one TrialSetup per liquid ({L}), got {len(trial)}")
+        torque = _torque_form(task, L)
+        if torque is not None:
+            return cls._torque_loop(specs[0], task, torque, [t[0] for t in setups], th, record_outputs, record_spikes,
+                                    opts)
         if not task.joint_position:
             return [run_stepwise(cls, specs, task, trial, record_outputs=record_outputs, record_spikes=record_spikes,
                                  threads=1, trial_name=_trial_name(b, trial), **opts)
@@ -496,6 +515,31 @@ class NativeBackend(Backend):
             raise _nonfinite(e, _trial_name(e.trial, setups[e.trial])) from None
         return [ClosedLoopResult(command=command[b], outputs=None if outputs is None else outputs[b],
                                  spikes=None if spikes[b] is None else list(spikes[b]))
+                for b in range(len(cfgs))]
+
+    @classmethod
+    def _torque_loop(cls, spec: LiquidSpec, task: ClosedLoopTask, form: tuple, setups: list, threads: int,
+                     record_outputs: bool, record_spikes: bool, opts: dict) -> list[ClosedLoopResult]:
+        """The chapter-3 torque loop in C++ (``_kernel.lsm_torque_loop``, :func:`_torque_form`); outputs (steps, 1,
+        2) are the commands (mode single)."""
+        plant, inputs = form
+        checked = task.check([spec])
+        code = task.code
+        sem, rule, tau = _parse_options(spec, opts)
+        model = _model(spec, code, sem, rule, tau)
+        grid = np.array([np.asarray(g, dtype=np.float64) for g in code.grids])
+        coef, icpt = checked.readouts[0]
+        cfgs = [_config(model, spec, st, sem, f"setups[{b}][0]") for b, st in enumerate(setups)]
+        try:
+            command, states, spikes = _kernel.lsm_torque_loop(
+                model, cfgs, grid, np.ascontiguousarray(coef), np.asarray(icpt, dtype=np.float64), checked.bias,
+                checked.span, checked.start, checked.steps, plant["q0"], plant["qd0"],
+                np.ascontiguousarray(inputs["targets"], dtype=np.float64), int(inputs["delay"]), int(plant["substeps"]),
+                float(plant["h"]), plant["arm"], threads, bool(record_spikes))
+        except _kernel.NonFiniteError as e:
+            raise _nonfinite(e, _trial_name(e.trial, [[st] for st in setups][e.trial])) from None
+        return [ClosedLoopResult(command=command[b], outputs=command[b][1:, None, :].copy() if record_outputs else None,
+                                 spikes=None if spikes[b] is None else [spikes[b]], state=states[b])
                 for b in range(len(cfgs))]
 
     @classmethod

@@ -367,6 +367,12 @@ class TorquePlant(Plant):
         self.h = self.dt_ms * 1e-3 / int(substeps)
         self.substeps = int(substeps)
 
+    def kernel_form(self) -> dict:
+        """The plant as the native kernel's C++ torque loop takes it (lsmarm.backends.native): the start state,
+        the RK4 steps and their length (s), and the arm's constants L1, L2, LC1, LC2, M1, M2, I1, I2."""
+        return {"plant": "planar2dof_torque", "q0": self.q0, "qd0": self.qd0, "substeps": self.substeps,
+                "h": self.h, "arm": np.array([L1, L2, LC1, LC2, M1, M2, I1, I2])}
+
     def reset(self) -> np.ndarray:
         self.q, self.qd = self.q0.copy(), self.qd0.copy()
         return np.concatenate([self.q, self.qd])
@@ -393,6 +399,10 @@ class ReachInputMap(InputMap):
         if isinstance(delay_steps, bool) or int(delay_steps) != delay_steps or int(delay_steps) < 0:
             raise ValueError(f"delay_steps={delay_steps!r} is out of range; allowed integers in [0, inf)")
         self.delay = int(delay_steps)
+
+    def kernel_form(self) -> dict:
+        """The input map as the native kernel's C++ torque loop takes it: the targets and the delay (steps)."""
+        return {"inputs": "reach", "targets": self.targets, "delay": self.delay}
 
     def reset(self, state) -> None:
         self.history = [np.asarray(state, dtype=np.float64)[:2].copy()]
