@@ -98,3 +98,34 @@ def test_quick_study_is_paired_and_decides(tmp_path, capsys):
     assert res["totals"]["cores"] == 5 * 3 + 5 * 3  # per liquid: 600 neurons on 3 cores, 600 input sources on 3
     md = (tmp_path / "f" / "report.md").read_text()
     assert "## Divergence" in md and "## Resources of the square controller" in md
+
+
+def test_export_replay_is_the_recorded_trial_spike_for_spike(tmp_path):
+    """``make export``'s folder: the replay script's data (its input spike times and per-core noise seeds),
+    run open loop on the emulator with the chip's noise, gives the recorded closed-loop trial's spikes."""
+    from lsmarm import backends
+    from lsmarm.backends import TrialSetup
+    from lsmarm.experiment import Condition
+    from chapters.portability.export import export_outputs
+
+    exp = RowExperiment("d", PortabilityConfig(quick=True), tests=False)
+    rng = np.random.default_rng(3)
+    readouts = {Condition("train", shape="square", liquid=k): _zero_readout() for k in range(5)}
+    for r in readouts.values():
+        r.coef = rng.normal(0, 0.01, r.coef.shape)
+        r.intercept = np.full(4, 0.5)
+    export_outputs(SimpleNamespace(experiment=exp, readouts=readouts), tmp_path)
+    data, rec = np.load(tmp_path / "pynn_network.npz"), np.load(tmp_path / "recorded_spikes.npz")
+    seeds = json.loads((tmp_path / "manifest.json").read_text())["meta"]["trial_seeds"]
+    for k in (0, 4):
+        b = backends.get("spinnaker")(exp.shapes["square"].specs[k], exp.code, noise="chip")
+        b.reset(TrialSetup(seed=seeds[k]))
+        assert b.noise_seeds() == [tuple(x) for x in data[f"liquid{k}.noise_seeds"].tolist()]
+        act = np.full((2000, 4), -1)
+        start, times = data[f"input{k}.start"], data[f"input{k}.times"]
+        for u in range(len(start) - 1):
+            for t in times[start[u]:start[u + 1]]:
+                act[int(round(t / 2.0)), u // exp.code.group_size] = u
+        assert np.array_equal(b.run(act).spikes, rec[f"liquid{k}"])
+    res = json.loads((tmp_path / "resources.json").read_text())
+    assert 0 < res["totals"]["max_budget_fraction"] < 1 and (tmp_path / "pynn_live.py").exists()
