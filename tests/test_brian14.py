@@ -113,3 +113,29 @@ def test_one_reset_value_per_step():
             assert np.all(stp_.v[spk] == st.reset_draws[k, 0])
             seen += 1
     assert seen > 0
+
+
+@pytest.mark.parametrize("stp", [True, False])
+def test_brian2_spike_identical_open_loop(runs, stp):
+    """Brian2 (its own schedule: threshold v > v_thresh and next_allowed <= t, reset_ta(t, first_i)) gives the
+    kernel's spikes with the shared draws."""
+    code = arm2dof_code([-12.0, -2.3], [10.0, 3.4])
+    spec = _spec(stp)
+    sim = backends.get("brian2")(spec, code)
+    sim.reset(_setup(spec))
+    r = sim.run(_inputs(code), filtered=True)
+    assert np.array_equal(r.spikes, runs[("native", stp)].spikes)
+
+
+def test_brian2_own_reset_draws_are_the_kernels():
+    """Without supplied reset draws Brian2 uses the kernel's per-step draws (noise supplied: the same trial)."""
+    code = arm2dof_code([-12.0, -2.3], [10.0, 3.4])
+    spec = _spec(True)
+    st = _setup(spec)
+    own = TrialSetup(seed=st.seed, noise=st.noise, constants=st.constants)
+    a = backends.get("brian2")(spec, code)
+    a.reset(own)
+    b = backends.get("native")(spec, code)
+    b.reset(own)
+    act = _inputs(code)
+    assert np.array_equal(a.run(act).spikes, b.run(act).spikes)

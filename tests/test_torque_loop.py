@@ -92,3 +92,23 @@ def test_rk4_matches_solve_ivp_over_a_whole_trajectory():
                         method="DOP853", rtol=1e-13, atol=1e-13)
         y = sol.y[:, -1]
         assert np.abs(y[:2] - q[k + 1]).max() < 1e-9, k
+
+
+@pytest.mark.parametrize("stp", [True, False])
+def test_brian2_whole_chapter3_trial_matches_the_kernels_c_loop(stp):
+    """A whole 250-step chapter-3 closed-loop trial (the brian1.4 rule, shared noise and reset draws): Brian2
+    through its network operation and the kernel's C++ loop give the same spikes, the torques to rounding."""
+    from lsmarm.backends.native import draw_noise, draw_resets
+    from lsmarm.liquid import trial_constants
+
+    spec = _spec("brian1.4", stp)
+    rng = np.random.default_rng(3)
+    task = _task((rng.normal(0.0, 0.02, (2, 600)), np.array([0.1, -0.05])))
+    st = [TrialSetup(seed=21, noise=draw_noise(21, 250, 600, spec.params.i_noise),
+                     reset_draws=draw_resets(21, 250, 600, spec.params.v_reset),
+                     constants=trial_constants(spec, np.random.default_rng(21)))]
+    fast = NB.closed_loop([spec], task, st, record_spikes=True)
+    b2 = backends.get("brian2").closed_loop([spec], task, st, record_spikes=True)
+    assert np.array_equal(fast.spikes[0], b2.spikes[0])
+    np.testing.assert_allclose(fast.command, b2.command, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast.state, b2.state, rtol=0, atol=1e-10)

@@ -165,7 +165,7 @@ def _check_compatible(specs: Sequence[LiquidSpec]) -> LiquidSpec:
         if s.semantics not in SUPPORTED_SEMANTICS:
             raise ValueError(f"specs[{k}].semantics={s.semantics!r} is not supported by the brian2 backend; "
                              f"choose one of {SUPPORTED_SEMANTICS}")
-        for attr in ("params", "semantics", "stp", "delay_rule", "v_reset_per_spike"):
+        for attr in ("params", "semantics", "stp", "delay_rule", "v_reset_per_spike", "refractory"):
             if getattr(s, attr) != getattr(s0, attr):
                 raise ValueError(f"specs[{k}].{attr}={getattr(s, attr)!r} differs from specs[0]; one Brian2 "
                                  "network needs the same parameters and semantics for every liquid")
@@ -215,6 +215,7 @@ class _BrianNetwork:
         dt = p.dt * ms
         self.dt = dt
         self.per_spike = bool(s0.v_reset_per_spike) and s0.semantics == "exact"
+        self.b14 = s0.semantics == "exact" and s0.refractory == "brian1.4"
         namespace = {
             "tau_m": p.tau_m * ms, "c_m": p.cm * nF, "tau_syn_E": p.tau_syn_E * ms,
             "tau_syn_I": p.tau_syn_I * ms, "v_rest": p.v_rest * mV, "v_thresh": p.v_thresh * mV,
@@ -250,6 +251,23 @@ class _BrianNetwork:
                                     when="after_synapses", order=2, name="liquid_clamp_timer")
             extra = [decay, clamp]
             rec_delay = dt
+        elif self.b14:
+            # Brian 1.4 as it ran (lsmarm.params, refractory "brian1.4"): no hold; a spike needs v > v_thresh and
+            # next_allowed <= t (t = timestep dt in seconds, Brian 1.4's float test); one reset value per step
+            # and liquid (the step's draw for the liquid's first neuron: reset_ta(t, first_i))
+            from ..params import brian14_times
+
+            namespace["b14_gap"] = brian14_times(p)[1] * b2.second
+            eqs = ("dv/dt = ((ie + ii + i_offset + i_noise)/c_m + (v_rest - v)/tau_m) : volt (unless refractory)\n"
+                   "die/dt = -ie/tau_syn_E : amp\ndii/dt = -ii/tau_syn_I : amp\n"
+                   "next_allowed : second\nfirst_i : integer (constant)\n"
+                   + common.replace("ie : amp\n", "").replace("ii : amp\n", ""))
+            G = b2.NeuronGroup(n_tot, eqs, method="exact", threshold="v > v_thresh and next_allowed <= t",
+                               refractory="not alive", reset="v = v_next\nnext_allowed = t + b14_gap",
+                               namespace=namespace, dt=dt, codeobj_class=cls, name="liquid")
+            noise_when, noise_order = "start", 0
+            extra = []
+            rec_delay = None
         else:
             eqs = ("dv/dt = ((ie + ii + i_offset + i_noise)/c_m + (v_rest - v)/tau_m) : volt (unless refractory)\n"
                    "die/dt = -ie/tau_syn_E : amp\ndii/dt = -ii/tau_syn_I : amp\n"
@@ -271,7 +289,10 @@ class _BrianNetwork:
                                               name="liquid_noise_supplied")
         self.noise_supplied.active = False
         self.reset_own = self.reset_supplied = None
-        if self.per_spike:
+        if self.per_spike and self.b14:  # always a TimedArray: supplied rows or the kernel's own draws
+            self.reset_supplied = G.run_regularly("v_next = reset_ta(t, first_i)", when="start", order=1,
+                                                  name="liquid_reset_supplied")
+        elif self.per_spike:
             self.reset_own = G.run_regularly("v_next = v_reset_lo + (v_reset_hi - v_reset_lo)*rand()",
                                              when="start", order=1, name="liquid_reset_own")
             self.reset_supplied = G.run_regularly("v_next = reset_ta(t, i)", when="start", order=1,
@@ -433,7 +454,16 @@ class _BrianNetwork:
         # noise / reset draws
         self.noise_supplied.active = bool(noise_rows)
         self.noise_own.active = not noise_rows
-        if self.per_spike:
+        self._b14_own = None
+        if self.per_spike and self.b14:
+            self._arr("first_i")[:] = np.repeat(off[:-1], np.diff(off))
+            self._arr("next_allowed")[:] = -1.0
+            if not reset_rows:  # the kernel's own per-step draws (lsmarm.backends.native.draw_resets)
+                self._b14_own = [(int(st.seed), spec.n, spec.params.v_reset) for spec, st in zip(self.specs, checked)]
+                reset_rows = self._b14_draws(_MIN_ROWS)
+        elif self.b14:
+            self._arr("next_allowed")[:] = -1.0
+        elif self.per_spike:
             self.reset_supplied.active = bool(reset_rows)
             self.reset_own.active = not reset_rows
         rows_needed = max([a.shape[0] for a in noise_rows + reset_rows] + [1])
@@ -454,6 +484,20 @@ class _BrianNetwork:
         self._seeded = False
         self.step_count = 0
         self.filters = [MembraneFilter(n, dt=self.dt_ms, tau=FILTER_TAU_MS) for n in self.layout.n]
+
+    def _b14_draws(self, rows: int) -> list:
+        """Per liquid (rows, n) reset rows of the "brian1.4" rule's own draws (the kernel's)."""
+        from .native import draw_resets
+
+        return [draw_resets(seed, rows, n, vr) for seed, n, vr in self._b14_own]
+
+    def _extend_b14(self, steps: int) -> None:
+        """Enough rows of the own reset draws for ``steps`` more steps (a larger TimedArray recompiles)."""
+        need = self.step_count + steps
+        if self._b14_own is not None and need > self._rows:
+            rows = _rows_bucket(need)
+            noise = self._noise_ta.values[: self._rows] * 1e9 if self.noise_supplied.active else None
+            self._set_timed_arrays(rows, noise, np.concatenate(self._b14_draws(rows), axis=1))
 
     # ----- running
     def set_inputs(self, active: np.ndarray) -> None:
@@ -493,6 +537,7 @@ class _BrianNetwork:
             self._seeded = True
         else:
             dev.set_random_state(self._rstate)
+        self._extend_b14(steps)
         self._driver = driver
         t0 = time.perf_counter()
         try:
@@ -520,7 +565,8 @@ def _fingerprint(spec: LiquidSpec) -> str:
     h = hashlib.sha256()
     for a in (spec.inhibitory, spec.pre, spec.post, spec.weight, spec.delay_steps(), spec.U, spec.D, spec.F):
         h.update(np.ascontiguousarray(a).tobytes())
-    h.update(repr((spec.params, spec.semantics, spec.stp, spec.delay_rule, spec.v_reset_per_spike)).encode())
+    h.update(repr((spec.params, spec.semantics, spec.stp, spec.delay_rule, spec.v_reset_per_spike,
+                   spec.refractory)).encode())
     return h.hexdigest()
 
 
