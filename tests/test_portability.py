@@ -129,3 +129,29 @@ def test_export_replay_is_the_recorded_trial_spike_for_spike(tmp_path):
         assert np.array_equal(b.run(act).spikes, rec[f"liquid{k}"])
     res = json.loads((tmp_path / "resources.json").read_text())
     assert 0 < res["totals"]["max_budget_fraction"] < 1 and (tmp_path / "pynn_live.py").exists()
+
+
+def test_robustness_rows_pair_the_chapters_conditions():
+    """Chapters 6 / 7 on the emulator: one equivalence row per condition, and the claims computed from the
+    paired costs (synthetic results: the emulator's costs are the float's x 1.01, so every claim holds)."""
+    from lsmarm.experiment import Condition
+    from chapters.portability import robustness
+
+    def fake(scale):
+        tests = {}
+        for system, base in (("modular", 30.0), ("monolithic", 20.0)):
+            for level in robustness.CH6_LEVELS:
+                c = Condition(shape="square", mode=system, level=level)
+                x = base * level + np.arange(30.0)
+                tests[c] = {t: {"dtw": np.float64(x[t] * scale)} for t in range(30)}
+        return SimpleNamespace(tests=tests)
+
+    parts = {"ch6": {"native": fake(1.0), "spinnaker": fake(1.01)}}
+    rows, table = robustness.rows(parts)
+    eq = [r for r in rows if r.kind == "comparison"]
+    claims = [r for r in rows if r.kind == "claim"]
+    assert len(eq) == 6 and all(r.verdict.startswith("equivalent") for r in eq)
+    assert len(claims) == 3 + 2 and all(r.verdict == "holds" for r in claims)
+    assert "square-modular-1.5" in table
+    cfgs = robustness.chapter_configs(0)
+    assert cfgs["ch6"]["spinnaker"].levels == (1.0, 1.5, 2.0) and cfgs["ch7"]["spinnaker"].backend == "spinnaker"

@@ -28,6 +28,8 @@ class PortabilityConfig(ChapterConfig):
     divergence_mm: float = param(5.0, "a pair of trials diverges when its two pen-tip paths are ever farther apart",
                                  unit="mm", low=0.0, low_open=True, high=1000.0)
     packet_loss: float = param(0.01, "packet-loss probability of row c-loss", low=0.0, high=1.0, high_open=True)
+    robustness: bool = param(True, "also run chapter 6's (A_noise 1.0, 1.5, 2.0) and chapter 7's (intact, 1 and 2 "
+                                   "columns removed) key levels on the float kernel and the emulator (not with --quick)")
 
     def check(self) -> None:
         from .experiment import ROWS

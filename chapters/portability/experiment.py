@@ -165,9 +165,12 @@ class Study(Experiment):
             parts[row] = RowExperiment(row, self.config, given).run(out, workers, progress, **options)
         last = next(iter(parts.values()))
         setup = last.experiment.shapes["square"]
-        membrane = membrane_error(setup, self.config.seed)
-        return RunResult(self.config, last.store, self, {}, {}, time.perf_counter() - t0, parts=parts,
-                         extras={"membrane": membrane})
+        extras = {"membrane": membrane_error(setup, self.config.seed)}
+        if self.config.robustness and not self.config.quick:
+            from . import robustness
+
+            extras["robustness"] = robustness.run(self.config.seed, out, workers, progress, self.author_data, **options)
+        return RunResult(self.config, last.store, self, {}, {}, time.perf_counter() - t0, parts=parts, extras=extras)
 
 
 def membrane_error(setup, seed: int = 0, steps: int = 1000) -> dict:

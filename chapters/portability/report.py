@@ -190,6 +190,13 @@ def write_study_report(result: RunResult, folder: str | Path) -> tuple[Path, Pat
                 ("Resources of the square controller", resources_markdown(res)),
                 ("Bee -> SpiNNaker differences", "\n".join(f"- {x}" for x in BEE_DIFFERENCES))]
     report_rows: list[Row] = [p["row"] for p in an["pairs"].values()]
+    if "robustness" in result.extras:
+        from . import robustness
+
+        rrows, rtable = robustness.rows(result.extras["robustness"], cfg.seed)
+        report_rows += rrows
+        sections.insert(3, ("Chapters 6 and 7 on the emulator", robustness.__doc__.split("\n\n", 1)[1].strip()
+                            + "\n\n" + rtable))
     md, js = write_report(folder, "SpiNNaker portability study: the chapter-5 square, five liquids, parallel mode",
                           header, report_rows, sections)
     data = json.loads(js.read_text())
