@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -43,7 +44,7 @@ from .encoding import PopulationCode
 from .liquid import Damage, LiquidSpec
 from .readout import RidgeAccumulator
 from .results import ResultStore, experiment_name
-from .runner import check_workers, child_seeds, run_trials
+from .runner import check_scheduler, check_workers, child_seeds, run_trials, using_scheduler
 
 # --------------------------------------------------------------------------------------------------
 # declared parameters
@@ -565,6 +566,10 @@ class Chapter:
         run = ap.add_argument_group("running")
         run.add_argument("--out", default="results", help="results folder (default results/)")
         run.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+        run.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                         help="run the trials on the Dask scheduler at ADDRESS (tcp://host:8786) instead of the "
+                              "local pool; results are stored here, the same bits (default: LSMARM_SCHEDULER, "
+                              "else the local pool)")
         run.add_argument("--figures", default=None, help="figures and report folder")
         run.add_argument("--no-figures", action="store_true", help="skip the figures (the report is still written)")
         run.add_argument("--author-data", default=None, help="the author's data folder (or set LSMARM_AUTHOR_DATA)")
@@ -611,6 +616,8 @@ class Chapter:
             else:
                 configs = [cfg]
             workers = check_workers(args.workers)
+            scheduler = check_scheduler(args.scheduler if args.scheduler is not None
+                                        else os.environ.get("LSMARM_SCHEDULER"))
             out = Path(args.out)
             if out.exists() and not out.is_dir():
                 raise ValueError(f"--out {out} is a file; give a folder")
@@ -622,7 +629,8 @@ class Chapter:
         for c in configs:
             try:
                 exp = self.experiment(c, args.author_data)
-                result = exp.run(out=out, workers=workers, progress=not args.quiet, repair=args.repair)
+                with using_scheduler(scheduler):
+                    result = exp.run(out=out, workers=workers, progress=not args.quiet, repair=args.repair)
             except (ValueError, FileNotFoundError) as e:
                 print(f"error: {e}", file=sys.stderr)
                 return 2

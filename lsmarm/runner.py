@@ -16,6 +16,15 @@ refuses to add trials computed by other code than the folder's (the store's ``al
 ``LSMARM_RESUME_ACROSS_CODE_CHANGE=1`` allow it, recorded in the manifest). Pool workers die with the
 run's process (Linux ``PR_SET_PDEATHSIG``; elsewhere a watchdog thread), so a killed run leaves no
 worker computing for nobody.
+
+A Dask cluster can run the trials instead of the local pool (``scheduler="tcp://host:8786"``, or
+:func:`using_scheduler` around a run, which is what a chapter's ``--scheduler`` / ``LSMARM_SCHEDULER``
+does): each batch becomes one Dask task, the process that owns the store stores every batch once, as it
+arrives, and the stored batches are those the local pool stores (same trials per batch, same seeds, same
+bits). A worker that dies loses only its running tasks: the scheduler gives them to another worker (its
+``distributed.scheduler.allowed-failures`` retries), and a batch whose result never arrives is not
+stored, so a rerun computes it. Each worker checks, once, that it runs this process's code (the
+result store's fingerprint: sources, kernel, defaults, library versions) and refuses the task otherwise.
 """
 
 from __future__ import annotations
@@ -27,14 +36,16 @@ import signal
 import sys
 import threading
 import time
+from contextlib import contextmanager
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .results import ResultStore, iter_batches
+from .results import ResultStore, _unit_files, code_fingerprint, iter_batches
 
 _CONTEXT: Any = None
+_SCHEDULER: str | None = None
 
 
 def _name_key(name: str) -> int:
@@ -130,11 +141,127 @@ def _abandon(pool: ProcessPoolExecutor) -> None:
             pass
 
 
+def check_scheduler(address: str | None) -> str | None:
+    """Validate a Dask scheduler address (None or "" = the local pool): ``tcp://host:port``, ``host:port``
+    or another ``protocol://`` address distributed understands."""
+    if address is None or address == "":
+        return None
+    if not isinstance(address, str) or any(c.isspace() for c in address) or (
+            "://" not in address and ":" not in address):
+        raise ValueError(f"scheduler={address!r} is not a Dask scheduler address; allowed 'tcp://host:port', "
+                         "'host:port' or another protocol://address (empty for the local pool)")
+    return address
+
+
+@contextmanager
+def using_scheduler(address: str | None):
+    """Within this block, :func:`run_trials` calls that name no scheduler run on the Dask scheduler at
+    ``address`` (None: the local pool). A chapter's ``--scheduler`` sets it for the whole chapter."""
+    global _SCHEDULER
+    address = check_scheduler(address)
+    before = _SCHEDULER
+    _SCHEDULER = address
+    try:
+        yield address
+    finally:
+        _SCHEDULER = before
+
+
+def current_scheduler() -> str | None:
+    """The scheduler :func:`run_trials` uses when it is given none (set by :func:`using_scheduler`)."""
+    return _SCHEDULER
+
+
+_WORKER_CODE: dict[str, list[str]] = {}
+
+
+def _code_mismatch(expected: Mapping) -> list[str]:
+    """How this process's code differs from ``expected`` (the fingerprint of the process owning the store),
+    computed once per worker process: the fixed parts, and every source file the owner hashed (this
+    worker's copy of each unit of code the owner's fingerprint covers)."""
+    key = str(expected.get("id"))
+    if key not in _WORKER_CODE:
+        mine = code_fingerprint()
+        diffs = [f"{k}: {expected.get(k)!r} here {mine.get(k)!r}"[:300] for k in
+                 ("package", "numerics", "kernel", "model_defaults", "backends", "dependencies")
+                 if expected.get(k) != mine.get(k)]
+        theirs = expected.get("sources", {})
+        units = {f"chapters.{f.split('/')[1]}" if f.startswith("chapters/") and f.count("/") >= 2
+                 else f.split("/")[0] for f in theirs}
+        ours: dict = {}
+        for unit in sorted(units):
+            ours.update(_unit_files(unit))
+        diffs += [f"{f}: {h} here {ours.get(f)}" for f, h in theirs.items() if ours.get(f) != h]
+        diffs += [f"{f}: none there, {h} here" for f, h in ours.items() if f not in theirs]
+        _WORKER_CODE[key] = diffs
+    return _WORKER_CODE[key]
+
+
+def _dask_batch(fn: Callable, context: Any, condition: Mapping, items: Sequence[tuple[int, int]], code: Mapping):
+    """One batch as a Dask task: the same trials as the local pool's :func:`_run_batch`, after checking
+    that this worker runs the store owner's code."""
+    diffs = _code_mismatch(code)
+    if diffs:
+        import socket
+
+        raise RuntimeError(f"Dask worker on {socket.gethostname()} (pid {os.getpid()}) runs other code than the "
+                           f"process that owns the result store ({len(diffs)} difference(s), e.g. "
+                           f"{'; '.join(diffs[:3])}): install the same revision there")
+    return {t: fn(context, condition, t, seed) for t, seed in items}
+
+
+def _identity(x: Any) -> Any:
+    return x
+
+
+def _run_on_dask(address: str, fn: Callable, store: ResultStore, context: Any, conditions: Mapping,
+                 todo: list, bar) -> int:
+    """Run the batches ``todo`` as Dask tasks on the scheduler at ``address``; store each as it arrives.
+    Returns the number of workers the cluster had at the start."""
+    try:
+        from distributed import Client, as_completed as dask_completed
+    except ImportError:  # pragma: no cover - the distributed extra is not installed
+        raise ValueError(f"scheduler={address!r} needs the Dask cluster executor: pip install "
+                         "'lsmarm[distributed]'") from None
+    try:
+        client = Client(address, set_as_default=False, timeout=float(os.environ.get("LSMARM_SCHEDULER_TIMEOUT", 20)))
+    except (OSError, TimeoutError) as e:
+        raise ValueError(f"scheduler={address!r}: no Dask scheduler answers there ({e})") from None
+    futures: dict = {}
+    try:
+        n_workers = len(client.scheduler_info().get("workers", {}))
+        code = code_fingerprint()
+        # the context as a task (not scattered data): if every worker holding it dies, it is computed again
+        ctx = client.submit(_identity, context, key=f"lsmarm-context-{store.experiment}-{time.time_ns()}", pure=False)
+        for name, items in todo:
+            f = client.submit(_dask_batch, fn, ctx, conditions[name], items, code, pure=False,
+                              key=f"lsmarm-{store.experiment}-{name}-{items[0][0]}-{items[-1][0]}-{time.time_ns()}")
+            futures[f] = (name, items)
+        stored: set = set()
+        for fut in dask_completed(list(futures), loop=client.loop):
+            name, items = futures[fut]
+            results = fut.result()
+            tag = (name, tuple(t for t, _ in items))
+            if tag in stored:  # pragma: no cover - as_completed yields a future once; guard regardless
+                continue
+            store.save_batch(name, results)
+            stored.add(tag)
+            fut.release()
+            if bar:
+                bar.update(len(items))
+        return n_workers
+    except BaseException:
+        client.cancel(list(futures))  # an error or Ctrl-C: do not leave the cluster computing for nobody
+        raise
+    finally:
+        client.close()
+
+
 def run_trials(fn: Callable[[Any, Mapping, int, int], Mapping[str, Any]], store: ResultStore, context: Any,
                conditions: Mapping[str, Mapping], n_trials: int | Mapping[str, int], workers: int | None = None,
                batch_size: int = 4, progress: bool = True, root_seed: int = 0,
                desc: str | None = None, seed_key: str | None = None,
-               repair: bool = False) -> dict[str, dict[int, dict[str, np.ndarray]]]:
+               repair: bool = False, scheduler: str | None = None) -> dict[str, dict[int, dict[str, np.ndarray]]]:
     """Run ``n_trials`` trials of every condition, resuming from ``store``; return all stored results.
 
     fn: a top-level (picklable) function ``fn(context, condition, trial, seed)``. context: data every trial
@@ -145,8 +272,11 @@ def run_trials(fn: Callable[[Any, Mapping, int, int], Mapping[str, Any]], store:
     repair: set aside the stored batches of these conditions that fail their checks (corrupt, missing,
     foreign; or all, when the manifest is missing or unreadable) and compute exactly their trials again;
     without it such batches raise :class:`~lsmarm.results.StoreIntegrityError` naming them.
+    scheduler: a Dask scheduler's address to run the batches on instead of the local pool (default: the
+    one :func:`using_scheduler` set, or none); ``workers`` is then the cluster's.
     """
     workers = check_workers(workers)
+    scheduler = check_scheduler(scheduler) or _SCHEDULER
     if batch_size < 1:
         raise ValueError(f"batch_size={batch_size} is out of range; allowed [1, inf)")
     counts = {}
@@ -178,7 +308,9 @@ def run_trials(fn: Callable[[Any, Mapping, int, int], Mapping[str, Any]], store:
         bar = tqdm(total=total, desc=desc or store.experiment, unit="trial")
     t0 = time.perf_counter()
     try:
-        if workers == 1 or len(todo) <= 1:
+        if scheduler is not None and todo:
+            workers = _run_on_dask(scheduler, fn, store, context, conditions, todo, bar)
+        elif workers == 1 or len(todo) <= 1:
             _init_worker(context)
             for name, items in todo:
                 store.save_batch(name, _run_batch(fn, conditions[name], items))
@@ -204,6 +336,8 @@ def run_trials(fn: Callable[[Any, Mapping, int, int], Mapping[str, Any]], store:
             bar.close()
     if total or repaired:
         info = {"trials_run": total, "workers": workers, "seconds": round(time.perf_counter() - t0, 3)}
+        if scheduler is not None and total:
+            info["scheduler"] = scheduler
         if repaired:
             info["repaired"] = [p.describe() for p in repaired]
         store.note(**info)
