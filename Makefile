@@ -93,10 +93,10 @@ equivalence: install ## backend equivalence suite and report in figures/equivale
 reliability: install ## result store and runner probes (SIGKILLs, concurrent writers, code changes, damaged files): figures/reliability/
 	$(PY) -m lsmarm.reliability --out figures/reliability
 
-spinnaker: install ## SpiNNaker portability study (square, rows a-d): report in figures/spinnaker/
+spinnaker: install ## SpiNNaker portability study: paired float / fixed-point rows of the square (chip noise, host latency, packet loss; chapters 6-7 key levels), TOST verdicts, resources: figures/spinnaker/
 	$(PY) -m chapters.portability --out $(OUT) --figures figures/spinnaker $(if $(WORKERS),--workers $(WORKERS))
 
-export: install ## the trained square controller as a SpiNNaker description + PyNN script in figures/spinnaker/export/
+export: install ## the trained square controller as a SpiNNaker description, the replay and live PyNN scripts and its resources in figures/spinnaker/export/
 	$(PY) -m chapters.portability.export --out $(OUT) --figures figures/spinnaker/export $(if $(WORKERS),--workers $(WORKERS))
 
 clean: ## remove the build, the venv, results and regenerated figures
