@@ -6,11 +6,12 @@ STAMP    := $(VENV)/.lsmarm-installed
 OUT      ?= results
 WORKERS  ?=
 SEEDS    ?=
+SCHEDULER ?=
 AUTHOR_DATA ?= $(if $(wildcard ../shared/author-data),../shared/author-data,)
 export LSMARM_AUTHOR_DATA ?= $(AUTHOR_DATA)
 export MPLBACKEND ?= Agg
 
-.PHONY: help install test test-slow demo chapter3 chapter4 chapter5 chapter6 chapter7 figures bench \
+.PHONY: help install test test-slow demo thesis chapter3 chapter4 chapter5 chapter6 chapter7 figures bench \
         equivalence spinnaker export clean mutants reliability spinnaker-env
 
 help: ## list the targets
@@ -54,6 +55,9 @@ mutants: install ## the mutation check: curated mutations of critical formulas, 
 
 demo: install ## quick chapter-5 demo: the square, parallel vs serial, reduced training
 	$(PY) -m chapters.ch5 --demo --out $(OUT) $(if $(WORKERS),--workers $(WORKERS))
+
+thesis: install ## every chapter (3-7) and the portability study at the thesis's counts, each resuming, then the top-level report figures/thesis/report.{md,json}; SCHEDULER=tcp://host:8786 runs the trials on a Dask cluster
+	$(PY) -m chapters.thesis --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SCHEDULER),--scheduler $(SCHEDULER))
 
 chapter3: install ## chapter 3 at the thesis's counts (sets A-M, brian1.4 refractoriness): figures/ch3/; and the key rows with the thesis's text's hold: figures/ch3/hold/
 	$(PY) -m chapters.ch3 --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SEEDS),--seeds $(SEEDS))

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
 import statistics
 import sys
 import time
@@ -33,6 +35,7 @@ CASES = {
     "closed_single_1000": "1000-step closed-loop 'single' trial with readout",
     "closed_parallel5_2000": "2000-step closed-loop 'parallel' trial of five liquids",
     "batch_single_1000": "batch of 8 closed-loop 'single' 1000-step trials: ms per trial on 1 and 2 threads",
+    "closed_ch3_250": "250-step chapter-3 closed-loop trial: the torque-driven planar arm, STP, brian1.4 rule",
 }
 TARGETS_MS = {"open_loop_1000": 1.5, "closed_single_1000": 2.0, "closed_parallel5_2000": 25.0}
 
@@ -81,6 +84,27 @@ class Context:
     def inputs(self, T: int = 1000) -> np.ndarray:
         t = np.linspace(0, 2 * np.pi, T)[:, None]
         return self.code.indices(0.9 * np.sin(t * np.array([1.0, 2.0, 1.5, 0.5])))
+
+    def chapter3(self):
+        """Chapter 3's Set B liquid (STP, i_noise and i_offset / 10, the brian1.4 rule) and a 250-step task of
+        line 1: the arm, the reach input map, a readout of small random weights."""
+        from .backends.protocol import ClosedLoopTask
+        from .encoding import arm2dof_code
+        from .liquid import brian_era_liquid
+        from .params import BRIAN_ERA_PARAMS
+        from .robots.planar2dof import ReachInputMap, TorquePlant, teacher
+
+        p = BRIAN_ERA_PARAMS.replace(i_noise=0.1, i_offset=(1.35, 1.45))
+        spec = brian_era_liquid(93200, p, stp=True, refractory="brian1.4")
+        tch = [teacher(n) for n in (1, 2, 3, 4)]
+        taus = np.concatenate([t.tau for t in tch])
+        rng = np.random.default_rng(0)
+        task = ClosedLoopTask(code=arm2dof_code(taus.min(0), taus.max(0)),
+                              readouts=[(rng.normal(0, 0.02, (2, 600)), np.zeros(2))], bias=np.zeros(2),
+                              range_=np.ones(2), start=np.zeros(2), steps=250, mode="single",
+                              plant=TorquePlant(tch[0].q[0], substeps=2),
+                              input_map=ReachInputMap(np.tile(tch[0].xy[-1], (250, 1)), 100))
+        return spec, task
 
     def task(self, L: int, mode: str, steps: int):
         from .backends.protocol import ClosedLoopTask
@@ -147,9 +171,21 @@ def _native_batch(ctx):
     return {"threads": {1: make(1), 2: make(2)}, "per_call_trials": B}
 
 
+def _chapter3(ctx, backend_cls):
+    from .backends.protocol import TrialSetup
+
+    spec, task = ctx.chapter3()
+    seeds = iter(range(10 ** 9))
+
+    def run():
+        backend_cls.closed_loop([spec], task, [TrialSetup(seed=next(seeds))])
+
+    return run
+
+
 FLOOR_SHAPES = {"open_loop_1000": (600, 1000, 1), "open_loop_1000_spikes": (600, 1000, 1),
                 "closed_single_1000": (600, 1000, 2), "closed_parallel5_2000": (3000, 2000, 2),
-                "batch_single_1000": (600, 1000, 2)}
+                "batch_single_1000": (600, 1000, 2), "closed_ch3_250": (600, 250, 2)}
 """(neurons, steps, noise rows drawn at a time, as the case's trials draw them) of each case's floor."""
 
 
@@ -178,6 +214,7 @@ def _register_backend(name: str, get_cls: Callable) -> None:
     register("open_loop_1000_spikes", name)(lambda ctx: _open(ctx, get_cls(), filtered=False))
     register("closed_single_1000", name)(lambda ctx: _closed(ctx, 1, "single", 1000, get_cls()))
     register("closed_parallel5_2000", name)(lambda ctx: _closed(ctx, 5, "parallel", 2000, get_cls()))
+    register("closed_ch3_250", name)(lambda ctx: _chapter3(ctx, get_cls()))
 
 
 _register_backend("native", _native)
@@ -328,6 +365,32 @@ def format_table(records: list) -> str:
     return "\n".join(lines)
 
 
+def machine() -> dict:
+    """The machine a run ran on: CPU model, logical cores (and how many this process may use), the kernel's
+    instruction set, the platform, Python and the load average at the time (wall times depend on it)."""
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        from . import _kernel
+
+        isa = _kernel.lsm_set_isa("auto")
+    except Exception as e:  # the kernel is not built: say so rather than guess
+        isa = f"n/a ({type(e).__name__})"
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - non-Linux
+        usable = os.cpu_count()
+    load = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
+    return {"cpu": model, "cores": os.cpu_count(), "usable_cores": usable, "isa": isa, "machine": platform.machine(),
+            "platform": platform.platform(), "python": platform.python_version(), "load_average": load}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="figures/bench", help="folder for bench.json (default figures/bench)")
@@ -347,7 +410,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     from . import _kernel
 
-    meta = {"isa": _kernel.lsm_set_isa("auto"), "time": time.strftime("%Y-%m-%d %H:%M:%S")}
+    meta = {"isa": _kernel.lsm_set_isa("auto"), "time": time.strftime("%Y-%m-%d %H:%M:%S"), "machine": machine()}
     for r in recs:
         r.setdefault("meta", meta)
     (out / "bench.json").write_text(json.dumps(recs, indent=1))

@@ -95,7 +95,8 @@ def test_the_contract_sees_an_upward_import(tmp_path, monkeypatch):
     assert any("_layering_probe.py:2 imports chapters.ch5" in x for x in v)
 
 
-@pytest.mark.parametrize("pkg", ["chapters.ch3", "chapters.ch4", "chapters.ch5", "chapters.ch6", "chapters.ch7", "chapters.portability"])
+@pytest.mark.parametrize("pkg", ["chapters.ch3", "chapters.ch4", "chapters.ch5", "chapters.ch6", "chapters.ch7", "chapters.portability",
+                                 "chapters.thesis"])
 def test_chapters_have_no_argument_parsing_or_training_loop(pkg):
     """A chapter composes library pieces: no argparse, no seed derivation, no loop over training trials."""
     folder = ROOT.joinpath(*pkg.split("."))
