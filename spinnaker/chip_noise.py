@@ -218,27 +218,19 @@ def _compose(a: list[int], b: list[int]) -> list[int]:
     return [_apply(a, c) for c in b]
 
 
-def kiss_stream(seed, count: int, lane: int = 512) -> np.ndarray:
+def kiss_stream(seed, count: int, lane: int = 128) -> np.ndarray:
     """(count,) uint32: the same outputs as :func:`kiss_sequential`, generated in lanes of ``lane`` steps."""
     return kiss_streams([seed], count, lane)[0]
 
 
-def kiss_streams(seeds, count: int, lane: int = 512) -> np.ndarray:
+def kiss_streams(seeds, count: int, lane: int = 128) -> np.ndarray:
     """(len(seeds), count) uint32: :func:`kiss_stream` of every 4-word state in ``seeds``, side by side."""
     count = int(count)
     if count < 0:
         raise ValueError(f"count={count} is out of range; allowed [0, inf)")
     lane = max(1, min(int(lane), count or 1))
     n_lanes = max(1, -(-count // lane))
-    step = _jump_maps(lane)
-    starts = []
-    for sd in seeds:
-        st = [tuple(int(v) for v in sd)]
-        for _ in range(n_lanes - 1):
-            st.append(step(st[-1]))
-        starts += st
-    st = np.array(starts, dtype=np.uint64).reshape(-1, 4).T  # (4, streams x lanes)
-    x, y, z, c = st[0].copy(), st[1].copy(), st[2].copy(), st[3].copy()
+    x, y, z, c = _lane_starts(seeds, n_lanes, lane)
     m = np.uint64(_M32)
     out = np.empty((lane, x.shape[0]), dtype=np.uint32)
     a, ci, mwc = np.uint64(LCG_A), np.uint64(LCG_C), np.uint64(MWC_A)
@@ -255,19 +247,47 @@ def kiss_streams(seeds, count: int, lane: int = 512) -> np.ndarray:
         t_lo = (lo & m) + ((hi & lo16) << s16)
         z = t_lo & m
         c = (lo >> s32) + (hi >> s16) + (t_lo >> s32)
-        out[i] = (x + y + z) & m
+        out[i] = x + y + z                     # the uint32 store keeps the low 32 bits
     # out[i, stream * n_lanes + j] is step j * lane + i of the stream
     out = out.reshape(lane, len(seeds), n_lanes).transpose(1, 2, 0).reshape(len(seeds), -1)
     return out[:, :count]
 
 
+def _lane_starts(seeds, n_lanes: int, lane: int):
+    """(x, y, z, c) uint64 arrays (streams x lanes, stream-major): lane j of a stream starts j * lane steps
+    after its seed. Built by doubling: the lanes known so far are jumped ahead by their count x lane."""
+    st = np.array([[int(v) for v in sd] for sd in seeds], dtype=np.uint64).reshape(-1, 4)
+    X, Y = st[:, :1].copy(), st[:, 1:2].copy()
+    W = np.array([[(int(sd[3]) << 32) + int(sd[2])] for sd in seeds], dtype=object).reshape(-1, 1)
+    m = np.uint64(_M32)
+    have = 1
+    while have < n_lanes:
+        k = min(have, n_lanes - have)
+        A, C, cols, pw = _jump_params(lane * have)
+        x = (np.uint64(A) * X[:, :k] + np.uint64(C)) & m
+        y = np.zeros_like(Y[:, :k])
+        for j, col in enumerate(cols):
+            y ^= np.where((Y[:, :k] >> np.uint64(j)) & np.uint64(1), np.uint64(col), np.uint64(0))
+        w = (W[:, :k] * pw) % MWC_M
+        X, Y, W = np.hstack([X, x]), np.hstack([Y, y]), np.hstack([W, w])
+        have += k
+    z = np.array([int(v) & _M32 for v in W.reshape(-1)], dtype=np.uint64)
+    c = np.array([int(v) >> 32 for v in W.reshape(-1)], dtype=np.uint64)
+    return X.reshape(-1), Y.reshape(-1), z, c
+
+
 def kiss_jump(seed, n: int) -> tuple[int, int, int, int]:
     """The 4-word state after ``n`` steps of ``mars_kiss64_seed`` from ``seed``."""
-    return _jump_maps(int(n))(tuple(int(v) for v in seed))
+    A, C, cols, pw = _jump_params(int(n))
+    x, y, z, c = (int(v) for v in seed)
+    w = (pw * ((c << 32) + z)) % MWC_M
+    return (A * x + C) & _M32, _apply(cols, y), w & _M32, w >> 32
 
 
-def _jump_maps(n: int):
-    """A function state -> state after ``n`` steps, with the powers precomputed."""
+@functools.lru_cache(maxsize=64)
+def _jump_params(n: int) -> tuple[int, int, tuple, int]:
+    """The jump of ``n`` steps: x -> A x + C (mod 2^32), y -> the xorshift matrix's n-th power (32 column
+    images), w = c 2^32 + z -> pw w mod (a 2^32 - 1)."""
     A, C = 1, 0
     pa, pc = LCG_A, LCG_C
     k = n
@@ -284,14 +304,7 @@ def _jump_maps(n: int):
             res = _compose(base, res)
         base = _compose(base, base)
         k >>= 1
-    pw = pow(MWC_A, n, MWC_M)
-
-    def step(state):
-        x, y, z, c = state
-        w = (pw * ((c << 32) + z)) % MWC_M
-        return (A * x + C) & _M32, _apply(res, y), w & _M32, w >> 32
-
-    return step
+    return A, C, tuple(res), pow(MWC_A, n, MWC_M)
 
 
 def core_currents(seeds, ticks: int, sizes, mean_raw: int, stdev_raw: int) -> list[np.ndarray]:
@@ -301,14 +314,13 @@ def core_currents(seeds, ticks: int, sizes, mean_raw: int, stdev_raw: int) -> li
     sizes = [int(n) for n in sizes]
     if len(seeds) != len(sizes):
         raise ValueError(f"seeds must hold one state per core ({len(sizes)}), got {len(seeds)}")
-    u = kiss_streams(seeds, int(ticks) * max(sizes, default=0)).astype(np.int64)
+    u = kiss_streams(seeds, int(ticks) * max(sizes, default=0))
     tab = norminv_table()
     out = []
     for c, n in enumerate(sizes):
         z = tab[u[c, : int(ticks) * n] >> 16]
-        cur = (int(stdev_raw) * z) >> 15
-        cur = ((cur + int(mean_raw) + (1 << 31)) % (1 << 32)) - (1 << 31)
-        out.append(cur.reshape(int(ticks), n).astype(np.int32))
+        cur = ((int(stdev_raw) * z) >> 15) + int(mean_raw)
+        out.append(cur.reshape(int(ticks), n).astype(np.int32))  # int64 -> int32 keeps the low bits: the wrap
     return out
 
 
