@@ -112,3 +112,15 @@ def test_brian2_whole_chapter3_trial_matches_the_kernels_c_loop(stp):
     assert np.array_equal(fast.spikes[0], b2.spikes[0])
     np.testing.assert_allclose(fast.command, b2.command, rtol=0, atol=1e-12)
     np.testing.assert_allclose(fast.state, b2.state, rtol=0, atol=1e-10)
+
+
+def test_bench_has_the_chapter3_row(tmp_path):
+    """make bench times the 250-step chapter-3 closed loop against its floor (the numbers are not asserted)."""
+    import json
+
+    from lsmarm import bench
+
+    assert bench.main(["--backends", "native", "--cases", "closed_ch3_250", "--runs", "1", "--out", str(tmp_path)]) == 0
+    by = {(r["case"], r["backend"]): r for r in json.loads((tmp_path / "bench.json").read_text())}
+    r = by["closed_ch3_250", "native"]
+    assert r["ms_per_trial"] > 0 and r["floor_ratio"] > 0 and by["closed_ch3_250", "floor"]["ms_per_trial"] > 0

@@ -1,8 +1,9 @@
 """Chapter 3's figures (thesis numbering; PNG and PDF): the methods figures that come from data (3.3 workspace,
-3.4 paths, 3.6 torques, 3.7 input weights, 3.9/3.11 readout weights and their histogram, 3.13 generalisation
-targets) and the results figures (3.16 NCE by set, 3.17 Set B's paths, 3.18 speed, 3.19 error over time,
-3.20 firing, 3.22 noise x decimation grid, 3.25 readout decimation, 3.26 generalisation, 3.30 Group 2, 3.32
-Set K's paths)."""
+3.4 paths, 3.5 arm poses, 3.6 torques, 3.7 input weights, 3.8 input indices, 3.9/3.11 readout weights and
+their histogram, 3.13 generalisation targets) and the results figures 3.15-3.35 (NCE by set and line,
+Set B's paths, speed and error over time, firing, STP, the noise x decimation grid and paths, readout
+decimation, generalisation, Group 2 and Set K's torques). Not drawn: 3.10/3.12 (a readout trained without
+noise) and 3.14 (the readout's fit on its training trials)."""
 
 from __future__ import annotations
 
@@ -223,6 +224,107 @@ def fig_bars(groups: dict, folder, name: str, title: str, xlabel: str):
     return _save(fig, folder, name)
 
 
+def fig_arm_poses(exp, folder):
+    """Figure 3.5: the arm along each line (every 50 ms)."""
+    plt = _plt()
+    from lsmarm.robots.planar2dof import elbow_position, forward_kinematics
+
+    fig, ax = plt.subplots(figsize=(5, 5))
+    for n, t in exp.teachers[500.0].items():
+        for q in t.q[::25]:
+            e, h = elbow_position(q), forward_kinematics(q)
+            ax.plot([0, e[0], h[0]], [0, e[1], h[1]], "-o", color=COLORS[n], lw=0.8, ms=2, alpha=0.7)
+    ax.set(xlabel="x (m)", ylabel="y (m)", title="Figure 3.5: arm poses along the lines (every 50 ms)", aspect="equal")
+    return _save(fig, folder, "fig3_05_arm_poses")
+
+
+def fig_input_indices(exp, result, folder):
+    """Figure 3.8: where the inputs land in the liquid (excitatory neurons of each group's slice)."""
+    plt = _plt()
+    from lsmarm.liquid import brian_era_liquid
+
+    spec = brian_era_liquid(result.config.liquid_seed)
+    proj = exp.codes[500.0].projection(spec.inhibitory)
+    fig = plt.figure(figsize=(7, 4.5))
+    ax = fig.add_subplot(projection="3d")
+    pos = spec.positions
+    for g in range(6):
+        a, b = proj.start[g * 50], proj.start[(g + 1) * 50]
+        tgt = np.unique(proj.post[a:b])
+        ax.scatter(*pos[tgt].T, s=6, label=exp.codes[500.0].names[g])
+    ax.set(xlabel="x (grid)", ylabel="y (grid)", zlabel="z (grid)", title="Figure 3.8: neurons receiving each input group")
+    ax.legend(fontsize=6)
+    return _save(fig, folder, "fig3_08_input_indices")
+
+
+def fig_per_line(groups: dict, folder, name: str, title: str):
+    """NCE per line (or generalisation line) for each set: mean +- SE."""
+    plt = _plt()
+    if not groups:
+        return []
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    sets = list(groups)
+    keys = list(next(iter(groups.values())))
+    for i, k in enumerate(keys):
+        v = [groups[s][k] for s in sets]
+        ax.errorbar(np.arange(len(sets)) + 0.8 * (i / max(len(keys) - 1, 1) - 0.5) * 0.8, [x.mean() for x in v],
+                    [sem(x) for x in v], fmt="o", capsize=2, ms=3, label=str(k))
+    ax.set_xticks(np.arange(len(sets)), sets)
+    ax.set(xlabel="parameter set", ylabel="NCE (unitless)", title=title)
+    ax.legend(fontsize=6, ncol=4)
+    return _save(fig, folder, name)
+
+
+def fig_decimation_paths(result, a, folder):
+    """Figures 3.23 (Set B's mean paths by killed neurons, 1x) and 3.24 (the noise x decimation diagonal)."""
+    from .experiment import field
+
+    cfg = result.config
+    exp = result.experiment
+    if "B" not in a["group1"]:
+        return []
+    plt = _plt()
+    out = []
+    diag = list(zip(cfg.noise_levels, cfg.kill_levels))
+    for name, cells, title in (("fig3_23_paths_decimation_setB", [(1.0, k) for k in cfg.kill_levels],
+                                "Figure 3.23: Set B by killed neurons (1x)"),
+                               ("fig3_24_paths_diagonal_setB", diag, "Figure 3.24: Set B, noise x decimation diagonal")):
+        fig, axs = plt.subplots(1, len(cells), figsize=(4 * len(cells), 4), squeeze=False)
+        for ax, (x, k) in zip(axs[0], cells):
+            for n in LINES:
+                h = field(result, "hand", shape=f"line{n}", mode="B", noise=float(x), kill=int(k))
+                m = h.mean(axis=0)
+                e = h.std(axis=0, ddof=1) / np.sqrt(len(h))
+                ax.plot(m[:, 0], m[:, 1], "b", lw=1.2)
+                ax.fill_between(m[:, 0], m[:, 1] - e[:, 1], m[:, 1] + e[:, 1], color="r", alpha=0.3)
+                t = exp.teachers[500.0][n]
+                ax.plot(t.xy[::25, 0], t.xy[::25, 1], "ko", ms=3, mfc="none")
+            ax.set(xlabel="x (m)", ylabel="y (m)", title=f"{x:g}x, {k} killed", aspect="equal")
+        fig.suptitle(title)
+        out += _save(fig, folder, name)
+    return out
+
+
+def fig_torques_set(a, exp, s: str, folder):
+    """Figure 3.34: the torques a Group-2 set generated in its tests, against the teacher's."""
+    plt = _plt()
+    if s not in a["group2"]:
+        return []
+    fig, axs = plt.subplots(2, 4, figsize=(14, 5.5), sharex=True)
+    for i, n in enumerate(LINES):
+        tq = a["group2"][s]["torque"][n]
+        t = exp.teachers[SETS[s].mt_ms][n]
+        tt = np.arange(tq.shape[1]) * DT_MS
+        for j in range(2):
+            for tr in tq:
+                axs[j, i].plot(tt, tr[:, j], lw=0.6)
+            axs[j, i].plot(t.t_ms, t.tau[:, j], "k--", lw=1)
+            axs[j, i].set(ylabel=f"torque {j + 1} (N m)", title=f"line {n}" if j == 0 else "")
+        axs[1, i].set_xlabel("time (ms)")
+    fig.suptitle(f"Figure 3.34: Set {s}'s test torques (dashed: teacher)")
+    return _save(fig, folder, f"fig3_34_torques_set{s}")
+
+
 def make_all(result, a: dict, folder: Path) -> list[Path]:
     exp = result.experiment
     cfg = result.config
@@ -231,7 +333,16 @@ def make_all(result, a: dict, folder: Path) -> list[Path]:
     if 500.0 in exp.teachers:
         out += fig_workspace(exp, folder) + fig_torques(exp, folder) + fig_gen_targets(exp, folder)
         out += fig_inputs_readout(exp, result, folder)
+        out += fig_arm_poses(exp, folder) + fig_input_indices(exp, result, folder)
     out += fig_nce_by_set(a, folder)
+    stp = {s: {"cumulative": a["group1"][s]["cells"][(1.0, 0)]["all"]} for s in ("C", "D", "H", "I") if s in a["group1"]}
+    out += fig_per_line(stp, folder, "fig3_21_stp", "Figure 3.21: STP on (C, H) and off (D, I), cumulative NCE")
+    out += fig_decimation_paths(result, a, folder)
+    out += fig_per_line({s: v["lines"] for s, v in a["gen"].items()}, folder, "fig3_27_generalisation_lines",
+                        "Figure 3.27: generalisation NCE per line")
+    out += fig_per_line({s: v["lines"] for s, v in a["group2"].items()}, folder, "fig3_31_group2_lines",
+                        "Figure 3.31: Group 2 NCE per line")
+    out += fig_torques_set(a, exp, "K", folder)
     if "B" in a["group1"]:
         d = a["group1"]["B"]["intact"]
         out += fig_paths({n: d[n]["hand"] for n in LINES}, exp.teachers[500.0], folder, "fig3_17_paths_setB",
