@@ -3,10 +3,10 @@ key levels run on the float kernel (their thesis runs) and on the emulator, and 
 trial.
 
 - Chapter 6 (:mod:`chapters.ch6`): Modular and Monolithic at A_noise 1.0, 1.5, 2.0
-  (``Ch6Config(level_step=0.5)``), once with ``backend="native"`` and once with ``backend="spinnaker"``
+  (``Ch6Config(level_step=0.5, test_trials=30)``), once with ``backend="native"`` and once with ``backend="spinnaker"``
   (chapter 6 then trains its readouts on the emulator and tests on it).
 - Chapter 7 (:mod:`chapters.ch7`): the intact systems and 1 and 2 whole columns removed
-  (``Ch7Config(experiments=("columns",), columns_levels=(1, 2))``), on ``"native"`` and on
+  (``Ch7Config(experiments=("columns",), columns_levels=(1, 2), test_trials=30)``), on ``"native"`` and on
   ``"spinnaker"`` (chapter 7 tests chapter 6's native-trained readouts on the emulator).
 
 Both chapters derive their trial seeds from their own seed key and the condition, not the backend, so
@@ -25,6 +25,9 @@ from chapters.reporting import Row, claim_row, equivalence_row
 CH6_LEVELS = (1.0, 1.5, 2.0)
 CH7_COLUMNS = (1, 2)
 BACKENDS = ("native", "spinnaker")
+TRIALS = 30
+"""Test trials per condition and system (the chapters run 100): the emulator's closed loop costs about
+1.5 s of CPU per 2000-step trial of five liquids (its host loop steps in Python), against 0.2 s natively."""
 
 
 def chapter_configs(seed: int) -> dict:
@@ -32,8 +35,8 @@ def chapter_configs(seed: int) -> dict:
     from chapters.ch6.config import Ch6Config
     from chapters.ch7.config import Ch7Config
 
-    c6 = Ch6Config(level_min=CH6_LEVELS[0], level_max=CH6_LEVELS[-1], level_step=0.5, seed=seed)
-    c7 = Ch7Config(experiments=("columns",), columns_levels=CH7_COLUMNS, seed=seed)
+    c6 = Ch6Config(level_min=CH6_LEVELS[0], level_max=CH6_LEVELS[-1], level_step=0.5, test_trials=TRIALS, seed=seed)
+    c7 = Ch7Config(experiments=("columns",), columns_levels=CH7_COLUMNS, test_trials=TRIALS, seed=seed)
     return {"ch6": {b: c6.replace(backend=b) for b in BACKENDS}, "ch7": {b: c7.replace(backend=b) for b in BACKENDS}}
 
 
