@@ -255,11 +255,12 @@ def analyse(result: RunResult) -> dict:
         out["group2"][s] = {"lines": per, "all": np.concatenate(list(per.values())),
                             "hand": {n: field(result, "hand", shape=f"line{n}", mode=s) for n in LINES},
                             "torque": {n: field(result, "torque", shape=f"line{n}", mode=s) for n in LINES}}
-    if "B" in cfg.sets:
-        rasters = {n: field(result, "raster", shape=f"line{n}", mode="B", noise=1.0, kill=0) for n in LINES
-                   if "raster" in next(iter(result.tests[_tests(result, shape=f"line{n}", mode="B", noise=1.0,
-                                                                     kill=0)[0]].values()))}
-        out["rasters"] = rasters
+    out["rasters"] = {}
+    for n in LINES:
+        for c in _tests(result, shape=f"line{n}", mode="B", noise=1.0, kill=0):
+            recs = [r["raster"] for r in result.tests[c].values() if "raster" in r]  # the first RASTER_TRIALS
+            if recs:
+                out["rasters"][n] = np.stack(recs)
     return out
 
 

@@ -1,0 +1,154 @@
+"""Chapter 3 (the torque-controlled 2-DOF arm): configuration, the library pieces it composes, a reduced run
+on the experiment layer (its records recomputed from what is stored, its determinism) and the report's
+rows."""
+
+import math
+
+import numpy as np
+import pytest
+
+from chapters.ch3 import config as C
+from chapters.ch3 import experiment as E
+
+
+def test_sets_are_tables_3_1_and_3_2():
+    assert C.GROUP1 == tuple("ABCDEFGHI") and C.GROUP2 == tuple("JKLM")
+    s = C.SETS
+    assert s["A"].scale == 0.01 and s["B"].scale == 0.1 and s["C"].scale == 1.0
+    assert not s["D"].stp and not s["I"].stp and all(s[k].stp for k in "ABCEFGHJKLM")
+    assert s["E"].delay_ms == 2000 and s["F"].delay_ms == 0 and s["B"].delay_ms == 200
+    assert s["G"].noisy == (2, 3, 4, 5) and s["H"].noisy == tuple(range(6)) and s["B"].noisy == (4, 5)
+    assert (s["J"].mt_ms, s["J"].delay_ms) == (1000, 200) and (s["M"].mt_ms, s["M"].delay_ms) == (2000, 800)
+    assert E.delay_steps("B") == 100 and E.delay_steps("M") == 400
+
+
+@pytest.mark.parametrize("change, word", [({"noise_levels": (2.0, 1.0)}, "noise_levels"),
+                                          ({"kill_levels": (0, 700)}, "kill_levels"),
+                                          ({"sets": ("B", "Z")}, "sets"), ({"train_trials": 0}, "train_trials"),
+                                          ({"refractory": "none"}, "refractory"), ({"e_scale": 0.5}, "e_scale")])
+def test_bad_config_names_the_field(change, word):
+    with pytest.raises(ValueError, match=word):
+        C.Ch3Config(**change)
+
+
+def test_config_from_the_command_line():
+    from chapters.ch3 import CHAPTER
+
+    _, cfg = CHAPTER.config_from(CHAPTER.parser().parse_args(["--noise-levels", "1", "2", "--kill-levels", "0", "6"]))
+    assert cfg.noise_levels == (1.0, 2.0) and cfg.kill_levels == (0, 6)
+
+
+def test_generalisation_targets_rotate_the_end_about_the_start():
+    from lsmarm.robots.planar2dof import rotated_end
+    from lsmarm.tasks import ARM_LINES
+
+    for n, (a, b) in ARM_LINES.items():
+        a, b = np.array(a), np.array(b)
+        for sg in (1, -1):
+            e = rotated_end(n, sg * math.pi / 16)
+            assert np.isclose(np.linalg.norm(e - a), np.linalg.norm(b - a))
+            ang = math.atan2(*(e - a)[::-1]) - math.atan2(*(b - a)[::-1])
+            assert np.isclose((ang + math.pi) % (2 * math.pi) - math.pi, sg * math.pi / 16)
+
+
+def test_training_values_follow_the_authors_step_order():
+    from lsmarm.robots.planar2dof import reach_training_values, teacher
+
+    t = teacher(1, 500.0)
+    v = reach_training_values(t, 100)
+    assert v.shape == (251, 6)
+    assert np.all(np.isnan(v[:100, 2:4])) and np.array_equal(v[100:250, 2:4], t.q[:150])
+    assert np.array_equal(v[0, 4:6], [0, 0]) and np.array_equal(v[1:250, 4:6], t.tau[:249])
+    assert np.all(np.isnan(v[250])) and np.array_equal(v[:250, 0:2], np.tile(t.xy[-1], (250, 1)))
+
+
+SMALL = C.Ch3Config(sets=("A", "B", "J"), train_trials=2, test_trials=E.RASTER_TRIALS + 1, noise_levels=(1.0, 10.0), kill_levels=(0, 60),
+                    readout_kill=(0, 60), readout_trials=2, generalisation_trials=0, group2_trials=2)
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ch3")
+    return E.Ch3Experiment(SMALL).run(out, workers=2, progress=False)
+
+
+def test_small_run_records_are_what_they_say(small_run):
+    from lsmarm.metrics import dtw, error_distance, nce
+
+    r = small_run
+    exp = r.experiment
+    assert len(r.readouts) == 3
+    for c, ro in r.readouts.items():
+        assert ro.fit["n_rows"] == 2 * 4 * (int(C.SETS[c.mode].mt_ms / 2) + 1)  # 250 (500) steps + a silent one
+    for c, recs in r.tests.items():
+        tch = exp.teacher_of(c)
+        T = len(tch.q)
+        for rec in recs.values():
+            assert rec["hand"].shape == (T, 2) and rec["torque"].shape == (T, 2)
+            assert rec["nce"] == nce(tch.xy, rec["hand"]) and rec["dtw"] == dtw(tch.xy, rec["hand"])
+            assert np.array_equal(rec["err"], error_distance(tch.xy, rec["hand"]))
+            np.testing.assert_allclose(rec["hand"][0], tch.xy[0], atol=1e-12)  # the step-0 torque never drives the arm
+    a = E.analyse(r)
+    assert set(a["group1"]) == {"A", "B"} and set(a["group2"]) == {"J"} and set(a["readout"]) == {0, 60}
+    assert a["group1"]["B"]["cells"][(10.0, 60)]["all"].shape == (4 * SMALL.test_trials,)
+    assert a["rasters"][1].shape == (E.RASTER_TRIALS, 250, 600)  # stored for the first trials only
+
+
+def test_a_trial_is_a_pure_function_of_config_and_seed(small_run):
+    """A stored trial recomputed from its seed gives the same record (workers and batches do not matter)."""
+    from lsmarm.experiment import closed_loop_trial
+    from lsmarm.runner import trial_seed
+
+    r = small_run
+    exp = r.experiment
+    c = [c for c in r.tests if c.mode == "B" and c.tag("kill") == 60 and c.shape == "line2"][0]
+    rec = closed_loop_trial(exp, c, 1, trial_seed(exp.seed_key, c.name, 1, SMALL.seed))
+    assert np.array_equal(rec["hand"], r.tests[c][1]["hand"])
+    assert not np.array_equal(r.tests[c][0]["hand"], r.tests[c][1]["hand"])
+
+
+def test_killed_neurons_and_zeroed_weights_change_the_trial(small_run):
+    r = small_run
+    rate = {k: E.field(r, "rate", mode="B", noise=1.0, kill=k).mean() for k in (0, 60)}
+    assert rate[60] < rate[0]  # 60 neurons that never spike
+    h0 = E.field(r, "hand", mode="A", rkill=0)
+    h60 = E.field(r, "hand", mode="A", rkill=60)
+    assert h0.shape == h60.shape and not np.array_equal(h0, h60)
+
+
+def test_report_rows_have_computed_verdicts(small_run, tmp_path):
+    from chapters.ch3 import report
+
+    a = E.analyse(small_run)
+    rows = report.rows(small_run, a)
+    names = [x.quantity for x in rows]
+    assert any("smallest cumulative NCE" in q for q in names) and any("firing rate" in q for q in names)
+    assert any("Set B vs Set A" in q for q in names)
+    for x in rows:
+        assert x.verdict.split(" ")[0] in ("holds", "does", "reproduced", "direction", "not", "n/a"), x.verdict
+    best = [x for x in rows if x.quantity.startswith("Group 1: the set")][0]
+    means = {s: a["group1"][s]["cells"][(1.0, 0)]["all"].mean() for s in ("A", "B")}
+    assert best.ours == min(means, key=means.get) and (best.verdict == "holds") == (best.ours == "B")
+    md, js = report.write(small_run, a, tmp_path, rows)
+    assert md.exists() and "Chapter 3" in md.read_text()
+
+
+@pytest.mark.slow
+def test_brian2_at_reduced_counts_agrees_statistically(tmp_path):
+    """The brian2 preset (sets B and D, 3 training and 4 test trials per line) against the same configuration on
+    the native kernel (each backend its own noise): per set, the NCE samples do not differ significantly
+    (Mann-Whitney and Welch p >= 0.01) and the mean firing rates agree within 15 %."""
+    from chapters.reporting import compare
+
+    cfg = C.BRIAN2.replace(test_trials=10)
+    res = {b: E.analyse(E.Ch3Experiment(cfg.replace(backend=b)).run(tmp_path, workers=1, progress=False))
+           for b in ("native", "brian2")}
+    for s in cfg.sets:
+        a, b = (res[k]["group1"][s]["cells"][(1.0, 0)]["all"] for k in ("native", "brian2"))
+        c = compare(a, b)
+        print(f"Set {s}: native {a.mean():.4f} (n {a.size}), brian2 {b.mean():.4f}: Welch p {c.p_welch:.3g}, "
+              f"Mann-Whitney p {c.p_rank:.3g}")
+        assert c.p_welch >= 0.01 and c.p_rank >= 0.01
+        ra, rb = (np.mean([res[k]["group1"][s]["intact"][n]["rate"].mean() for n in C.LINES]) for k in ("native", "brian2"))
+        print(f"Set {s}: rate native {ra:.1f} Hz, brian2 {rb:.1f} Hz")
+        assert abs(ra - rb) <= 0.15 * ra
