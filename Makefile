@@ -11,7 +11,7 @@ AUTHOR_DATA ?= $(if $(wildcard ../shared/author-data),../shared/author-data,)
 export LSMARM_AUTHOR_DATA ?= $(AUTHOR_DATA)
 export MPLBACKEND ?= Agg
 
-.PHONY: help install test test-slow demo thesis chapter3 chapter4 chapter5 chapter6 chapter7 figures bench \
+.PHONY: help install test test-slow demo thesis sweep chapter3 chapter4 chapter5 chapter6 chapter7 figures bench \
         equivalence spinnaker export clean mutants reliability spinnaker-env
 
 help: ## list the targets
@@ -58,6 +58,9 @@ demo: install ## quick chapter-5 demo: the square, parallel vs serial, reduced t
 
 thesis: install ## every chapter (3-7) and the portability study at the thesis's counts, each resuming, then the top-level report figures/thesis/report.{md,json}; SCHEDULER=tcp://host:8786 runs the trials on a Dask cluster
 	$(PY) -m chapters.thesis --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SCHEDULER),--scheduler $(SCHEDULER))
+
+sweep: install ## section 8.3's future work: 1,000 random reservoirs on the chapter-5 square (local pool, or SCHEDULER=tcp://host:8786): figures/sweep/ (rank correlations, held-out models, the best against the author's liquids, wall time and projection)
+	$(PY) -m chapters.sweep --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SCHEDULER),--scheduler $(SCHEDULER))
 
 chapter3: install ## chapter 3 at the thesis's counts (sets A-M, brian1.4 refractoriness): figures/ch3/; and the key rows with the thesis's text's hold: figures/ch3/hold/
 	$(PY) -m chapters.ch3 --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SEEDS),--seeds $(SEEDS))

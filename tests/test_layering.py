@@ -96,7 +96,7 @@ def test_the_contract_sees_an_upward_import(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("pkg", ["chapters.ch3", "chapters.ch4", "chapters.ch5", "chapters.ch6", "chapters.ch7", "chapters.portability",
-                                 "chapters.thesis"])
+                                 "chapters.thesis", "chapters.sweep"])
 def test_chapters_have_no_argument_parsing_or_training_loop(pkg):
     """A chapter composes library pieces: no argparse, no seed derivation, no loop over training trials."""
     folder = ROOT.joinpath(*pkg.split("."))
