@@ -84,10 +84,13 @@ def test_small_run_records_are_what_they_say(small_run):
         tch = exp.teacher_of(c)
         T = len(tch.q)
         for rec in recs.values():
-            assert rec["hand"].shape == (T, 2) and rec["torque"].shape == (T, 2)
-            assert rec["nce"] == nce(tch.xy, rec["hand"]) and rec["dtw"] == dtw(tch.xy, rec["hand"])
-            assert np.array_equal(rec["err"], error_distance(tch.xy, rec["hand"]))
-            np.testing.assert_allclose(rec["hand"][0], tch.xy[0], atol=1e-12)  # the step-0 torque never drives the arm
+            assert rec["trace"].shape == (T, 5) and rec["scores"].shape == (2,)
+            hand = rec["trace"][:, :2]
+            assert rec["scores"][0] == nce(tch.xy, hand) and rec["scores"][1] == dtw(tch.xy, hand)
+            np.testing.assert_allclose(hand[0], tch.xy[0], atol=1e-12)  # the step-0 torque never drives the arm
+    B = E.field(r, "hand", shape="line3", mode="B", noise=1.0, kill=0)
+    want = np.array([error_distance(exp.teachers[500.0][3].xy, b) for b in B])
+    np.testing.assert_allclose(E.analyse(r)["group1"]["B"]["intact"][3]["err"], want, rtol=1e-15, atol=0)
     a = E.analyse(r)
     assert set(a["group1"]) == {"A", "B"} and set(a["group2"]) == {"J"} and set(a["readout"]) == {0, 60}
     assert a["group1"]["B"]["cells"][(10.0, 60)]["all"].shape == (4 * SMALL.test_trials,)
@@ -103,8 +106,8 @@ def test_a_trial_is_a_pure_function_of_config_and_seed(small_run):
     exp = r.experiment
     c = [c for c in r.tests if c.mode == "B" and c.tag("kill") == 60 and c.shape == "line2"][0]
     rec = closed_loop_trial(exp, c, 1, trial_seed(exp.seed_key, c.name, 1, SMALL.seed))
-    assert np.array_equal(rec["hand"], r.tests[c][1]["hand"])
-    assert not np.array_equal(r.tests[c][0]["hand"], r.tests[c][1]["hand"])
+    assert np.array_equal(rec["trace"], r.tests[c][1]["trace"])
+    assert not np.array_equal(r.tests[c][0]["trace"], r.tests[c][1]["trace"])
 
 
 def test_killed_neurons_and_zeroed_weights_change_the_trial(small_run):

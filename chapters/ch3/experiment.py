@@ -32,7 +32,7 @@ from lsmarm.backends import ClosedLoopTask
 from lsmarm.encoding import arm2dof_code
 from lsmarm.experiment import Condition, Ensemble, Experiment, RunResult, TeacherForcing
 from lsmarm.liquid import Damage, LiquidSpec, brian_era_liquid
-from lsmarm.metrics import dtw, error_distance, nce
+from lsmarm.metrics import dtw, nce
 from lsmarm.params import BRIAN_ERA_PARAMS, LIFParams
 from lsmarm.readout import RidgeAccumulator
 from lsmarm.robots.planar2dof import (ReachInputMap, ReachTraining, TorquePlant, forward_kinematics, rotated_end,
@@ -181,12 +181,14 @@ class Ch3Experiment(Experiment):
                         damage=damage, backend=cfg.backend, options={"record_spikes": True})
 
     def record(self, condition: Condition, trial: int, result) -> dict:
+        """Two arrays per trial (the store reads every array of 18,000 trials: fewer arrays load faster):
+        ``trace`` (T, 5) the hand after each step (x, y m; forward kinematics of the arm's state, step 0 leaves
+        the start), the torques (N m) and the liquid's population rate (Hz); ``scores`` (NCE, DTW m)."""
         tch = self.teacher_of(condition)
-        hand = forward_kinematics(result.state[1:, :2])  # after each step (step 0 leaves the start)
+        hand = forward_kinematics(result.state[1:, :2])
         spikes = result.spikes[0]
-        out = {"hand": hand, "torque": result.command[1:], "nce": np.float64(nce(tch.xy, hand)),
-               "err": error_distance(tch.xy, hand), "dtw": np.float64(dtw(tch.xy, hand)),
-               "rate": spikes.mean(axis=1) / (DT_MS * 1e-3)}
+        out = {"trace": np.column_stack([hand, result.command[1:], spikes.mean(axis=1) / (DT_MS * 1e-3)]),
+               "scores": np.array([nce(tch.xy, hand), dtw(tch.xy, hand)])}
         if (condition.mode == "B" and condition.tag("noise") == 1.0 and condition.tag("kill") == 0
                 and trial < RASTER_TRIALS):
             out["raster"] = spikes.astype(np.uint8)
@@ -208,13 +210,19 @@ def _tests(result: RunResult, **match) -> list:
                                            for k, v in match.items())]
 
 
+FIELDS = {"hand": ("trace", np.s_[..., 0:2]), "torque": ("trace", np.s_[..., 2:4]), "rate": ("trace", np.s_[..., 4]),
+          "nce": ("scores", np.s_[..., 0]), "dtw": ("scores", np.s_[..., 1])}
+"""The measures packed in a trial's record (:meth:`Ch3Experiment.record`): name -> (array, slice)."""
+
+
 def field(result: RunResult, name: str, **match) -> np.ndarray:
-    """One stored field of every trial of the test conditions matching ``match`` (shape / mode / tags),
-    stacked in condition then trial order."""
+    """One measure (:data:`FIELDS`) of every trial of the test conditions matching ``match`` (shape / mode /
+    tags), stacked in condition then trial order."""
     conds = _tests(result, **match)
     if not conds:
         raise KeyError(f"no test condition matches {match}")
-    return np.concatenate([np.stack([r[name] for r in result.tests[c].values()]) for c in conds])
+    arr, sl = FIELDS[name]
+    return np.concatenate([np.stack([r[arr] for r in result.tests[c].values()]) for c in conds])[sl]
 
 
 def analyse(result: RunResult) -> dict:
@@ -231,12 +239,12 @@ def analyse(result: RunResult) -> dict:
                             for n in LINES}
                 cells[(float(x), int(k))] = {"lines": per_line, "all": np.concatenate(list(per_line.values()))}
         intact = {n: {"hand": field(result, "hand", shape=f"line{n}", mode=s, noise=1.0, kill=0),
-                      "err": field(result, "err", shape=f"line{n}", mode=s, noise=1.0, kill=0),
                       "rate": field(result, "rate", shape=f"line{n}", mode=s, noise=1.0, kill=0),
                       "torque": field(result, "torque", shape=f"line{n}", mode=s, noise=1.0, kill=0),
                       "dtw": field(result, "dtw", shape=f"line{n}", mode=s, noise=1.0, kill=0)}
                   for n in LINES}
         for n, d in intact.items():
+            d["err"] = np.linalg.norm(d["hand"] - result.experiment.teachers[500.0][n].xy[None], axis=2)
             d["speed"] = np.linalg.norm(np.diff(d["hand"], axis=1), axis=2) / (DT_MS * 1e-3)
         out["group1"][s] = {"cells": cells, "intact": intact}
     if "A" in cfg.sets and cfg.readout_trials > 0:
