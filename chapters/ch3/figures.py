@@ -23,6 +23,8 @@ def _save(fig, folder: Path, name: str) -> list[Path]:
     import matplotlib.pyplot as plt
 
     folder.mkdir(parents=True, exist_ok=True)
+    if not any(ax.name == "3d" for ax in fig.axes):
+        fig.tight_layout()  # titles clear the tick labels of the panel above
     out = [folder / f"{name}.png", folder / f"{name}.pdf"]
     for p in out:
         fig.savefig(p, dpi=110, bbox_inches="tight")
