@@ -38,7 +38,7 @@ def test_verdict_classes_follow_the_row_builders():
              "extra": {"readings": {"text": {"verdict": "ours lower (thesis at percentile 100.0)"},
                                     "caption": {"verdict": "consistent (thesis at percentile 3.6)"}}}}
     assert TR.verdict_class(mixed) == "mixed"
-    assert TR.verdict_class({"verdict": "differs by -0.042 mm"}) == "does not hold"
+    assert TR.verdict_class({"verdict": "differs by -0.042 mm"}) == TR.verdict_class({"verdict": "differs"}) == "does not hold"
     assert TR.verdict_class({"verdict": "equal to 0.01 mm"}) == "holds"
     assert TR.verdict_class({"verdict": "something new"}) == "unclassified"
 

@@ -4,7 +4,7 @@ Each chapter's report.json holds rows (``chapters.reporting.Row``: quantity, the
 ...). Each row's verdict is sorted into one class by the words the row builders write
 (:func:`verdict_class`): ``holds`` (``consistent``, ``reproduced``, ``holds``, ``equal``, ``equivalent
 within``), ``partly`` (``direction only``: the thesis's direction without significance), ``does not
-hold`` (``ours lower`` / ``ours higher``, ``not reproduced``, ``does not hold``, ``differs by``, ``not
+hold`` (``ours lower`` / ``ours higher``, ``not reproduced``, ``does not hold``, ``differs`` (by), ``not
 shown equivalent``), ``no verdict`` (``n/a``), ``mixed`` (a row judged against several readings of a
 self-contradicting thesis, some holding and some not), or ``unclassified`` (words no builder writes,
 shown as they are). Rows of kind ``comparison`` or ``claim`` are the thesis's conclusions; the report lists
@@ -28,7 +28,7 @@ CLASSES = ("holds", "partly", "does not hold", "mixed", "no verdict", "unclassif
 # checked in order: the negative forms contain the positive words
 _WORDS = (("n/a", "no verdict"), ("not reproduced", "does not hold"), ("not shown equivalent", "does not hold"),
           ("does not hold", "does not hold"), ("ours lower", "does not hold"), ("ours higher", "does not hold"),
-          ("differs by", "does not hold"), ("direction only", "partly"), ("consistent", "holds"),
+          ("differs", "does not hold"), ("direction only", "partly"), ("consistent", "holds"),
           ("reproduced", "holds"), ("holds", "holds"), ("equal", "holds"), ("equivalent within", "holds"))
 
 
