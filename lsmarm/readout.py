@@ -230,10 +230,14 @@ class RidgeAccumulator:
     (chapter 5 trains on 99,900 x 600 rows per liquid, the monolithic readout on 99,900 x 3000).
     """
 
-    def __init__(self, alpha: float = 1.0):
+    def __init__(self, alpha: float = 1.0, min_norm: bool = False):
         if not alpha >= 0:
             raise ValueError(f"alpha={alpha} is out of range; allowed [0, inf)")
         self.alpha = float(alpha)
+        self.min_norm = bool(min_norm)
+        """min_norm: the minimum-norm solution of the normal equations (numpy's lstsq, as scikit-learn's
+        LinearRegression gives it) when they are singular, e.g. ordinary least squares over states with
+        neurons that never fire."""
         self.n = 0
         self.sx = self.sy = self.xtx = self.xty = self.yty = None
 
@@ -264,7 +268,8 @@ class RidgeAccumulator:
         cxx = self.xtx - self.n * np.outer(mx, mx)
         cxy = self.xty - self.n * np.outer(mx, my)
         cyy = self.yty - self.n * my * my
-        B = np.linalg.solve(cxx + self.alpha * np.eye(cxx.shape[0]), cxy)
+        A = cxx + self.alpha * np.eye(cxx.shape[0])
+        B = np.linalg.lstsq(A, cxy, rcond=None)[0] if self.min_norm else np.linalg.solve(A, cxy)
         sse = cyy - 2 * np.einsum("io,io->o", B, cxy) + np.einsum("io,ij,jo->o", B, cxx, B)
         sse = np.maximum(sse, 0.0)
         r = LinearReadout.from_arrays(B.T, my - mx @ B, bias, range_)

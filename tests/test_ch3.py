@@ -155,3 +155,19 @@ def test_brian2_at_reduced_counts_agrees_statistically(tmp_path):
         ra, rb = (np.mean([res[k]["group1"][s]["intact"][n]["rate"].mean() for n in C.LINES]) for k in ("native", "brian2"))
         print(f"Set {s}: rate native {ra:.1f} Hz, brian2 {rb:.1f} Hz")
         assert abs(ra - rb) <= 0.15 * ra
+
+
+def test_the_clean_readout_has_no_ols_noise():
+    """Figures 3.10 / 3.12: Set C's readout also trained without the noise on X and y."""
+    from lsmarm.experiment import Condition
+
+    exp = E.Ch3Experiment(C.Ch3Config(sets=("C",), train_trials=1))
+    conds = exp.training_conditions()
+    clean = Condition("train", mode="C", tags=(("clean", 1),))
+    assert conds == [Condition("train", mode="C"), clean]
+    for cond, noisy in ((clean, False), (Condition("train", mode="C"), True)):
+        tf = exp.training(cond)
+        tf.inputs(np.random.default_rng(0))
+        X, y = tf.rows(np.zeros((251, 600)))
+        tau = exp.teachers[500.0][1].tau
+        assert (np.abs(X).max() > 0) == noisy and np.array_equal(y[:250], tau) != noisy

@@ -131,6 +131,7 @@ class Ch3Config(ChapterConfig):
                            high=10.0)
     y_noise: float = param(0.01, "SD of the noise added to the readout's training torques", unit="N m", low=0.0,
                            high=10.0)
+    clean_readout: bool = param(True, "also train Set C's readout without the OLS's noise (Figures 3.10, 3.12)")
     rk4_substeps: int = param(2, "RK4 steps per 2 ms step of the arm", low=1, high=64)
     liquid_seed: int = param(93200, "structure seed of the liquid (section 3.2.5)", low=0, high=2 ** 32 - 1)
     backend: str = param("native", "simulator", choices=BACKENDS)

@@ -43,6 +43,8 @@ from .config import GENERALISATION_SETS, GROUP1, GROUP2, LINES, SETS, Ch3Config
 DT_MS = 2.0
 GEN_ANGLE = math.pi / 16
 """Figure 3.13: each training line's end rotated by +-pi/16 about its start."""
+CLEAN_SET = "C"
+"""The set whose readout is also trained without the noisy OLS's noise (Figures 3.10, 3.12; section 3.2.3.1)."""
 RASTER_TRIALS = 10
 """Trials per line of Set B's intact tests whose raster is stored (Figure 3.20)."""
 
@@ -110,16 +112,21 @@ class Ch3Experiment(Experiment):
 
     # ----- training
     def training_conditions(self) -> list[Condition]:
-        return [Condition("train", mode=s) for s in self.config.sets]
+        out = [Condition("train", mode=s) for s in self.config.sets]
+        if self.config.clean_readout and CLEAN_SET in self.config.sets:
+            out.append(Condition("train", mode=CLEAN_SET, tags=(("clean", 1),)))
+        return out
 
     def training(self, condition: Condition) -> TeacherForcing:
         cfg = self.config
         s = condition.mode
         mt = SETS[s].mt_ms
-        cyc = ReachTraining(self.teachers[mt], self.codes[mt], delay_steps(s), SETS[s].noisy, cfg.x_noise,
-                            cfg.y_noise)
+        clean = condition.tag("clean") is not None  # Figures 3.10 / 3.12: the readout without the OLS's noise
+        cyc = ReachTraining(self.teachers[mt], self.codes[mt], delay_steps(s), SETS[s].noisy,
+                            0.0 if clean else cfg.x_noise, 0.0 if clean else cfg.y_noise)
         return TeacherForcing(specs=[self.specs[s]], code=self.codes[mt], trials=cfg.train_trials * len(LINES),
-                              inputs=cyc.inputs, rows=cyc.rows, estimator=functools.partial(RidgeAccumulator, 0.0),
+                              inputs=cyc.inputs, rows=cyc.rows,
+                              estimator=functools.partial(RidgeAccumulator, 0.0, min_norm=clean),
                               backend=cfg.backend)
 
     # ----- tests

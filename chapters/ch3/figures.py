@@ -2,8 +2,8 @@
 3.4 paths, 3.5 arm poses, 3.6 torques, 3.7 input weights, 3.8 input indices, 3.9/3.11 readout weights and
 their histogram, 3.13 generalisation targets) and the results figures 3.15-3.35 (NCE by set and line,
 Set B's paths, speed and error over time, firing, STP, the noise x decimation grid and paths, readout
-decimation, generalisation, Group 2 and Set K's torques). Not drawn: 3.10/3.12 (a readout trained without
-noise) and 3.14 (the readout's fit on its training trials)."""
+decimation, generalisation, Group 2 and Set K's torques). 3.10/3.12 show Set C's readout trained without the
+OLS's noise. Not drawn: 3.14 (the readout's outputs on its training trials)."""
 
 from __future__ import annotations
 
@@ -80,15 +80,27 @@ def fig_inputs_readout(exp, result, folder):
     fig, axs = plt.subplots(1, 3, figsize=(13, 3.5))
     axs[0].bar(np.arange(spec.n), w, width=1.0)
     axs[0].set(xlabel="liquid neuron index", ylabel="input weight (nA)", title="Figure 3.7: input neuron 25, x_dest")
-    s = "B" if "B" in result.config.sets else result.config.sets[0]
-    ro = [r for c, r in result.readouts.items() if c.mode == s][0]
+    s = "C" if "C" in result.config.sets else result.config.sets[0]
+    ro = [r for c, r in result.readouts.items() if c.mode == s and c.tag("clean") is None][0]
     for j in range(2):
         axs[1].plot(ro.coef[j], lw=0.6, label=f"torque {j + 1}")
         axs[2].hist(ro.coef[j], bins=60, alpha=0.6, label=f"torque {j + 1}")
     axs[1].set(xlabel="liquid neuron index", ylabel="readout weight (N m)", title=f"Figure 3.9: readout weights, Set {s}")
     axs[2].set(xlabel="readout weight (N m)", ylabel="count", title="Figure 3.11: their histogram")
     axs[1].legend(fontsize=7)
-    return _save(fig, folder, "fig3_07_09_11_weights")
+    out = _save(fig, folder, "fig3_07_09_11_weights")
+    clean = [r for c, r in result.readouts.items() if c.tag("clean") is not None]
+    if clean:
+        fig, axs = plt.subplots(1, 2, figsize=(9, 3.5))
+        for j in range(2):
+            axs[0].plot(clean[0].coef[j], lw=0.6, label=f"torque {j + 1}")
+            axs[1].hist(clean[0].coef[j], bins=60, alpha=0.6, label=f"torque {j + 1}")
+        axs[0].set(xlabel="liquid neuron index", ylabel="readout weight (N m)",
+                   title="Figure 3.10: Set C's readout without the noise")
+        axs[1].set(xlabel="readout weight (N m)", ylabel="count", title="Figure 3.12: their histogram")
+        axs[0].legend(fontsize=7)
+        out += _save(fig, folder, "fig3_10_12_weights_without_noise")
+    return out
 
 
 def fig_gen_targets(exp, folder):
