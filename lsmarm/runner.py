@@ -223,12 +223,20 @@ def _run_on_dask(address: str, fn: Callable, store: ResultStore, context: Any, c
     except ImportError:  # pragma: no cover - the distributed extra is not installed
         raise ValueError(f"scheduler={address!r} needs the Dask cluster executor: pip install "
                          "'lsmarm[distributed]'") from None
+    timeout = float(os.environ.get("LSMARM_SCHEDULER_TIMEOUT", 20))
     try:
-        client = Client(address, set_as_default=False, timeout=float(os.environ.get("LSMARM_SCHEDULER_TIMEOUT", 20)))
+        client = Client(address, set_as_default=False, timeout=timeout)
     except (OSError, TimeoutError) as e:
         raise ValueError(f"scheduler={address!r}: no Dask scheduler answers there ({e})") from None
     futures: dict = {}
     try:
+        if not client.scheduler_info().get("workers"):
+            try:
+                client.wait_for_workers(1, timeout=timeout)
+            except (TimeoutError, OSError):
+                raise ValueError(f"scheduler={address!r} has no workers (waited {timeout:g} s, "
+                                 "LSMARM_SCHEDULER_TIMEOUT): start some with 'dask worker "
+                                 f"{address} --nthreads 1'") from None
         n_workers = len(client.scheduler_info().get("workers", {}))
         code = code_fingerprint()
         # the context as a task (not scattered data): if every worker holding it dies, it is computed again

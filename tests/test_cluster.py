@@ -122,10 +122,18 @@ def test_the_command_line_takes_a_scheduler_and_refuses_a_bad_one(tmp_path, caps
         runner.check_scheduler(3)
 
 
+def test_a_scheduler_without_workers_is_named(tmp_path, monkeypatch):
+    monkeypatch.setenv("LSMARM_SCHEDULER_TIMEOUT", "1")
+    with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=":0", silence_logs=40) as empty:
+        with pytest.raises(ValueError, match="has no workers"):
+            runner.run_trials(probe_trial, ResultStore(tmp_path / "x", "probe", {}), {}, {"a": {"name": "a"}}, 2,
+                              progress=False, scheduler=empty.scheduler_address)
+
+
 def test_a_worker_running_other_code_is_refused():
     from lsmarm.results import code_fingerprint
 
-    fp = code_fingerprint()
+    fp = code_fingerprint(refresh=True)  # the files as they are now (the tree may change under a long session)
     assert runner._code_mismatch(fp) == []
     other = json.loads(json.dumps(fp))
     other["id"] = "different"
