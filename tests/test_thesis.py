@@ -111,7 +111,8 @@ def test_a_missing_or_failing_chapter_is_reported_not_fatal(tmp_path, monkeypatc
     # the failing step's chapter gets --out a-file (refused by the chapter's own command, exit 2)
     real = TE.run_step
     monkeypatch.setattr(TE, "run_step", lambda step, out, *a, **k: real(step, afile if "failing" in step.label else out, *a, **k))
-    code = CHAPTER.main(["--chapters", "ch5", "--out", str(tmp_path / "r"), "--figures", str(tmp_path / "fig"), "--quiet"])
+    code = CHAPTER.main(["--chapters", "ch5", "--out", str(tmp_path / "r"), "--figures", str(tmp_path / "fig"), "--quiet",
+                         "--scheduler", "tcp://127.0.0.1:9"])
     assert code == 0
     data = json.loads((tmp_path / "fig" / "report.json").read_text())
     st = {e["label"]: e for e in data["steps"]}
@@ -119,6 +120,9 @@ def test_a_missing_or_failing_chapter_is_reported_not_fatal(tmp_path, monkeypatc
     assert st["ch5 refused"]["status"] == "failed" and "seed=-1 is out of range" in st["ch5 refused"]["error"]
     assert st["ch5 failing"]["status"] == "failed" and st["ch5 failing"]["exit_code"] == 2
     assert "is a file" in st["ch5 failing"]["error"]
+    # every chapter gets the thesis's scheduler and workers
+    assert "--scheduler tcp://127.0.0.1:9" in " ".join(st["ch5 failing"]["command"])
+    assert data["context"]["scheduler"] == "tcp://127.0.0.1:9"
     assert data["rows"] == [] and data["machine"]["cores"] >= 1
     md = (tmp_path / "fig" / "report.md").read_text()
     assert "Steps that did not give a report" in md and "ch99" in md
