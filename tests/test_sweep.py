@@ -69,12 +69,17 @@ def test_tiny_sweep_end_to_end(tmp_path):
     assert set(data["correlations"]) == set(PARAMETERS)
     assert any("lower cost than the author's liquids" in r["quantity"] for r in data["rows"])
     assert data["timing"]["trials_ran_now"] and "projected_seconds" in data["timing"]
+    assert data["timing"]["trials_computed"] == {"sweep": n_liq + 4 * 2, "confirm": 2 * 2}
     assert {p.name for p in out.files} >= {"sweep_cost_vs_parameters.png", "sweep_cost_vs_parameters.pdf",
                                           "sweep_best_vs_author.png", "sweep_best_vs_author.pdf", "report.md"}
     # resuming runs nothing and gives the same costs
     again = SweepStudy(cfg).run(tmp_path / "r", workers=1, progress=False)
     assert not again.extras["ran"]
     assert outputs.table(again) == outputs.table(res)
+    # and its report still has the time the trials took (from the stores' notes), so the same projection
+    outputs.outputs(again, tmp_path / "fig2", figures=False)
+    t2 = json.loads((tmp_path / "fig2" / "report.json").read_text())["timing"]
+    assert not t2["trials_ran_now"] and t2["projected_seconds"] == data["timing"]["projected_seconds"]
 
 
 def _synthetic(n, effect, seed=0):

@@ -113,19 +113,37 @@ def correlations(entries: list[dict]) -> dict:
     return out
 
 
+def _compute_seconds(store) -> tuple[float, int]:
+    """(core-seconds, trials) the store's runs spent computing trials, summed over every invocation that ran
+    some (the runner notes each call's trials, workers and seconds in the manifest)."""
+    m = json.loads(store.manifest_path.read_text())
+    core, trials = 0.0, 0
+    for n in m.get("runs", []):
+        if n.get("trials_run") and n.get("seconds") is not None:
+            core += float(n["seconds"]) * int(n.get("workers") or 1)
+            trials += int(n["trials_run"])
+    return core, trials
+
+
 def timing(result: RunResult) -> dict:
-    """Wall time of each part, core-seconds per reservoir and the projected time of the full sweep
+    """This invocation's wall time of each part; the core-seconds the stores' runs spent computing the trials
+    (so a resumed run still reports them) per reservoir; and the projected time of the full sweep
     (``SWEEP.reservoirs`` at this run's counts) on N workers, assuming the trials spread evenly (the owner's
-    storing is not counted separately; it is inside the measured time)."""
+    storing is inside the measured time)."""
     sec = dict(result.extras.get("seconds", {}))
-    workers = int(result.extras.get("workers") or 1)
     n_res = len(result.parts["sweep"].experiment.reservoirs)  # the drawn ones and the author's
-    ran = bool(result.extras.get("ran"))
-    out = {"seconds": sec, "workers": workers, "reservoirs_run": n_res, "trials_ran_now": ran}
-    if ran and sec.get("sweep"):
-        cps = sec["sweep"] * workers / n_res
+    core, trials = _compute_seconds(result.parts["sweep"].store)
+    out = {"seconds": sec, "workers": int(result.extras.get("workers") or 1), "reservoirs_run": n_res,
+           "trials_ran_now": bool(result.extras.get("ran")), "compute_core_seconds": {"sweep": core},
+           "trials_computed": {"sweep": trials}}
+    confirm = 0.0
+    if "confirm" in result.parts:
+        confirm, ct = _compute_seconds(result.parts["confirm"].store)
+        out["compute_core_seconds"]["confirm"] = confirm
+        out["trials_computed"]["confirm"] = ct
+    if core > 0:
+        cps = core / n_res
         full = SWEEP.reservoirs + 1
-        confirm = sec.get("confirm", 0.0) * workers
         out["core_seconds_per_reservoir"] = cps
         out["projected_seconds"] = {str(k): (full * cps + confirm) / k for k in PROJECT_WORKERS}
         out["projected_for"] = f"{SWEEP.reservoirs} reservoirs (+ the author's) at this run's trial counts"
@@ -146,9 +164,10 @@ def _scatter(entries, author, folder: Path) -> list[Path]:
             ax.scatter([author[p]], [author["mean_dtw"]], marker="*", s=160, color="C3", label="author's liquids")
         ax.set_yscale("log")
         if p in ("lam", "c_scale", "w_scale"):
-            from matplotlib.ticker import NullFormatter, ScalarFormatter
+            from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
 
             ax.set_xscale("log")
+            ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 3.0, 5.0)))
             ax.xaxis.set_major_formatter(ScalarFormatter())
             ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel(f"{p} ({UNITS[p]})")
@@ -265,11 +284,13 @@ def outputs(result: RunResult, folder: Path, figures: bool = True) -> Outputs:
               "machine": f"{m['cpu']}, {m['cores']} cores, ISA {m['isa']}, load average "
                          f"{', '.join(f'{x:.1f}' for x in (m['load_average'] or []))}",
               "wall time": ", ".join(f"{k} {v:.0f} s" for k, v in tim["seconds"].items()) + f" on {tim['workers']} workers"
-                           + ("" if tim["trials_ran_now"] else " (resumed: no trial ran now, so no projection)")}
+                           + ("" if tim["trials_ran_now"] else " (resumed: no trial ran now)") + "; computing the "
+                           "trials took " + ", ".join(f"{k} {v:.0f} core-s" for k, v in tim["compute_core_seconds"].items())
+                           + " (the runner's notes, summed over the runs that computed them)"}
     sections = [("Reservoirs ranked by mean cost", _ranked(entries, confirm))]
     if "projected_seconds" in tim:
         sections.append(("Projected wall time", f"{tim['core_seconds_per_reservoir']:.1f} core-seconds per reservoir "
-                         f"measured here; the full sweep ({tim['projected_for']}): " + ", ".join(
+                         f"measured here (the sweep's trials); the full sweep ({tim['projected_for']}): " + ", ".join(
                              f"{k} workers {_duration(v)}" for k, v in tim["projected_seconds"].items()) +
                          ". Assumes the trials spread evenly over the workers and the per-trial cost measured under this "
                          "run's load; the owner stores every batch (one manifest write each), which a larger cluster "
