@@ -208,6 +208,12 @@ struct Model {
     std::vector<int64_t> start;
     std::vector<int32_t> post;
     std::vector<double> w, U, D, F;
+    // STP: exp(-(j dt)/F) and exp(-(j dt)/D) per CSR slot for j = 1 .. STP_TABLE (the same std::exp of the
+    // same argument as deliver_stp computes when the time since the last spike is exactly j dt; slot-major,
+    // F then D), built by build_stp_table
+    static constexpr int STP_TABLE = 4;
+    std::vector<double> stp_exp;
+    void build_stp_table();
     std::vector<int64_t> orig;  // original synapse index of each CSR slot
     // the static synapses as delivery reads them, per CSR slot (+ DCHUNK padding): target code (post,
     // + padded(n) when pre is inhibitory: the offset of the target in Trial::syn) and weight. When

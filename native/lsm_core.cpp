@@ -461,14 +461,40 @@ void Trial::deliver_list(const int32_t *list, int64_t cnt, int d) {
         deliver_records(*M, list, cnt, d, rec64, drec64.data(), syn.data());
 }
 
+void Model::build_stp_table() {
+    const int T = STP_TABLE;
+    const int64_t S = (int64_t)F.size();
+    stp_exp.assign((size_t)S * 2 * T, 0.0);
+    for (int64_t s = 0; s < S; ++s)
+        for (int j = 1; j <= T; ++j) {
+            const double dtl = (double)j * dt;
+            stp_exp[(size_t)s * 2 * T + (j - 1)] = std::exp(-dtl / F[s]);
+            stp_exp[(size_t)s * 2 * T + T + (j - 1)] = std::exp(-dtl / D[s]);
+        }
+}
+
 void Trial::deliver_stp(int64_t s0, int64_t s1, double *tgt, double tnow) {
     const Model &m = *M;
+    constexpr int T = Model::STP_TABLE;
+    const bool table = !m.stp_exp.empty();
     for (int64_t s = s0; s < s1; ++s) {
         // Tsodyks-Markram, evaluated at delivery (thesis section 2.3.7, Table 2.2; Brian Synapses semantics)
         const double dtl = tnow - slast[s];
         const double Uu = m.U[s];
-        double u = Uu + (su[s] - Uu) * std::exp(-dtl / m.F[s]);
-        double x = 1.0 + (sx[s] - 1.0) * std::exp(-dtl / m.D[s]);
+        // the two exps from the model's table when dtl is exactly j dt (the same function of the same
+        // argument, so the same bits), else computed
+        const double r = dtl / m.dt;
+        const int j = (r >= 1.0 && r <= (double)T) ? (int)r : 0;
+        double eF, eD;
+        if (table && j && dtl == (double)j * m.dt) {
+            eF = m.stp_exp[(size_t)s * 2 * T + (j - 1)];
+            eD = m.stp_exp[(size_t)s * 2 * T + T + (j - 1)];
+        } else {
+            eF = std::exp(-dtl / m.F[s]);
+            eD = std::exp(-dtl / m.D[s]);
+        }
+        double u = Uu + (su[s] - Uu) * eF;
+        double x = 1.0 + (sx[s] - 1.0) * eD;
         tgt[m.post[s]] += w[s] * u * x;
         x = x * (1.0 - u);
         u = u + Uu * (1.0 - u);

@@ -374,6 +374,7 @@ void register_lsm(py::module_ &m) {
                      throw py::value_error("tau_refrac / dt is out of range for the bee semantics: a refractory hold of more "
                                            "than 65535 steps (dt=" + std::to_string(dt) + " ms); allowed at most 65535 steps");
                  md->stp = stp;
+                 if (stp) md->build_stp_table();
                  md->reset_redraw = reset_redraw;
                  md->vr_lo = need_value(vr_lo, "vr_lo");
                  md->vr_hi = need_value(vr_hi, "vr_hi", vr_lo);
