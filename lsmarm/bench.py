@@ -391,6 +391,15 @@ def machine() -> dict:
             "platform": platform.platform(), "python": platform.python_version(), "load_average": load}
 
 
+def machine_line() -> str:
+    """:func:`machine` in one line, for a report: CPU model, cores, the kernel's instruction set and the load
+    average when it was called (a run's wall time depends on what else the machine ran)."""
+    m = machine()
+    load = ", ".join(f"{x:.1f}" for x in m["load_average"]) if m["load_average"] else "n/a"
+    return (f"{m['cpu']}, {m['cores']} cores (kernel: {m['isa']}), load average {load} (1, 5, 15 min) when the "
+            "report was written")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="figures/bench", help="folder for bench.json (default figures/bench)")

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import os
-import platform
 from pathlib import Path
 
+from lsmarm.bench import machine_line as machine
 from lsmarm.experiment import Outputs, RunResult
 
 from .config import BRIAN2, DEMO, HOLD, THESIS, Ch3Config
@@ -19,20 +18,6 @@ def folder(config: Ch3Config, preset: str, base: str | None = None) -> Path:
     out = Path(base or ("figures/ch3" if preset == "thesis" else f"figures/ch3/{preset}"))
     variant = config.variant(PRESETS[preset])
     return out / variant if variant and base is None else out
-
-
-def machine() -> str:
-    """The CPU, its cores and the load average (the wall time's context)."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
-    return f"{cpu}, {os.cpu_count()} cores, load average {load} at the end"
 
 
 def outputs(result: RunResult, folder: Path, figures: bool = True) -> Outputs:

@@ -9,8 +9,6 @@ run, the row also says in how many of 1000 samples of that size drawn from the l
 
 from __future__ import annotations
 
-import os
-import platform
 from pathlib import Path
 from typing import Callable
 
@@ -18,6 +16,7 @@ import numpy as np
 
 from chapters import reporting as R
 
+from lsmarm.bench import machine_line
 from lsmarm.robots.baxter import TABLE_Z
 
 from .config import BOUNDS, THESIS_LINES, THESIS_RESULTS
@@ -367,7 +366,7 @@ def write(result, analysis: dict, folder: str | Path, extra_sections=(), report_
         "root seed": cfg.seed,
         "wall time of the run (training and tests; a resumed run counts only what it computed), s":
             round(result.seconds, 1),
-        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+        "machine": machine_line(),
         "results": str(store.folder), "git revision": store.manifest.get("git_revision"),
     }
     header.update({f"choice: {k}": v for k, v in choices(result).items()})

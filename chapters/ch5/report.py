@@ -3,12 +3,13 @@
 
 from __future__ import annotations
 
-import platform
 from pathlib import Path
 
 import numpy as np
 
 from chapters import reporting as R
+
+from lsmarm.bench import machine_line
 
 from .config import (AUTHOR_READOUTS_REIMPLEMENTATION, COVERAGE_MM, GOOD_DTW_M, STUCK_DTW_M, THESIS_RESULTS)
 from .experiment import MODES
@@ -205,7 +206,7 @@ def write(result, analysis: dict, folder: str | Path, extra_sections=(), report_
         "root seed": cfg.seed,
         "wall time of the run (training and tests; a resumed run counts only what it computed), s":
             round(result.seconds, 1),
-        "machine": f"{platform.processor() or platform.machine()}, {__import__('os').cpu_count()} cores",
+        "machine": machine_line(),
         "results": str(store.folder), "git revision": store.manifest.get("git_revision"),
         "liquid seeds": {s: [sp.meta.get("seeds") for sp in st.specs] for s, st in result.experiment.shapes.items()},
     }

@@ -4,13 +4,13 @@
 from __future__ import annotations
 
 import json
-import os
-import platform
 from pathlib import Path
 
 import numpy as np
 
 from chapters import reporting as R
+
+from lsmarm.bench import machine_line as machine
 
 from .config import (AUTHOR_READOUTS_REIMPLEMENTATION, FLAT_BAND, GRACEFUL_SHARE, LINEAR_R2, RECTANGLE,
                      RECTANGLES_AT_MAX, SLOPE_RATIO, STUCK_DTW_M, THESIS_RESULTS, Z_SHARE)
@@ -401,21 +401,6 @@ def author_section(folder: Path, cfg) -> str | None:
             lines.append(f"| {r['quantity']} | {R._fmt(r['thesis'])} | {R._fmt(r['ours'])} ({r['n']}) | "
                          f"{R._fmt(r['median'])} | {r['extra'].get('reimplementation', '')} | {r['verdict']} |")
     return "\n".join(lines)
-
-
-def machine() -> str:
-    """The CPU model, its core count and the load average when the report was written (the run's wall
-    time depends on what else the machine ran)."""
-    model = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    load = ", ".join(f"{x:.1f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "n/a"
-    return f"{model}, {os.cpu_count()} cores; load average (1, 5, 15 min) at the end: {load}"
 
 
 def write(result, analysis: dict, folder: str | Path, extra_sections=(), report_rows=None) -> tuple[Path, Path]:

@@ -12,14 +12,14 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import platform
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
 from chapters import reporting as R
+
+from lsmarm.bench import machine_line as machine
 
 from .config import FAIL_DTW_M, TABLE, THESIS_RESULTS, UNIT
 from .experiment import analyse, level, welch  # noqa: F401  (analyse: the input of every function here)
@@ -453,24 +453,6 @@ def author_section(folder: Path, cfg) -> str | None:
         lines.append(f"| {r['quantity']} | {R._fmt(r['thesis'])} | {R._fmt(r['ours'])} | "
                      f"{r['verdict'].split(':')[0]} |")
     return "\n".join(lines)
-
-
-def machine() -> str:
-    """The CPU model, its core count and the load average when the report was written (a run's wall time
-    depends on what else the machine ran)."""
-    model = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    try:
-        load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
-    except OSError:
-        load = "n/a"
-    return f"{model}, {os.cpu_count()} cores, load average {load} (1, 5, 15 min) when the report was written"
 
 
 def write(result, analysis: dict, folder: str | Path, extra_sections=(), report_rows=None) -> tuple[Path, Path]:
