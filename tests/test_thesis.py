@@ -88,7 +88,8 @@ def test_aggregate_on_synthetic_reports(tmp_path):
     assert bad["steps"][0]["status"] == "unreadable report" and bad["rows"] == []
 
 
-def test_steps_follow_the_makefile(tmp_path):
+def test_steps_follow_the_makefile(tmp_path, monkeypatch):
+    monkeypatch.delenv("LSMARM_AUTHOR_DATA", raising=False)  # without the author's data (CI sets it)
     assert [s.label for s in steps(THESIS)] == ["ch3", "ch3 hold", "ch4", "ch5", "ch6", "ch7", "portability"]
     with_author = steps(THESIS, tmp_path)
     assert [s.label for s in with_author] == ["ch3", "ch3 hold", "ch4", "ch5", "ch5 vrep-teacher", "ch5 author-readouts",
