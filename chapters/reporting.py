@@ -489,3 +489,15 @@ def write_seed_table(folder: str | Path, title: str, per_seed: Mapping[int, Sequ
     js = folder / "seeds.json"
     js.write_text(json.dumps({"title": title, "seeds": seeds, "conclusions": out}, indent=1))
     return md, js
+
+
+def seed_combiner(title: str) -> Callable:
+    """A chapter's ``combine`` for ``--seeds``: every conclusion's verdict per root seed, written by
+    :func:`write_seed_table` as ``<folder>/seeds.{md,json}`` under ``title`` (e.g. "Chapter 5")."""
+    from lsmarm.experiment import Outputs
+
+    def combine(per_seed: dict, folder: Path) -> Outputs:
+        md, js = write_seed_table(folder, title, {s: o.rows for s, o in per_seed.items()})
+        return Outputs(lines=[f"conclusions per seed: {md} (and {js.name})"], files=[md, js])
+
+    return combine

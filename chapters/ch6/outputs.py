@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from chapters.reporting import seed_combiner
 from lsmarm.experiment import Outputs, RunResult
 
 from .config import DEMO, THESIS, Ch6Config
@@ -53,9 +54,5 @@ def outputs(result: RunResult, folder: Path, figures: bool = True) -> Outputs:
     return res
 
 
-def combine(per_seed: dict, folder: Path) -> Outputs:
-    """``--seeds``: every conclusion's verdict per root seed (figures/ch6/seeds.{md,json})."""
-    from chapters.reporting import write_seed_table
-
-    md, js = write_seed_table(folder, "Chapter 6", {s: o.rows for s, o in per_seed.items()})
-    return Outputs(lines=[f"conclusions per seed: {md} (and {js.name})"], files=[md, js])
+combine = seed_combiner("Chapter 6")
+"""``--seeds``: every conclusion's verdict per root seed (figures/ch6/seeds.{md,json})."""
