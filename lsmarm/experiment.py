@@ -19,9 +19,10 @@ readouts and their fits, and the test records by condition.
 Trials. :class:`Experiment` is what a chapter subclasses: it prepares its setups, names its training
 conditions (each a :class:`TeacherForcing`: which liquids, which inputs, which target rows, which
 estimator) and its test conditions (each trial an :class:`Ensemble`: liquids, a closed-loop task,
-noise), and says what a test trial stores. :meth:`Experiment.run` trains, tests and resumes through
-:func:`lsmarm.runner.run_trials`; seeds derive from (root seed, seed key, condition name, trial) and,
-within a trial, by :func:`lsmarm.runner.child_seeds`.
+noise; or an :class:`OpenLoop`: the liquids driven by given inputs, as in training, and a trained
+readout read from them, nothing fed back), and says what a test trial stores. :meth:`Experiment.run`
+trains, tests and resumes through :func:`lsmarm.runner.run_trials`; seeds derive from (root seed, seed
+key, condition name, trial) and, within a trial, by :func:`lsmarm.runner.child_seeds`.
 """
 
 from __future__ import annotations
@@ -331,6 +332,44 @@ INPUT_NOISE = ("shared", "per-liquid")
 
 
 @dataclass
+class OpenLoop:
+    """One open-loop (teacher-forced) test trial: the liquids are driven by given inputs, as in training, and
+    a trained readout is read from their filtered states at every step; nothing is fed back. This is how a
+    readout's fit is judged on fresh trials of its training inputs (e.g. thesis Figure 3.14).
+
+    specs, code, inputs, input_noise, noise_sigma, backend, options: as :class:`TeacherForcing` (``inputs(rng)
+    -> (T, G)`` active input indices of the trial; the rng draws its input noise). readout: ``(coef (J,
+    sum N), intercept (J,))`` over the liquids' filtered states concatenated in order (as a
+    :class:`TeacherForcing` of several liquids trains it). damage: one :class:`Damage` (or None) per liquid.
+    A trial of seed s runs as a training trial of seed s does: ``child_seeds(s, L + 1)`` gives one network seed
+    per liquid and then the input-noise seed."""
+
+    specs: Sequence[LiquidSpec]
+    code: PopulationCode
+    inputs: Callable[[np.random.Generator], np.ndarray]
+    readout: tuple
+    noise_sigma: float | None = None
+    damage: Sequence[Damage | None] | None = None
+    input_noise: str = "shared"
+    backend: str = "native"
+    options: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.input_noise not in INPUT_NOISE:
+            raise ValueError(f"input_noise={self.input_noise!r} is not allowed; choose one of {INPUT_NOISE}")
+
+
+@dataclass
+class OpenLoopResult:
+    """One open-loop test trial: output (T, J) the readout at every step; filtered and spikes: per liquid
+    (T, N) filtered states and spike rasters (bool)."""
+
+    output: np.ndarray
+    filtered: list
+    spikes: list
+
+
+@dataclass
 class Ensemble:
     """One closed-loop test trial: the liquids, the task and each liquid's noise / damage.
 
@@ -358,21 +397,30 @@ def fit_readout(tf: TeacherForcing, seed: int) -> dict[str, np.ndarray]:
         return _fit_readout(tf, seed)
 
 
+def _teacher_forced(sims: list, tf: TeacherForcing | OpenLoop, seed: int, damage=None) -> list:
+    """One teacher-forced trial of seed ``seed`` of every liquid (a :class:`TrialResult` each): liquid l from
+    ``child_seeds(seed, L + 1)[l]``, the input noise from the last seed (``tf.input_noise`` says whether the
+    liquids share one draw); damage: one entry per liquid or None."""
+    L = len(sims)
+    seeds = child_seeds(seed, L + 1)
+    if tf.input_noise == "per-liquid" and L > 1:
+        actives = [tf.inputs(np.random.default_rng(k)) for k in child_seeds(seeds[L], L)]
+    else:
+        actives = [tf.inputs(np.random.default_rng(seeds[L]))] * L
+    out = []
+    for sim, net_seed, active, d in zip(sims, seeds[:L], actives, damage or [None] * L):
+        sim.reset(TrialSetup(seed=net_seed, noise_sigma=tf.noise_sigma, damage=d))
+        out.append(sim.run(active, filtered=True))
+    return out
+
+
 def _fit_readout(tf: TeacherForcing, seed: int) -> dict[str, np.ndarray]:
     specs = list(tf.specs)
     L = len(specs)
     sims = [backends.get(tf.backend)(s, tf.code, **{"threads": 1, **tf.options}) for s in specs]
     acc = tf.estimator()
     for s in child_seeds(seed, int(tf.trials)):
-        seeds = child_seeds(s, L + 1)
-        if tf.input_noise == "per-liquid" and L > 1:
-            actives = [tf.inputs(np.random.default_rng(k)) for k in child_seeds(seeds[L], L)]
-        else:
-            actives = [tf.inputs(np.random.default_rng(seeds[L]))] * L
-        states = []
-        for sim, net_seed, active in zip(sims, seeds[:L], actives):
-            sim.reset(TrialSetup(seed=net_seed, noise_sigma=tf.noise_sigma))
-            states.append(sim.run(active, filtered=True).filtered)
+        states = [r.filtered for r in _teacher_forced(sims, tf, s)]
         acc.partial_fit(*tf.rows(states[0] if L == 1 else np.hstack(states)))
     readout, fit = acc.readout()
     return {"coef": readout.coef_, "intercept": readout.intercept_, "r2": fit["r2"], "rmse": fit["rmse"],
@@ -393,21 +441,50 @@ def run_ensemble(ens: Ensemble, seed: int) -> ClosedLoopResult:
     return backends.get(ens.backend).closed_loop(list(ens.specs), ens.task, setups, **{"threads": 1, **ens.options})
 
 
+def run_open_loop(ol: OpenLoop, seed: int) -> OpenLoopResult:
+    """One open-loop (teacher-forced) trial of ``ol`` from ``seed``: the liquids run as in a training trial of
+    this seed and the readout is applied to their filtered states at every step."""
+    specs = list(ol.specs)
+    L = len(specs)
+    damage = list(ol.damage) if ol.damage is not None else None
+    if damage is not None and len(damage) != L:
+        raise ValueError(f"damage must hold one entry per liquid ({L}), got {len(damage)}")
+    n = sum(s.n for s in specs)
+    coef, icpt = (np.asarray(a, dtype=np.float64) for a in ol.readout)
+    if coef.ndim != 2 or coef.shape[1] != n or icpt.shape != (coef.shape[0],):
+        raise ValueError(f"readout must be (coef (J, {n}), intercept (J,)) over the {L} liquid(s)' states, got "
+                         f"coef {coef.shape} and intercept {icpt.shape}")
+    sims = [backends.get(ol.backend)(s, ol.code, **{"threads": 1, **ol.options}) for s in specs]
+    res = _teacher_forced(sims, ol, seed, damage)
+    filtered = [r.filtered for r in res]
+    X = filtered[0] if L == 1 else np.hstack(filtered)
+    return OpenLoopResult(X @ coef.T + icpt, filtered, [r.spikes for r in res])
+
+
 def train_trial(experiment: "Experiment", condition: Condition, trial: int, seed: int) -> dict:
     """The runner's training trial: fit the readout of ``condition`` (a top-level function: it runs in workers)."""
     return fit_readout(experiment.training(condition), seed)
 
 
-def closed_loop_trial(experiment: "Experiment", condition: Condition, trial: int, seed: int) -> dict:
-    """The runner's test trial: one closed loop of ``condition``; the experiment says what is stored."""
-    return experiment.record(condition, trial, run_ensemble(experiment.ensemble(condition, trial, seed), seed))
+def test_trial(experiment: "Experiment", condition: Condition, trial: int, seed: int) -> dict:
+    """The runner's test trial: one closed loop (an :class:`Ensemble`) or open loop (an :class:`OpenLoop`) of
+    ``condition``, as :meth:`Experiment.trial` says; the experiment says what is stored."""
+    t = experiment.trial(condition, trial, seed)
+    result = run_open_loop(t, seed) if isinstance(t, OpenLoop) else run_ensemble(t, seed)
+    return experiment.record(condition, trial, result)
+
+
+test_trial.__test__ = False  # (not a pytest test)
+closed_loop_trial = test_trial
+"""The earlier name of :func:`test_trial`."""
 
 
 class Experiment:
     """What a chapter subclasses (see the module docstring).
 
     Override :meth:`prepare` (build setups from ``self.config``), :meth:`training_conditions` and
-    :meth:`training`, :meth:`test_conditions`, :meth:`ensemble` and :meth:`record`; set ``prefix``
+    :meth:`training`, :meth:`test_conditions`, :meth:`ensemble` (and :meth:`trial`, for conditions tested
+    open-loop) and :meth:`record`; set ``prefix``
     (the result folder's readable part) and ``seed_key`` (seeds derive from it; None = the folder's
     name). Readouts that are not trained here (e.g. the author's) come from :meth:`given_readouts`."""
 
@@ -450,8 +527,16 @@ class Experiment:
     def ensemble(self, condition: Condition, trial: int, seed: int) -> Ensemble:
         raise NotImplementedError
 
-    def record(self, condition: Condition, trial: int, result: ClosedLoopResult) -> dict:
-        """The fields stored for one test trial (default: the command)."""
+    def trial(self, condition: Condition, trial: int, seed: int) -> Ensemble | OpenLoop:
+        """The test trial of ``condition``: a closed loop (default: :meth:`ensemble`) or, for a condition the
+        chapter tests open-loop, an :class:`OpenLoop`."""
+        return self.ensemble(condition, trial, seed)
+
+    def record(self, condition: Condition, trial: int, result: ClosedLoopResult | OpenLoopResult) -> dict:
+        """The fields stored for one test trial (default: the command of a closed loop, the readout's output
+        of an open loop)."""
+        if isinstance(result, OpenLoopResult):
+            return {"output": result.output}
         return {"command": result.command}
 
     # ----- the store
@@ -484,7 +569,7 @@ class Experiment:
         self.readouts = readouts
         conds = self.test_conditions()
         n = {c.name: self.test_trials(c) for c in conds}
-        done = run_trials(closed_loop_trial, store, self, {c.name: c for c in conds}, n, workers=workers,
+        done = run_trials(test_trial, store, self, {c.name: c for c in conds}, n, workers=workers,
                           batch_size=int(self.test_batch_size),
                           progress=progress, root_seed=root, desc=f"{self.desc} tests", seed_key=self.seed_key,
                           repair=repair)
@@ -655,6 +740,6 @@ class Chapter:
         return 0
 
 
-__all__ = ["Chapter", "ChapterConfig", "Condition", "Ensemble", "Experiment", "Outputs", "Param", "Readout",
-           "RunResult", "TeacherForcing", "child_seeds", "fit_readout", "param", "run_ensemble", "closed_loop_trial",
-           "train_trial"]
+__all__ = ["Chapter", "ChapterConfig", "Condition", "Ensemble", "Experiment", "OpenLoop", "OpenLoopResult", "Outputs",
+           "Param", "Readout", "RunResult", "TeacherForcing", "child_seeds", "fit_readout", "param", "run_ensemble",
+           "run_open_loop", "closed_loop_trial", "test_trial", "train_trial"]

@@ -307,3 +307,136 @@ def test_teacher_forcing_input_noise_shared_or_per_liquid():
     assert np.array_equal(one["shared"]["coef"], one["per-liquid"]["coef"])
     with pytest.raises(ValueError, match=r"input_noise='each' is not allowed"):
         TeacherForcing(specs=[spec], code=code, trials=1, inputs=rec, rows=rows, input_noise="each")
+
+
+# --------------------------------------------------------------------------------------------------
+# open-loop (teacher-forced) test trials
+
+
+class _Rows:
+    """An estimator that keeps the training rows it is given (and fits nothing)."""
+
+    seen: list = []
+
+    def __init__(self):
+        _Rows.seen = []
+
+    def partial_fit(self, X, y):
+        _Rows.seen.append(np.array(X))
+
+    def readout(self):
+        from types import SimpleNamespace
+
+        return SimpleNamespace(coef_=np.zeros((1, 1)), intercept_=np.zeros(1)), {"r2": 0.0, "rmse": 0.0, "n_rows": 0}
+
+
+def _open_loop_pieces(steps=60):
+    from lsmarm.equivalence import closed_loop_task, square_spec
+
+    spec = square_spec()
+    code = closed_loop_task(10, "parallel", 2).code
+    rng = np.random.default_rng(4)
+    clean = code.indices(rng.uniform(0, 1, (steps, 4)))
+
+    def inputs(r):  # the teacher's indices with one index of input noise per step, drawn from the trial's rng
+        a = clean.copy()
+        a[:, 0] = np.clip(a[:, 0] + r.integers(-1, 2, steps), 0, code.group_size - 1)
+        return a
+
+    coef = rng.normal(0.0, 0.1, (3, 2 * spec.n))
+    return spec, code, inputs, (coef, rng.normal(size=3))
+
+
+def test_an_open_loop_trial_is_the_training_trial_of_its_seed():
+    """run_open_loop(seed s) drives the liquids as a training trial of seed s (the same filtered states, rows
+    for rows), and its output is the readout applied to them at every step."""
+    from lsmarm.experiment import OpenLoop, TeacherForcing, fit_readout, run_open_loop
+
+    spec, code, inputs, (coef, icpt) = _open_loop_pieces()
+    for how in ("shared", "per-liquid"):
+        tf = TeacherForcing(specs=[spec, spec], code=code, trials=1, inputs=inputs, rows=lambda f: (f, f[:, :1]),
+                            estimator=_Rows, input_noise=how)
+        fit_readout(tf, 17)
+        s = child_seeds(17, 1)[0]
+        res = run_open_loop(OpenLoop([spec, spec], code, inputs, (coef, icpt), input_noise=how), s)
+        X = np.hstack(res.filtered)
+        assert np.array_equal(X, _Rows.seen[0])
+        np.testing.assert_allclose(res.output, X @ coef.T + icpt, rtol=1e-12, atol=1e-12)
+        assert res.output.shape == (60, 3) and len(res.spikes) == 2 and res.spikes[0].dtype == bool
+        if how == "shared":
+            again = run_open_loop(OpenLoop([spec, spec], code, inputs, (coef, icpt)), s)
+            assert np.array_equal(again.output, res.output)
+            other = run_open_loop(OpenLoop([spec, spec], code, inputs, (coef, icpt)), s + 1)
+            assert not np.array_equal(other.output, res.output)
+            shared = res
+    assert not np.array_equal(shared.filtered[1], res.filtered[1])  # per-liquid: liquid 1's own input noise
+
+
+def test_an_open_loop_trial_takes_damage_and_refuses_a_bad_readout():
+    from lsmarm.experiment import OpenLoop, run_open_loop
+    from lsmarm.liquid import Damage
+
+    spec, code, inputs, (coef, icpt) = _open_loop_pieces()
+    alive = np.ones(spec.n, dtype=bool)
+    alive[:50] = False
+    res = run_open_loop(OpenLoop([spec], code, inputs, (coef[:, :spec.n], icpt), damage=[Damage(neuron_alive=alive)]),
+                        5)
+    intact = run_open_loop(OpenLoop([spec], code, inputs, (coef[:, :spec.n], icpt)), 5)
+    assert not res.spikes[0][:, :50].any() and intact.spikes[0][:, :50].any()
+    with pytest.raises(ValueError, match=r"readout must be \(coef \(J, 600\)"):
+        run_open_loop(OpenLoop([spec], code, inputs, (coef, icpt)), 5)
+    with pytest.raises(ValueError, match="damage must hold one entry per liquid"):
+        run_open_loop(OpenLoop([spec], code, inputs, (coef[:, :spec.n], icpt), damage=[None, None]), 5)
+    with pytest.raises(ValueError, match="input_noise='each' is not allowed"):
+        OpenLoop([spec], code, inputs, (coef, icpt), input_noise="each")
+
+
+def test_an_experiment_runs_open_loop_conditions_beside_closed_loop_ones(tmp_path):
+    """Experiment.run trains a readout, then runs one open-loop condition (Experiment.trial gives an OpenLoop)
+    and one closed-loop condition; the stored open-loop records are the default record (the readout's output)
+    and each is a pure function of (configuration, seed)."""
+    from lsmarm.equivalence import closed_loop_task
+    from lsmarm.experiment import Ensemble, Experiment, OpenLoop, TeacherForcing, test_trial
+    from lsmarm.readout import RidgeAccumulator
+    from lsmarm.runner import trial_seed
+
+    spec, code, inputs, _ = _open_loop_pieces()
+    y = np.random.default_rng(1).normal(size=(60, 4))
+
+    @dataclass(frozen=True)
+    class Cfg(ChapterConfig):
+        test_trials: int = param(3, "trials", low=1, high=10)
+        seed: int = param(0, "root seed", low=0, high=100)
+
+    class Exp(Experiment):
+        prefix = "open-loop-test"
+
+        def training_conditions(self):
+            return [Condition("train", mode="single")]
+
+        def training(self, condition):
+            return TeacherForcing(specs=[spec], code=code, trials=2, inputs=inputs, rows=lambda f: (f, y),
+                                  estimator=RidgeAccumulator)
+
+        def test_conditions(self):
+            return [Condition(shape="square", mode="single", tags=(("open", "loop"),)),
+                    Condition(shape="square", mode="single")]
+
+        def trial(self, condition, trial, seed):
+            if condition.tag("open"):
+                return OpenLoop([spec], code, inputs, self.readouts[Condition("train", mode="single")].pair())
+            return super().trial(condition, trial, seed)
+
+        def ensemble(self, condition, trial, seed):
+            return Ensemble([spec], closed_loop_task(40, "single"))
+
+    r = Exp(Cfg()).run(tmp_path, workers=1, progress=False)
+    ro = r.readout(mode="single")
+    assert ro.coef.shape == (4, spec.n)
+    open_c = [c for c in r.tests if c.tag("open")][0]
+    recs = r.tests[open_c]
+    assert sorted(recs) == [0, 1, 2] and set(recs[0]) == {"output"} and recs[0]["output"].shape == (60, 4)
+    assert set(r.test(shape="square", mode="single", tags=())[0]) == {"command"}
+    again = test_trial(r.experiment, open_c, 2, trial_seed(r.store.experiment, open_c.name, 2, 0))  # seed_key None
+    assert np.array_equal(again["output"], recs[2]["output"])
+    assert not np.array_equal(recs[0]["output"], recs[1]["output"])
