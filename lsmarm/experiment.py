@@ -306,8 +306,9 @@ class TeacherForcing:
     input_noise: ``shared`` (every liquid of a trial sees the same input indices) or ``per-liquid``
     (liquid l draws its own from ``child_seeds(input seed, L)[l]``: the same teacher values, independent
     input noise, as when each liquid's training trials are simulated separately and concatenated).
-    rows(filtered) -> (X, y) training rows of one trial. estimator() -> an accumulator with
-    ``partial_fit(X, y)`` and ``readout() -> (readout with coef_ / intercept_, fit dict)``.
+    rows(filtered) -> (X, y) training rows of one trial (``filtered`` is that trial's own new array, used for
+    nothing else: rows may build X in it, ``baxter_training_rows(..., overwrite=True)``). estimator() -> an
+    accumulator with ``partial_fit(X, y)`` and ``readout() -> (readout with coef_ / intercept_, fit dict)``.
     Trial i of a readout of seed s uses ``child_seeds(s, trials)[i]``, split by ``child_seeds`` into
     one network seed per liquid and then the input-noise seed."""
 

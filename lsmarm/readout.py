@@ -78,7 +78,8 @@ class MembraneFilter:
 # estimators
 
 
-def _check_xy(X, y):
+def _shaped_xy(X, y):
+    """X (T, n_in) and y (T, n_out) as float64 arrays (a 1-D y becomes one column), shapes checked."""
     X = np.asarray(X, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
     if X.ndim != 2:
@@ -87,8 +88,17 @@ def _check_xy(X, y):
         y = y[:, None]
     if y.shape[0] != X.shape[0]:
         raise ValueError(f"X and y must have the same number of rows, got {X.shape[0]} and {y.shape[0]}")
+    return X, y
+
+
+def _check_finite(X, y) -> None:
     if not (np.all(np.isfinite(X)) and np.all(np.isfinite(y))):
         raise ValueError("X and y must be finite (no NaN or infinity)")
+
+
+def _check_xy(X, y):
+    X, y = _shaped_xy(X, y)
+    _check_finite(X, y)
     return X, y
 
 
@@ -207,16 +217,24 @@ def monolithic_design(states: Sequence[np.ndarray]) -> np.ndarray:
 
 
 def baxter_training_rows(filtered: np.ndarray, theta: np.ndarray, bias: np.ndarray,
-                         range_: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                         range_: np.ndarray, overwrite: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Chapters 4-7 training rows of one teacher-forced trial (thesis section 5.2.5; the author's IJCNN2016
     BEE_Simulator_ArmControl_VREP_LSM_LINEAR_REGRESSION.ipynb).
 
-    filtered: (T, N) states after each step; theta: (T, J) teacher joints (rad). Returns X (T-1, N)
-    with row 0 all zeros and row i the state after step i, and y = (theta[1:] - bias)/range."""
-    filtered = np.asarray(filtered, dtype=np.float64)
+    filtered: (T', N) states after each step (T' >= T - 1); theta: (T, J) teacher joints (rad). Returns X
+    (T-1, N) with row 0 all zeros and row i the state after step i, and y = (theta[1:] - bias)/range.
+    overwrite: build X in ``filtered`` itself (its row 0 is zeroed and X is its first T-1 rows, a view) when
+    it is a writeable C-contiguous float64 array, instead of a new (T-1, N) array: what a training loop
+    does with the states of a trial that serve nothing else (the same X, so the same fit, bit for bit)."""
     T = theta.shape[0]
-    X = np.zeros((T - 1, filtered.shape[1]))
-    X[1:] = filtered[1:T - 1]
+    if (overwrite and isinstance(filtered, np.ndarray) and filtered.dtype == np.float64 and filtered.ndim == 2
+            and filtered.flags.c_contiguous and filtered.flags.writeable and filtered.shape[0] >= T - 1):
+        X = filtered[:T - 1]
+        X[0] = 0.0
+    else:
+        filtered = np.asarray(filtered, dtype=np.float64)
+        X = np.zeros((T - 1, filtered.shape[1]))
+        X[1:] = filtered[1:T - 1]
     y = (np.asarray(theta[1:T]) - bias) / range_
     return X, y
 
@@ -243,7 +261,10 @@ class RidgeAccumulator:
 
     def partial_fit(self, X, y) -> "RidgeAccumulator":
         """Add rows X (T, n_in) with targets y (T, n_out)."""
-        X, y = _check_xy(X, y)
+        X, y = _shaped_xy(X, y)
+        sx, sy = X.sum(0), y.sum(0)
+        if not (np.isfinite(sx).all() and np.isfinite(sy).all()):  # finite column sums: every value is finite
+            _check_finite(X, y)  # (names a NaN or an infinity; sums of finite values may overflow)
         if self.n == 0:
             self.sx = np.zeros(X.shape[1])
             self.sy = np.zeros(y.shape[1])
@@ -253,8 +274,8 @@ class RidgeAccumulator:
         elif X.shape[1] != self.sx.shape[0] or y.shape[1] != self.sy.shape[0]:
             raise ValueError(f"X must have {self.sx.shape[0]} columns and y {self.sy.shape[0]}")
         self.n += X.shape[0]
-        self.sx += X.sum(0)
-        self.sy += y.sum(0)
+        self.sx += sx
+        self.sy += sy
         self.xtx += X.T @ X
         self.xty += X.T @ y
         self.yty += (y * y).sum(0)

@@ -146,6 +146,44 @@ def test_training_rows_and_monolithic(rng):
     assert M.shape == (999, 1200) and np.array_equal(M[:, 600:], 2 * X)
 
 
+def test_training_rows_overwrite_builds_the_same_rows_in_place(rng):
+    filtered = rng.random((1000, 600))
+    theta = rng.random((1000, 4))
+    bias, r = theta[1], np.ptp(theta, 0)
+    X, y = baxter_training_rows(filtered, theta, bias, r)
+    work = filtered.copy()
+    X2, y2 = baxter_training_rows(work, theta, bias, r, overwrite=True)
+    assert np.shares_memory(X2, work) and np.array_equal(X2, X) and np.array_equal(y2, y)
+    frozen = filtered.copy()
+    frozen.flags.writeable = False  # not writeable (or not float64, not contiguous): a new array, as without it
+    X3, _ = baxter_training_rows(frozen, theta, bias, r, overwrite=True)
+    assert not np.shares_memory(X3, frozen) and np.array_equal(X3, X) and np.array_equal(frozen, filtered)
+    X4, _ = baxter_training_rows(filtered.astype(np.float32), theta, bias, r, overwrite=True)
+    assert np.array_equal(X4, baxter_training_rows(filtered.astype(np.float32), theta, bias, r)[0])
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_ridge_accumulator_refuses_non_finite_rows_and_keeps_its_sums(rng, bad):
+    from lsmarm.readout import RidgeAccumulator
+
+    X, y = rng.random((50, 6)), rng.random((50, 2))
+    acc = RidgeAccumulator(1.0).partial_fit(X, y)
+    before = acc.xtx.copy(), acc.sx.copy(), acc.n
+    for Xb, yb in ((X.copy(), y), (X, y.copy())):
+        (Xb if Xb is not X else yb)[7, 1] = bad
+        with pytest.raises(ValueError, match="finite"):
+            acc.partial_fit(Xb, yb)
+    mixed = X.copy()
+    mixed[3, 2], mixed[9, 2] = np.inf, -np.inf  # a column summing to NaN, not to an infinity
+    with pytest.raises(ValueError, match="finite"):
+        acc.partial_fit(mixed, y)
+    assert np.array_equal(acc.xtx, before[0]) and np.array_equal(acc.sx, before[1]) and acc.n == before[2]
+    huge = np.full((4, 6), 1e308)  # finite values whose sums overflow: accepted, as every value is finite
+    with np.errstate(over="ignore", invalid="ignore"):
+        acc.partial_fit(huge, y[:4])
+    assert np.isinf(acc.sx).all()
+
+
 def test_ridge_accumulator_equals_sklearn(rng):
     from sklearn.linear_model import Ridge
 

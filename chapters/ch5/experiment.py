@@ -96,7 +96,7 @@ def _noisy_inputs(clean: np.ndarray, code, rng: np.random.Generator) -> np.ndarr
 
 
 def _rows(setup: ShapeSetup, filtered: np.ndarray) -> tuple:
-    return baxter_training_rows(filtered, setup.teacher, setup.bias, setup.span)
+    return baxter_training_rows(filtered, setup.teacher, setup.bias, setup.span, overwrite=True)
 
 
 class Ch5Experiment(Experiment):

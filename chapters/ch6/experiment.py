@@ -127,7 +127,8 @@ class Ch6Experiment(Experiment):
         return TeacherForcing(
             specs=specs, code=self.code, trials=cfg.train_trials,
             inputs=functools.partial(baxter_index_noise, clean, self.code),
-            rows=functools.partial(baxter_training_rows, theta=s.teacher, bias=s.bias, range_=s.span),
+            rows=functools.partial(baxter_training_rows, theta=s.teacher, bias=s.bias, range_=s.span,
+                                   overwrite=True),
             estimator=functools.partial(RidgeAccumulator, cfg.alpha), noise_sigma=cfg.noise_sigma,
             backend=cfg.backend, input_noise=cfg.train_input)
 

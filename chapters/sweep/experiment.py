@@ -104,7 +104,7 @@ class ShapeSetup:
 
 
 def _rows(setup: ShapeSetup, filtered: np.ndarray) -> tuple:
-    return baxter_training_rows(filtered, setup.teacher, setup.bias, setup.span)
+    return baxter_training_rows(filtered, setup.teacher, setup.bias, setup.span, overwrite=True)
 
 
 def _tag(condition: Condition):
