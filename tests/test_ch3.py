@@ -171,3 +171,76 @@ def test_the_clean_readout_has_no_ols_noise():
         X, y = tf.rows(np.zeros((251, 600)))
         tau = exp.teachers[500.0][1].tau
         assert (np.abs(X).max() > 0) == noisy and np.array_equal(y[:250], tau) != noisy
+
+
+FIT = C.Ch3Config(sets=("C",), train_trials=2, test_trials=2, noise_levels=(1.0,), kill_levels=(0,), readout_trials=0,
+                  generalisation_trials=0, clean_readout=False, fit_trials=3)
+
+
+def test_figure_3_14_runs_open_loop_trials_of_set_cs_readout(tmp_path):
+    """The open-loop conditions (Figure 3.14): fit_trials teacher-forced trials per line of Set C's readout on its
+    training inputs, each a pure function of (configuration, seed); the stored output is Set C's readout applied to
+    the liquid's filtered states at every step (recomputed here through the library's open-loop trial)."""
+    from lsmarm.experiment import OpenLoop, run_open_loop, test_trial
+    from lsmarm.runner import trial_seed
+
+    r = E.Ch3Experiment(FIT).run(tmp_path, workers=1, progress=False)
+    exp = r.experiment
+    opens = [c for c in r.tests if c.tag("open") == "loop"]
+    assert sorted(c.name for c in opens) == [f"line{n}-C-open-loop" for n in C.LINES]
+    c = [c for c in opens if c.shape == "line2"][0]
+    assert sorted(r.tests[c]) == [0, 1, 2] and r.tests[c][0]["output"].shape == (251, 2)
+    seed = trial_seed(exp.seed_key, c.name, 1, FIT.seed)
+    assert np.array_equal(test_trial(exp, c, 1, seed)["output"], r.tests[c][1]["output"])
+    ol = exp.trial(c, 1, seed)
+    assert isinstance(ol, OpenLoop)
+    coef, icpt = r.readout(mode="C").pair()
+    res = run_open_loop(ol, seed)
+    np.testing.assert_allclose(res.output, res.filtered[0] @ coef.T + icpt, rtol=0, atol=1e-12)
+    # its inputs are line 2's training inputs with Set C's index noise on the torques only (Table 3.1)
+    clean = exp.reach_training("C").clean[2]
+    active = ol.inputs(np.random.default_rng(3))
+    assert np.array_equal(active[:, :4], clean[:, :4]) and not np.array_equal(active[:, 4:], clean[:, 4:])
+    assert not np.array_equal(r.tests[c][0]["output"], r.tests[c][1]["output"])
+    a = E.analyse(r)
+    assert set(a["fit"]) == set(C.LINES) and a["fit"][2].shape == (3, 251, 2)
+    assert E.field(r, "nce", mode="C", noise=1.0, kill=0).shape == (4 * FIT.test_trials,)  # closed loops unchanged
+    from chapters.ch3 import figures, report
+
+    assert "open-loop trials on the training inputs" in report.fit_table(r, a)
+    paths = figures.fig_training_fit(exp, a, tmp_path / "fig")
+    assert [p.name for p in paths] == ["fig3_14_training_fit.png", "fig3_14_training_fit.pdf"]
+
+
+def test_fit_scores_by_hand():
+    out = np.array([[[1.0, 0.0], [3.0, 2.0]], [[1.0, 2.0], [3.0, 0.0]]])  # 2 trials, 2 steps, 2 outputs
+    target = np.array([[1.0, 1.0], [3.0, 1.0]])
+    sc = E.fit_scores(out, target)
+    assert np.allclose(sc["rmse"], [0.0, 1.0])
+    assert np.isclose(sc["r2"][0], 1.0) and sc["r2"][1] == -np.inf  # a constant target: SS_tot 0
+
+
+def test_rate_dips_by_hand():
+    r = np.full(40, 200.0)
+    r[[10, 17, 30]] = [5.0, 99.0, 101.0]
+    assert E.rate_dips(r, 0.5, 4).tolist() == [10, 17]  # 101 is not below half of 200
+    r[2] = 0.0
+    assert E.rate_dips(r, 0.5, 4).tolist() == [10, 17]  # closer than 4 steps to the start: not judged
+
+
+def test_the_dips_are_brian_14s_suppressed_steps(small_run):
+    """Figure 3.20's vertical white lines: under the brian1.4 rule the population rate of Set B dips exactly at the
+    steps after those where Brian 1.4's float test k dt + gap <= (k + 1) dt fails (every neuron that spiked on the
+    step before is suppressed); the dip row's frequency is 1 / the last interval."""
+    from chapters.ch3 import report
+    from lsmarm.params import BRIAN_ERA_PARAMS, brian14_times
+
+    a = E.analyse(small_run)
+    d = a["group1"]["B"]
+    dt_s, gap = brian14_times(BRIAN_ERA_PARAMS)
+    h = C.BOUNDS["dip_half_window"]
+    want = [k + 1 for k in range(250) if not (k * dt_s + gap <= (k + 1) * dt_s) and h <= k + 1 < 250 - h]
+    assert d["dips"].tolist() == want
+    row = report.dip_row(d)
+    assert np.isclose(row.ours, 1000.0 / (E.DT_MS * (want[-1] - want[-2])))
+    assert row.verdict == ("holds" if 12.0 <= row.ours <= 20.0 else "does not hold")

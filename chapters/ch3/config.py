@@ -94,11 +94,17 @@ BOUNDS = {
     "early_ms": 250.0,
     "rate_window_ms": 100.0,
     "rate_hz": (12.0, 20.0),
+    "dip_fraction": 0.5,
+    "dip_half_window": 4,
     "graceful_factor": 3.0,
 }
 """The bounds of the computed tests (chosen before the runs; README.md gives the reasons). early_ms: Figure
 3.19's "before 250 ms". rate_window_ms / rate_hz: the settled rate of Figure 3.20 (the last 100 ms of the
-movement) is "approximately 16Hz" when within +-25 %. graceful_factor: degradation is abrupt when the
+movement) is "approximately 16Hz" when within +-25 %. dip_fraction / dip_half_window: a step is one of Figure
+3.20's vertical white lines (a dip of the population rate) when the rate, averaged over the trials, is below
+dip_fraction of the median of the dip_half_window steps on either side (chosen after seeing that the dips fall
+to 7-14 % of their neighbours, so any fraction from 0.2 to 0.8 finds the same steps in every set; README.md); their
+frequency at the end of the movement is judged with rate_hz. graceful_factor: degradation is abrupt when the
 cumulative NCE of a damaged or noisier condition exceeds this many times the intact 1x one."""
 
 BACKENDS = ("native", "brian2", "reference")
@@ -132,6 +138,8 @@ class Ch3Config(ChapterConfig):
     y_noise: float = param(0.01, "SD of the noise added to the readout's training torques", unit="N m", low=0.0,
                            high=10.0)
     clean_readout: bool = param(True, "also train Set C's readout without the OLS's noise (Figures 3.10, 3.12)")
+    fit_trials: int = param(20, "open-loop (teacher-forced) test trials per line of Set C's readout on its training "
+                            "inputs (Figure 3.14)", low=0, high=10000)
     rk4_substeps: int = param(2, "RK4 steps per 2 ms step of the arm", low=1, high=64)
     liquid_seed: int = param(93200, "structure seed of the liquid (section 3.2.5)", low=0, high=2 ** 32 - 1)
     backend: str = param("native", "simulator", choices=BACKENDS)
@@ -163,11 +171,12 @@ class Ch3Config(ChapterConfig):
 
 THESIS = Ch3Config()
 HOLD = Ch3Config(refractory="hold", sets=GROUP1, noise_levels=(1.0,), kill_levels=(0,), readout_trials=0,
-                 generalisation_trials=0)
+                 generalisation_trials=0, fit_trials=0)
 """The thesis's text (Table 2.1's 3 / 2 ms as a one-step hold, a reset drawn per spike) for the key rows: Group 1
 at 1x, intact (firing rates, Set B's NCE, the set ranking)."""
 DEMO = Ch3Config(sets=("A", "B", "C", "D"), test_trials=4, noise_levels=(1.0, 10.0), kill_levels=(0, 60),
-                 readout_trials=2, generalisation_trials=0, group2_trials=2)
+                 readout_trials=2, generalisation_trials=0, group2_trials=2, fit_trials=4)
 BRIAN2 = Ch3Config(backend="brian2", sets=("B", "D"), train_trials=3, test_trials=4, noise_levels=(1.0,),
-                   kill_levels=(0,), readout_kill=(0,), readout_trials=0, generalisation_trials=0, group2_trials=2)
+                   kill_levels=(0,), readout_kill=(0,), readout_trials=0, generalisation_trials=0, group2_trials=2,
+                   fit_trials=0)
 """Brian2 at reduced counts (sets B and D: STP on and off)."""

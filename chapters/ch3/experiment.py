@@ -14,10 +14,13 @@ Written on :mod:`lsmarm.experiment`:
 - ``line<n>-A-rkill-<r>``: Set A with ``r`` readout weights zeroed (the same neurons in both torques' weights).
 - ``gen<n><p|m>-<set>``: the generalisation lines (the end of line n rotated by +-pi/16 about its start).
 - ``line<n>-<set>`` (Group 2, sets J-M): their movement times and delays.
+- ``line<n>-C-open-loop`` (Figure 3.14): open-loop (teacher-forced) trials of Set C's readout on its training
+  inputs (the set's index noise, fresh trials): :class:`lsmarm.experiment.OpenLoop`.
 
 Stored per trial: the hand path (forward kinematics of the arm's state after each step), the torques, NCE,
 the error distance over time, the DTW of planned vs produced hand paths, the liquid's population rate per
-step (and, for the first trials of Set B's intact tests, the raster for Figure 3.20).
+step (and, for the first trials of Set B's intact tests, the raster for Figure 3.20); per open-loop trial, the
+readout's torques at every step.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ import numpy as np
 
 from lsmarm.backends import ClosedLoopTask
 from lsmarm.encoding import arm2dof_code
-from lsmarm.experiment import Condition, Ensemble, Experiment, RunResult, TeacherForcing
+from lsmarm.experiment import Condition, Ensemble, Experiment, OpenLoop, OpenLoopResult, RunResult, TeacherForcing
 from lsmarm.liquid import Damage, LiquidSpec, brian_era_liquid
 from lsmarm.metrics import dtw, nce
 from lsmarm.params import BRIAN_ERA_PARAMS, LIFParams
@@ -38,7 +41,7 @@ from lsmarm.readout import RidgeAccumulator
 from lsmarm.robots.planar2dof import (ReachInputMap, ReachTraining, TorquePlant, forward_kinematics, rotated_end,
                                       teacher, teacher_to)
 
-from .config import GENERALISATION_SETS, GROUP1, GROUP2, LINES, SETS, Ch3Config
+from .config import BOUNDS, GENERALISATION_SETS, GROUP1, GROUP2, LINES, SETS, Ch3Config
 
 DT_MS = 2.0
 GEN_ANGLE = math.pi / 16
@@ -47,6 +50,10 @@ CLEAN_SET = "C"
 """The set whose readout is also trained without the noisy OLS's noise (Figures 3.10, 3.12; section 3.2.3.1)."""
 RASTER_TRIALS = 10
 """Trials per line of Set B's intact tests whose raster is stored (Figure 3.20)."""
+FIT_SET = "C"
+"""The set whose readout's outputs on its training inputs Figure 3.14 shows (section 3.3.1.1)."""
+OPEN = ("open", "loop")
+"""The tag of the open-loop (teacher-forced) test conditions."""
 
 
 def scaled_params(scale: float) -> LIFParams:
@@ -117,13 +124,19 @@ class Ch3Experiment(Experiment):
             out.append(Condition("train", mode=CLEAN_SET, tags=(("clean", 1),)))
         return out
 
+    def reach_training(self, s: str, clean: bool = False) -> ReachTraining:
+        """Set ``s``'s training trials (clean: without the OLS's noise)."""
+        cfg = self.config
+        mt = SETS[s].mt_ms
+        return ReachTraining(self.teachers[mt], self.codes[mt], delay_steps(s), SETS[s].noisy,
+                             0.0 if clean else cfg.x_noise, 0.0 if clean else cfg.y_noise)
+
     def training(self, condition: Condition) -> TeacherForcing:
         cfg = self.config
         s = condition.mode
         mt = SETS[s].mt_ms
         clean = condition.tag("clean") is not None  # Figures 3.10 / 3.12: the readout without the OLS's noise
-        cyc = ReachTraining(self.teachers[mt], self.codes[mt], delay_steps(s), SETS[s].noisy,
-                            0.0 if clean else cfg.x_noise, 0.0 if clean else cfg.y_noise)
+        cyc = self.reach_training(s, clean)
         return TeacherForcing(specs=[self.specs[s]], code=self.codes[mt], trials=cfg.train_trials * len(LINES),
                               inputs=cyc.inputs, rows=cyc.rows,
                               estimator=functools.partial(RidgeAccumulator, 0.0, min_norm=clean),
@@ -143,10 +156,14 @@ class Ch3Experiment(Experiment):
                     for n in LINES]
         out += [Condition(shape=gen_shape(n, sg), mode=s) for s in generalisation(cfg) for n in LINES for sg in (1, -1)]
         out += [Condition(shape=f"line{n}", mode=s) for s in group2(cfg) for n in LINES]
+        if FIT_SET in cfg.sets and cfg.fit_trials > 0:
+            out += [Condition(shape=f"line{n}", mode=FIT_SET, tags=(OPEN,)) for n in LINES]
         return out
 
     def test_trials(self, condition: Condition) -> int:
         cfg = self.config
+        if condition.tag(OPEN[0]) is not None:
+            return int(cfg.fit_trials)
         if condition.tag("rkill") is not None:
             return int(cfg.readout_trials)
         if condition.shape.startswith("gen"):
@@ -161,6 +178,16 @@ class Ch3Experiment(Experiment):
         if sh.startswith("gen"):
             return self.gen_teachers[(int(sh[3]), 1 if sh[4] == "p" else -1)]
         return self.teachers[SETS[condition.mode].mt_ms][int(sh[4:])]
+
+    def trial(self, condition: Condition, trial: int, seed: int) -> Ensemble | OpenLoop:
+        """The open-loop conditions' trials (Figure 3.14): the set's training inputs of the line, fresh index noise
+        and liquid noise, its readout read at every step; the others are closed loops (:meth:`ensemble`)."""
+        if condition.tag(OPEN[0]) is None:
+            return self.ensemble(condition, trial, seed)
+        s = condition.mode
+        return OpenLoop([self.specs[s]], self.codes[SETS[s].mt_ms],
+                        functools.partial(self.reach_training(s).line_inputs, int(condition.shape[4:])),
+                        self.readouts[Condition("train", mode=s)].pair(), backend=self.config.backend)
 
     def ensemble(self, condition: Condition, trial: int, seed: int) -> Ensemble:
         cfg = self.config
@@ -190,7 +217,11 @@ class Ch3Experiment(Experiment):
     def record(self, condition: Condition, trial: int, result) -> dict:
         """Two arrays per trial (the store reads every array of 18,000 trials: fewer arrays load faster):
         ``trace`` (T, 5) the hand after each step (x, y m; forward kinematics of the arm's state, step 0 leaves
-        the start), the torques (N m) and the liquid's population rate (Hz); ``scores`` (NCE, DTW m)."""
+        the start), the torques (N m) and the liquid's population rate (Hz); ``scores`` (NCE, DTW m). An
+        open-loop trial stores ``output`` (T + 1, 2): the readout's torques (N m) at every step, the silent last
+        one included."""
+        if isinstance(result, OpenLoopResult):
+            return {"output": result.output}
         tch = self.teacher_of(condition)
         hand = forward_kinematics(result.state[1:, :2])
         spikes = result.spikes[0]
@@ -253,7 +284,9 @@ def analyse(result: RunResult) -> dict:
         for n, d in intact.items():
             d["err"] = np.linalg.norm(d["hand"] - result.experiment.teachers[500.0][n].xy[None], axis=2)
             d["speed"] = np.linalg.norm(np.diff(d["hand"], axis=1), axis=2) / (DT_MS * 1e-3)
-        out["group1"][s] = {"cells": cells, "intact": intact}
+        rate = np.concatenate([d["rate"] for d in intact.values()]).mean(axis=0)
+        out["group1"][s] = {"cells": cells, "intact": intact, "rate": rate,
+                            "dips": rate_dips(rate, BOUNDS["dip_fraction"], BOUNDS["dip_half_window"])}
     if "A" in cfg.sets and cfg.readout_trials > 0:
         for r in cfg.readout_kill:
             per_line = {n: field(result, "nce", shape=f"line{n}", mode="A", rkill=int(r)) for n in LINES}
@@ -270,6 +303,10 @@ def analyse(result: RunResult) -> dict:
         out["group2"][s] = {"lines": per, "all": np.concatenate(list(per.values())),
                             "hand": {n: field(result, "hand", shape=f"line{n}", mode=s) for n in LINES},
                             "torque": {n: field(result, "torque", shape=f"line{n}", mode=s) for n in LINES}}
+    out["fit"] = {}
+    for n in LINES:
+        for c in _tests(result, shape=f"line{n}", mode=FIT_SET, open=OPEN[1]):
+            out["fit"][n] = np.stack([r["output"] for r in result.tests[c].values()])
     out["rasters"] = {}
     for n in LINES:
         for c in _tests(result, shape=f"line{n}", mode="B", noise=1.0, kill=0):
@@ -277,6 +314,27 @@ def analyse(result: RunResult) -> dict:
             if recs:
                 out["rasters"][n] = np.stack(recs)
     return out
+
+
+def rate_dips(rate: np.ndarray, fraction: float, half_window: int) -> np.ndarray:
+    """The steps at which a population rate (T,) dips (Figure 3.20's vertical white lines): below ``fraction`` of
+    the median of the ``half_window`` steps on either side (steps closer than that to either end are not judged)."""
+    r = np.asarray(rate, dtype=np.float64)
+    h = int(half_window)
+    return np.array([k for k in range(h, r.size - h)
+                     if r[k] < fraction * np.median(np.concatenate([r[k - h:k], r[k + 1:k + h + 1]]))], dtype=np.int64)
+
+
+def fit_scores(output: np.ndarray, target: np.ndarray) -> dict:
+    """How open-loop readout outputs (trials, T, J) match their target (T, J): per output the RMSE over every
+    trial's steps and R^2 = 1 - SS_res / SS_tot of the pooled steps (the target's variance over time)."""
+    out = np.asarray(output, dtype=np.float64)
+    y = np.broadcast_to(np.asarray(target, dtype=np.float64), out.shape)
+    res = ((out - y) ** 2).sum(axis=(0, 1))
+    tot = ((y - y.mean(axis=(0, 1))) ** 2).sum(axis=(0, 1))
+    with np.errstate(divide="ignore", invalid="ignore"):  # a constant target: R^2 -inf (or nan for a perfect fit)
+        r2 = 1.0 - res / tot
+    return {"rmse": np.sqrt(res / (out.shape[0] * out.shape[1])), "r2": r2}
 
 
 def sem(x: np.ndarray) -> float:

@@ -3,7 +3,7 @@
 their histogram, 3.13 generalisation targets) and the results figures 3.15-3.35 (NCE by set and line,
 Set B's paths, speed and error over time, firing, STP, the noise x decimation grid and paths, readout
 decimation, generalisation, Group 2 and Set K's torques). 3.10/3.12 show Set C's readout trained without the
-OLS's noise. Not drawn: 3.14 (the readout's outputs on its training trials)."""
+OLS's noise; 3.14 Set C's readout on open-loop (teacher-forced) trials of its training inputs."""
 
 from __future__ import annotations
 
@@ -103,6 +103,35 @@ def fig_inputs_readout(exp, result, folder):
     return out
 
 
+def fig_training_fit(exp, a, folder):
+    """Figure 3.14: left the teacher torques (Figure 3.6), right the readout's outputs on open-loop trials of its
+    training inputs (Set C): the mean over the trials (thick) and mean +- SD (thin)."""
+    fit = a.get("fit") or {}
+    if not fit:
+        return []
+    plt = _plt()
+    fig, axs = plt.subplots(2, 2, figsize=(10, 6), sharex=True, sharey="row")
+    trials = min(v.shape[0] for v in fit.values())
+    for n, out in fit.items():
+        t = exp.teachers[500.0][n]
+        T = t.tau.shape[0]
+        m, sd = out[:, :T].mean(axis=0), out[:, :T].std(axis=0, ddof=1)
+        for j in range(2):
+            axs[j, 0].plot(t.t_ms, t.tau[:, j], color=COLORS[n], lw=1.5, label=f"line {n}")
+            axs[j, 1].plot(t.t_ms, m[:, j], color=COLORS[n], lw=2, label=f"line {n}")
+            for b in (m[:, j] - sd[:, j], m[:, j] + sd[:, j]):
+                axs[j, 1].plot(t.t_ms, b, color=COLORS[n], lw=0.5)
+    for j in range(2):
+        axs[j, 0].set_ylabel(f"torque joint {j + 1} (N m)")
+    for i in range(2):
+        axs[1, i].set_xlabel("time (ms)")
+    axs[0, 0].set_title("teacher torques (Figure 3.6)")
+    axs[0, 1].set_title(f"readout outputs, {trials} trials per line: mean, mean +- SD")
+    axs[0, 0].legend(fontsize=7)
+    fig.suptitle("Figure 3.14: Set C's readout on open-loop (teacher-forced) trials of its training inputs")
+    return _save(fig, folder, "fig3_14_training_fit")
+
+
 def fig_gen_targets(exp, folder):
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5, 5))
@@ -193,13 +222,22 @@ def fig_rates(a, folder):
     axs[0].set_ylabel("liquid neuron index")
     fig.suptitle("Figure 3.20: averaged spikes, Set B (1x, intact)")
     out = _save(fig, folder, "fig3_20_spikes_setB")
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    fig, axs = plt.subplots(1, 2, figsize=(11, 3.6))
     for s, d in a["group1"].items():
-        r = np.concatenate([d["intact"][n]["rate"] for n in LINES])
-        ax.plot(np.arange(r.shape[1]) * DT_MS, r.mean(axis=0), lw=1, label=f"Set {s}")
-    ax.axhline(16, color="k", ls=":", label="thesis: ~16 Hz")
-    ax.set(xlabel="time (ms)", ylabel="mean firing rate (Hz)", title="liquid population rate (1x, intact)")
-    ax.legend(fontsize=6, ncol=2)
+        axs[0].plot(np.arange(d["rate"].size) * DT_MS, d["rate"], lw=1, label=f"Set {s}")
+    axs[0].set(xlabel="time (ms)", ylabel="firing rate per neuron (Hz)",
+               title="liquid population rate (1x, intact; mean over trials)")
+    axs[0].legend(fontsize=6, ncol=2)
+    if "B" in a["group1"]:
+        k = a["group1"]["B"]["dips"]
+        if k.size >= 2:
+            f = 1000.0 / (DT_MS * np.diff(k))
+            axs[1].plot(DT_MS * (k[:-1] + k[1:]) / 2, f, "bs-", ms=4, label="Set B: 1 / interval between dips")
+        axs[1].axhline(16, color="k", ls=":", label="thesis: ~16 Hz")
+        axs[1].set_ylim(bottom=0)
+        axs[1].set(xlabel="time (ms, midpoint of the interval)", ylabel="dip frequency (Hz)",
+                   title="the white lines' frequency (Figure 3.20)")
+        axs[1].legend(fontsize=7)
     return out + _save(fig, folder, "fig3_20b_rates_by_set")
 
 
@@ -346,7 +384,7 @@ def make_all(result, a: dict, folder: Path) -> list[Path]:
     out = []
     if 500.0 in exp.teachers:
         out += fig_workspace(exp, folder) + fig_torques(exp, folder) + fig_gen_targets(exp, folder)
-        out += fig_inputs_readout(exp, result, folder)
+        out += fig_inputs_readout(exp, result, folder) + fig_training_fit(exp, a, folder)
         out += fig_arm_poses(exp, folder) + fig_input_indices(exp, result, folder)
     out += fig_nce_by_set(a, folder)
     stp = {s: {"cumulative": a["group1"][s]["cells"][(1.0, 0)]["all"]} for s in ("C", "D", "H", "I") if s in a["group1"]}

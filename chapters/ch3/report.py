@@ -11,7 +11,7 @@ import numpy as np
 from chapters.reporting import Row, claim_row, comparison_row, write_report
 
 from .config import BOUNDS, LINES, THESIS_RESULTS
-from .experiment import DT_MS, generalisation, group1, group2, sem
+from .experiment import DT_MS, FIT_SET, fit_scores, generalisation, group1, group2, sem
 
 CLAIMS = THESIS_RESULTS["claims"]
 
@@ -67,11 +67,30 @@ def set_b_rows(a: dict) -> list[Row]:
     w = int(BOUNDS["rate_window_ms"] / DT_MS)
     rate = float(np.mean([d[n]["rate"][:, -w:].mean() for n in LINES]))
     lo, hi = BOUNDS["rate_hz"]
-    rows.append(claim_row(f"Set B: the liquid's mean firing rate over the last {BOUNDS['rate_window_ms']:g} ms",
-                          CLAIMS["rate"], rate, bool(lo <= rate <= hi),
+    rows.append(claim_row(f"Set B: the liquid's mean firing rate over the last {BOUNDS['rate_window_ms']:g} ms (per "
+                          "neuron)", CLAIMS["rate"], rate, bool(lo <= rate <= hi),
                           f"the mean over all neurons, trials and lines, within [{lo:g}, {hi:g}] Hz "
-                          f"(\"approximately {THESIS_RESULTS['set_b_rate_hz']:g}Hz\")", unit="Hz"))
+                          f"(\"approximately {THESIS_RESULTS['set_b_rate_hz']:g}Hz\")", unit="Hz",
+                          note="the per-neuron rate is not what the thesis's 16 Hz measures: see the next row, "
+                               "and chapters/ch3/README.md for the author's own runs' spike counts"))
+    rows.append(dip_row(a["group1"]["B"]))
     return rows
+
+
+def dip_row(d: dict) -> Row:
+    """Figure 3.20's "simulation frequency": the frequency of the population rate's dips (the vertical white lines
+    of its averaged raster), from the last two dips of the movement."""
+    dips = d["dips"]
+    lo, hi = BOUNDS["rate_hz"]
+    freq = 1000.0 / (DT_MS * np.diff(dips)) if dips.size >= 2 else np.array([])
+    last = float(freq[-1]) if freq.size else float("nan")
+    return claim_row("Set B: the frequency of the population rate's dips (Figure 3.20's vertical white lines) at the "
+                     "end of the movement", CLAIMS["rate"], last, bool(lo <= last <= hi) if freq.size else None,
+                     f"dips: steps whose rate (averaged over all trials and lines) is below "
+                     f"{BOUNDS['dip_fraction']:g} of the median of the {BOUNDS['dip_half_window']} steps on either "
+                     f"side; the frequency 1 / (interval between the last two dips), within [{lo:g}, {hi:g}] Hz",
+                     unit="Hz", dip_steps=[int(k) for k in dips],
+                     interval_frequencies_hz=[round(float(f), 2) for f in freq])
 
 
 def degradation_rows(a: dict, config) -> list[Row]:
@@ -167,6 +186,25 @@ def nce_table(a: dict) -> str:
     return "\n".join(lines)
 
 
+def fit_table(result, a: dict) -> str:
+    """Every readout's fit on its own training rows, and Set C's on fresh open-loop trials of its training inputs
+    (Figure 3.14): RMSE (N m) and R^2 per torque."""
+    lines = []
+    for c, ro in result.readouts.items():
+        what = "without the OLS's noise" if c.tag("clean") is not None else "noisy OLS"
+        lines.append(f"- Set {c.mode} ({what}), its {ro.fit['n_rows']} training rows: R^2 "
+                     + ", ".join(f"{x:.3f}" for x in np.atleast_1d(ro.fit["r2"])) + "; RMSE "
+                     + ", ".join(f"{x:.4f}" for x in np.atleast_1d(ro.fit["rmse"])) + " N m")
+    exp = result.experiment
+    for n, out in a["fit"].items():
+        tau = exp.teachers[500.0][n].tau
+        sc = fit_scores(out[:, : tau.shape[0]], tau)
+        lines.append(f"- Set {FIT_SET}, line {n}, {out.shape[0]} open-loop trials on the training inputs (the "
+                     f"{tau.shape[0]} movement steps): R^2 {sc['r2'][0]:.3f}, {sc['r2'][1]:.3f}; RMSE "
+                     f"{sc['rmse'][0]:.4f}, {sc['rmse'][1]:.4f} N m (torques 1, 2)")
+    return "\n".join(lines)
+
+
 def write(result, a: dict, folder: Path, report_rows: list[Row], machine: str = "") -> tuple[Path, Path]:
     cfg = result.config
     header = {
@@ -179,5 +217,6 @@ def write(result, a: dict, folder: Path, report_rows: list[Row], machine: str = 
         "results": str(result.store.folder),
         "wall time": f"{result.seconds:.1f} s" + (f" ({machine})" if machine else ""),
     }
-    sections = [("Cumulative NCE per set and condition (mean +- standard error)", nce_table(a))]
+    sections = [("Cumulative NCE per set and condition (mean +- standard error)", nce_table(a)),
+                ("The readouts' fit (Figure 3.14)", fit_table(result, a))]
     return write_report(folder, "Chapter 3: the torque-controlled 2-DOF arm", header, report_rows, sections)

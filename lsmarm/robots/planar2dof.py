@@ -443,7 +443,8 @@ class ReachTraining:
     (:func:`reach_training_values` on ``code``) with the index noise randint(-1, 2) on ``noisy_groups``;
     ``rows(filtered)`` its rows X = every state + N(0, x_noise), y = the torque of the step (0 for the silent
     last step) + N(0, y_noise), drawn from the trial's generator. The training loop calls inputs then rows
-    once per trial, in order; anything else is refused."""
+    once per trial, in order; anything else is refused. ``line_inputs(n, rng)`` draws one trial's inputs of line
+    ``n`` without advancing the cycle (for open-loop tests on the training inputs)."""
 
     def __init__(self, teachers: dict, code, delay_steps: int, noisy_groups, x_noise: float, y_noise: float):
         from ..encoding import arm2dof_index_noise
@@ -464,6 +465,10 @@ class ReachTraining:
         n = self.order[self.trial % len(self.order)]
         self.trial += 1
         self.pending = (n, rng)
+        return self.line_inputs(n, rng)
+
+    def line_inputs(self, n, rng: np.random.Generator) -> np.ndarray:
+        """One trial's input indices of line ``n`` with the training index noise drawn from ``rng``."""
         return self._noise(self.clean[n], self.code, self.groups, rng)
 
     def rows(self, filtered: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
