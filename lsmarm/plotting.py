@@ -7,15 +7,35 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 
+def tight_bbox(fig, dpi: float):
+    """The bounding box (inches) ``savefig(..., dpi=dpi, bbox_inches="tight")`` crops a raster image of ``fig`` to:
+    its artists' extent after a layout pass at ``dpi``, padded by ``savefig.pad_inches``."""
+    import matplotlib
+
+    old = fig.dpi
+    try:
+        fig.set_dpi(dpi)
+        renderer = fig.canvas.get_renderer()
+        fig.draw_without_rendering()
+        box = fig.get_tightbbox(renderer)
+    finally:
+        fig.set_dpi(old)
+    pad = matplotlib.rcParams["savefig.pad_inches"]
+    return box.padded(pad, pad)
+
+
 def save_figure(fig, folder: str | Path, name: str, dpi: int = 150) -> list[Path]:
-    """Write ``fig`` as ``<folder>/<name>.png`` (at ``dpi``) and ``.pdf``, close it, return the paths."""
+    """Write ``fig`` as ``<folder>/<name>.png`` (at ``dpi``) and ``.pdf``, close it, return the paths. Both are
+    cropped to the one tight box of :func:`tight_bbox` (``bbox_inches="tight"`` per file would lay the figure
+    out once more for each)."""
     import matplotlib.pyplot as plt
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     paths = [folder / f"{name}.png", folder / f"{name}.pdf"]
+    box = tight_bbox(fig, dpi)
     for p in paths:
-        fig.savefig(p, dpi=dpi, bbox_inches="tight")
+        fig.savefig(p, dpi=dpi, bbox_inches=box)
     plt.close(fig)
     return paths
 

@@ -140,3 +140,28 @@ def test_draw_all_runs_every_job_in_order_and_propagates_errors(tmp_path):
         draw_all([jobs[0], _fail], 2)
     with pytest.raises(ValueError, match=r"processes=0 is out of range"):
         draw_all(jobs, 0)
+
+
+def test_save_figure_crops_both_files_to_one_tight_box(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from PIL import Image
+
+    from lsmarm.plotting import save_figure, tight_bbox
+
+    def figure():
+        fig, ax = plt.subplots(figsize=(4, 3))
+        ax.plot(np.arange(50), np.sin(np.arange(50) / 5))
+        ax.set(xlabel="time (s)", ylabel="a long label that reaches the edge", title="title")
+        ax.legend(["sin"], loc="upper center", bbox_to_anchor=(0.5, -0.25))  # outside the axes: the box grows
+        return fig
+
+    png, pdf = save_figure(figure(), tmp_path, "one", dpi=90)
+    ref = figure()
+    ref.savefig(tmp_path / "ref.png", dpi=90, bbox_inches="tight")
+    assert np.array_equal(np.asarray(Image.open(png)), np.asarray(Image.open(tmp_path / "ref.png")))
+    box = tight_bbox(figure(), 90)
+    assert box.height > 3.0 and pdf.stat().st_size > 0  # the legend below the axes is inside the box
+    plt.close("all")
