@@ -106,6 +106,7 @@ class Ch5Experiment(Experiment):
     seed_key = "ch5"
     desc = "ch5"
     modes = MODES
+    test_batch_size = 10  # 600 trials of about 50 ms: one stored batch (and manifest write) per trial cost 12 s
 
     def prepare(self) -> None:
         self.shapes = prepare(self.config, self.author_data)

@@ -172,17 +172,26 @@ def fig_baxter_render(folder: Path, result, a) -> list[Path]:
     return _save(fig, folder, "baxter_square_parallel")
 
 
+def _baxter_render_or_warning(folder: Path, result, a) -> list:
+    """:func:`fig_baxter_render`'s paths, or (offscreen GL is optional) a one-element list holding the warning
+    that says why it was skipped, instead of failing the chapter."""
+    try:
+        return fig_baxter_render(folder, result, a)
+    except Exception as e:
+        return [f"Baxter rendering skipped: {type(e).__name__}: {e}"]
+
+
 def make_all(result, analysis: dict, folder: str | Path) -> tuple[list[Path], list[str]]:
     """Every chapter-5 figure this run's shapes allow, drawn by forked processes
-    (:func:`lsmarm.plotting.draw_all`); returns (paths, warnings)."""
+    (:func:`lsmarm.plotting.draw_all`; the Baxter rendering, the longest, first); returns (paths, warnings)."""
     from functools import partial
 
     from lsmarm.plotting import draw_all
 
     folder = Path(folder)
-    warnings: list[str] = []
     shapes = result.experiment.shapes
-    jobs = [partial(fig_shapes, folder)]
+    jobs = [partial(_baxter_render_or_warning, folder, result, analysis)] if "square" in analysis else []
+    jobs.append(partial(fig_shapes, folder))
     if "triangle" in shapes:
         jobs.append(partial(fig_triangle_teacher, folder, shapes["triangle"]))
     jobs.append(partial(fig_normalisation, folder,
@@ -192,10 +201,5 @@ def make_all(result, analysis: dict, folder: str | Path) -> tuple[list[Path], li
             jobs += [partial(fig_overlay, folder, shape, m, shapes[shape], a),
                      partial(fig_xy_time, folder, shape, m, shapes[shape], a), partial(fig_z, folder, shape, m, a)]
         jobs.append(partial(fig_dtw, folder, shape, shapes[shape], a))
-    paths = draw_all(jobs)
-    if "square" in analysis:
-        try:
-            paths += fig_baxter_render(folder, result, analysis)
-        except Exception as e:  # offscreen GL is optional: say so instead of failing the chapter
-            warnings.append(f"Baxter rendering skipped: {type(e).__name__}: {e}")
-    return paths, warnings
+    done = draw_all(jobs)
+    return [p for p in done if not isinstance(p, str)], [w for w in done if isinstance(w, str)]
