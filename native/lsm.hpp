@@ -138,6 +138,20 @@ struct Ziggurat {
 };
 extern const Ziggurat ZIG;
 
+// AVX2 register compress: idx[m] lists the set bits of the 8-bit mask m first (lane order), for
+// _mm256_permutevar8x32_epi32 (the noise's slow draws, the bee loop's spike list)
+struct Compress8 {
+    alignas(32) int32_t idx[256][8];
+    Compress8();
+};
+extern const Compress8 COMPRESS8;
+// b[m]: byte q = bit q of m (0 or 1): 8 spikes as 8 bools
+struct SpikeBytes {
+    uint64_t b[256];
+    SpikeBytes();
+};
+extern const SpikeBytes SPIKE_BYTES;
+
 // a 32-bit draw that missed the fast test (id: the draw's global index)
 double gauss_slow(uint64_t key_extra, uint64_t id, uint32_t u);
 

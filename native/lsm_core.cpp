@@ -365,6 +365,14 @@ void Trial::noise_row(const double *&nz) {
 }
 
 // t[j] += w[j], j < len (elementwise: the same sums on any ISA)
+__attribute__((target("avx2"))) static void add_dense_avx2(double *__restrict t, const double *__restrict w, int64_t len) {
+    int64_t j = 0;
+    for (; j + 8 <= len; j += 8) {
+        _mm256_storeu_pd(t + j, _mm256_add_pd(_mm256_loadu_pd(t + j), _mm256_loadu_pd(w + j)));
+        _mm256_storeu_pd(t + j + 4, _mm256_add_pd(_mm256_loadu_pd(t + j + 4), _mm256_loadu_pd(w + j + 4)));
+    }
+    for (; j < len; ++j) t[j] += w[j];
+}
 LSM_AVX512_FN static void add_dense_avx512(double *__restrict t, const double *__restrict w, int64_t len) {
     int64_t j = 0;
     for (; j + 8 <= len; j += 8) _mm512_storeu_pd(t + j, _mm512_add_pd(_mm512_loadu_pd(t + j), _mm512_loadu_pd(w + j)));
@@ -374,7 +382,8 @@ LSM_AVX512_FN static void add_dense_avx512(double *__restrict t, const double *_
 
 void Trial::add_input(const int64_t *active, double *target) {
     const Model &m = *M;
-    const bool wide = isa_level() == 2;
+    const int isa = isa_level();
+    const bool wide = isa == 2, avx2 = isa == 1;
     for (int g = 0; g < m.G; ++g) {
         const int64_t a = active[g];
         if (a < 0) continue;
@@ -382,6 +391,8 @@ void Trial::add_input(const int64_t *active, double *target) {
         const int64_t base = m.in_base[a];
         if (base >= 0 && wide) {
             add_dense_avx512(target + base, m.in_pool.data() + m.in_off[a], e - s0);
+        } else if (base >= 0 && avx2) {
+            add_dense_avx2(target + base, m.in_pool.data() + m.in_off[a], e - s0);
         } else if (base >= 0) {  // targets base, base + 1, ...: a dense, vectorisable add (same sums)
             double *__restrict t = target + base;
             const double *__restrict w = m.in_pool.data() + m.in_off[a];
@@ -531,7 +542,10 @@ LSM_AVX512_BW static void spike_row_avx512(const uint8_t *bits, int64_t n, bool 
 
 void Trial::spike_row(bool *row) const {
     if (bits_ok) {
-        spike_row_avx512(smask.data(), M->n, row);
+        if (isa_level() == 2)
+            spike_row_avx512(smask.data(), M->n, row);
+        else
+            for (int64_t i = 0; i < M->n; ++i) row[i] = smask[i >> 3] >> (i & 7) & 1;
         return;
     }
     std::fill(row, row + M->n, false);
@@ -876,26 +890,152 @@ LSM_AVX512 static int64_t bee_avx512_body(const LoopArgs &a) {
     }
     return out - out0;
 }
-template <bool ALL, int OUT>
-LSM_AVX512 static int64_t bee_avx512_raster(const LoopArgs &a) {
-    return a.srow ? bee_avx512_body<ALL, OUT, true>(a) : bee_avx512_body<ALL, OUT, false>(a);
+// the fused bee loops' instances by (alive mask, filter row, raster row): B::run<ALL, OUT, RASTER>
+template <class B, bool ALL, int OUT>
+static int64_t bee_fused_raster(const LoopArgs &a) {
+    return a.srow ? B::template run<ALL, OUT, true>(a) : B::template run<ALL, OUT, false>(a);
 }
-template <bool ALL>
-LSM_AVX512 static int64_t bee_avx512_out(const LoopArgs &a) {
-    if (!a.frow) return bee_avx512_raster<ALL, 0>(a);
+template <class B, bool ALL>
+static int64_t bee_fused_out(const LoopArgs &a) {
+    if (!a.frow) return bee_fused_raster<B, ALL, 0>(a);
     // streaming stores when every row is 64-byte aligned (rows of a multiple of 8 doubles)
-    if (((uintptr_t)a.frow & 63) == 0 && a.nrow % 8 == 0) return bee_avx512_raster<ALL, 2>(a);
-    return bee_avx512_raster<ALL, 1>(a);
+    if (((uintptr_t)a.frow & 63) == 0 && a.nrow % 8 == 0) return bee_fused_raster<B, ALL, 2>(a);
+    return bee_fused_raster<B, ALL, 1>(a);
 }
-LSM_AVX512 static int64_t bee_avx512(const LoopArgs &a) {
-    return a.all_alive ? bee_avx512_out<true>(a) : bee_avx512_out<false>(a);
+template <class B>
+static int64_t bee_fused(const LoopArgs &a) {
+    return a.all_alive ? bee_fused_out<B, true>(a) : bee_fused_out<B, false>(a);
 }
+struct BeeAvx512 {
+    template <bool ALL, int OUT, bool RASTER>
+    static int64_t run(const LoopArgs &a) { return bee_avx512_body<ALL, OUT, RASTER>(a); }
+};
+static int64_t bee_avx512(const LoopArgs &a) { return bee_fused<BeeAvx512>(a); }
 LSM_AVX512 static int64_t exact_avx512(const LoopArgs &a) {
     return a.all_alive ? exact_body<8, ListSink8, true>(a) : exact_body<8, ListSink8, false>(a);
 }
 LSM_AVX512 static int64_t spinnaker_avx512(const LoopArgs &a) {
     return a.all_alive ? spinnaker_body<8, ListSink8, true>(a) : spinnaker_body<8, ListSink8, false>(a);
 }
+// The bee loop for AVX2 written with intrinsics, 8 neurons (two 4-lane halves) per iteration:
+// bee_avx512_body's operations in its order, on the same values, fused the same way (spike list and
+// bits, the membrane filter, the filter's row and the raster row). The 8-lane spike and hold masks
+// are bytes (movemask), widened to 16-bit lanes for the hold counts by a broadcast and a compare;
+// the spike list is a register compress by table (COMPRESS8).
+#define LSM_AVX2_BEE __attribute__((target("avx2"), flatten))
+static LSM_INLINE __attribute__((target("avx2"))) __m128i bits16(unsigned b) {  // bit q of b -> 16-bit lane q
+    const __m128i B = _mm_setr_epi16(1, 2, 4, 8, 16, 32, 64, 128);
+    return _mm_cmpeq_epi16(_mm_and_si128(_mm_set1_epi16((short)b), B), B);
+}
+template <bool ALL, int OUT, bool RASTER>
+LSM_AVX2_BEE static int64_t bee_avx2_body(const LoopArgs &a) {
+    const int64_t np = a.np, tail = a.nrow - np;  // tail: -(padding lanes), in (-8, 0]
+    double *const __restrict v_ = a.v + np, *const __restrict ie_ = a.ie + np,
+                             *const __restrict ii_ = a.ii + np, *const __restrict fx = a.fx + np;
+    const double *const io_ = a.io + np, *const nz_ = a.nz + np, *const vr_ = a.vr + np;
+    const int64_t *const am_ = a.am + np;
+    double *const frow = OUT ? a.frow + np : nullptr;
+    bool *const srow = RASTER ? a.srow + np : nullptr;
+    int32_t *out = a.spk_out;
+    int32_t *const out0 = out;
+    uint8_t *bits = a.smask;
+    const uint8_t *ibits = a.ib;
+    const __m128i HE = _mm_set1_epi16((short)a.he), HI = _mm_set1_epi16((short)a.hi), ONE16 = _mm_set1_epi16(1);
+    uint16_t *const hc_ = a.hc + np;
+    const __m256d FD = _mm256_set1_pd(a.fdecay), ONE = _mm256_set1_pd(1.0);
+    const __m256d VTH = _mm256_set1_pd(a.vth), LO = _mm256_set1_pd(-a.vth), VREST = _mm256_set1_pd(a.vrest),
+                  KC = _mm256_set1_pd(a.c[2]), KM = _mm256_set1_pd(a.c[3]), DE = _mm256_set1_pd(a.c[0]),
+                  DI = _mm256_set1_pd(a.c[1]);
+    __m256i lane = _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0);
+    const __m256i EIGHT = _mm256_set1_epi32(8);
+    for (int64_t i = -np; i < 0; i += 8) {
+        __m256d al0, al1;
+        if (!ALL) {
+            al0 = _mm256_castsi256_pd(_mm256_loadu_si256((const __m256i *)(am_ + i)));
+            al1 = _mm256_castsi256_pd(_mm256_loadu_si256((const __m256i *)(am_ + i + 4)));
+        }
+        const __m256d v00 = _mm256_loadu_pd(v_ + i), v01 = _mm256_loadu_pd(v_ + i + 4);
+        const __m256d r0 = _mm256_loadu_pd(vr_ + i), r1 = _mm256_loadu_pd(vr_ + i + 4);
+        __m256d s0 = _mm256_cmp_pd(v00, VTH, _CMP_GE_OQ), s1 = _mm256_cmp_pd(v01, VTH, _CMP_GE_OQ);
+        if (!ALL) {
+            s0 = _mm256_and_pd(s0, al0);
+            s1 = _mm256_and_pd(s1, al1);
+        }
+        const unsigned spk = (unsigned)(_mm256_movemask_pd(s0) | _mm256_movemask_pd(s1) << 4);
+        const __m256d vi0 = _mm256_blendv_pd(v00, r0, s0), vi1 = _mm256_blendv_pd(v01, r1, s1);
+        // the hold counts (Model::hold_e), 8 x uint16: on a spike the hold of the neuron's type, held while > 0
+        const __m128i c0 = _mm_loadu_si128((const __m128i *)(hc_ + i));
+        const __m128i c = _mm_blendv_epi8(c0, _mm_blendv_epi8(HE, HI, bits16(*ibits++)), bits16(spk));
+        const __m128i held = _mm_xor_si128(_mm_cmpeq_epi16(c, _mm_setzero_si128()), _mm_set1_epi16(-1));
+        const __m256d h0 = _mm256_castsi256_pd(_mm256_cvtepi16_epi64(held)),
+                      h1 = _mm256_castsi256_pd(_mm256_cvtepi16_epi64(_mm_srli_si128(held, 8)));
+        const __m256d e0 = _mm256_loadu_pd(ie_ + i), e1 = _mm256_loadu_pd(ie_ + i + 4);
+        const __m256d g0 = _mm256_loadu_pd(ii_ + i), g1 = _mm256_loadu_pd(ii_ + i + 4);
+        const __m256d sum0 = _mm256_add_pd(_mm256_add_pd(_mm256_add_pd(e0, g0), _mm256_loadu_pd(io_ + i)), _mm256_loadu_pd(nz_ + i));
+        const __m256d sum1 =
+            _mm256_add_pd(_mm256_add_pd(_mm256_add_pd(e1, g1), _mm256_loadu_pd(io_ + i + 4)), _mm256_loadu_pd(nz_ + i + 4));
+        const __m256d vn0 = _mm256_add_pd(vi0, _mm256_add_pd(_mm256_mul_pd(sum0, KC), _mm256_mul_pd(_mm256_sub_pd(VREST, vi0), KM)));
+        const __m256d vn1 = _mm256_add_pd(vi1, _mm256_add_pd(_mm256_mul_pd(sum1, KC), _mm256_mul_pd(_mm256_sub_pd(VREST, vi1), KM)));
+        _mm256_storeu_pd(ie_ + i, _mm256_mul_pd(e0, DE));
+        _mm256_storeu_pd(ie_ + i + 4, _mm256_mul_pd(e1, DE));
+        _mm256_storeu_pd(ii_ + i, _mm256_mul_pd(g0, DI));
+        _mm256_storeu_pd(ii_ + i + 4, _mm256_mul_pd(g1, DI));
+        // the clamp as max and min (bee_avx512_body)
+        const __m256d vv0 = _mm256_min_pd(_mm256_max_pd(_mm256_blendv_pd(vn0, r0, h0), LO), VTH);
+        const __m256d vv1 = _mm256_min_pd(_mm256_max_pd(_mm256_blendv_pd(vn1, r1, h1), LO), VTH);
+        const __m128i cn = _mm_and_si128(_mm_sub_epi16(c, ONE16), held);  // held ? c - 1 : 0
+        if (ALL) {
+            _mm256_storeu_pd(v_ + i, vv0);
+            _mm256_storeu_pd(v_ + i + 4, vv1);
+            _mm_storeu_si128((__m128i *)(hc_ + i), cn);
+        } else {
+            _mm256_storeu_pd(v_ + i, _mm256_blendv_pd(v00, vv0, al0));
+            _mm256_storeu_pd(v_ + i + 4, _mm256_blendv_pd(v01, vv1, al1));
+            const unsigned alb = (unsigned)(_mm256_movemask_pd(al0) | _mm256_movemask_pd(al1) << 4);
+            _mm_storeu_si128((__m128i *)(hc_ + i), _mm_blendv_epi8(c0, cn, bits16(alb)));
+        }
+        *bits++ = (uint8_t)spk;
+        _mm256_storeu_si256((__m256i *)out, _mm256_permutevar8x32_epi32(lane, _mm256_load_si256((const __m256i *)COMPRESS8.idx[spk])));
+        out += __builtin_popcount(spk);
+        lane = _mm256_add_epi32(lane, EIGHT);
+        // the filter: x * fdecay, + 1 where spiking
+        __m256d x0 = _mm256_mul_pd(_mm256_loadu_pd(fx + i), FD), x1 = _mm256_mul_pd(_mm256_loadu_pd(fx + i + 4), FD);
+        x0 = _mm256_blendv_pd(x0, _mm256_add_pd(x0, ONE), s0);
+        x1 = _mm256_blendv_pd(x1, _mm256_add_pd(x1, ONE), s1);
+        _mm256_storeu_pd(fx + i, x0);
+        _mm256_storeu_pd(fx + i + 4, x1);
+        const bool last = i + 8 > tail;
+        if (OUT == 2) {
+            _mm256_stream_pd(frow + i, x0);
+            _mm256_stream_pd(frow + i + 4, x1);
+        }
+        if (OUT == 1) {
+            if (last) {
+                const __m256i L = _mm256_set_epi64x(3, 2, 1, 0);
+                const int64_t c_ = tail - i;
+                _mm256_maskstore_pd(frow + i, _mm256_cmpgt_epi64(_mm256_set1_epi64x(c_), L), x0);
+                _mm256_maskstore_pd(frow + i + 4, _mm256_cmpgt_epi64(_mm256_set1_epi64x(c_ - 4), L), x1);
+            } else {
+                _mm256_storeu_pd(frow + i, x0);
+                _mm256_storeu_pd(frow + i + 4, x1);
+            }
+        }
+        if (RASTER) {
+            const uint64_t b8 = SPIKE_BYTES.b[spk];
+            if (last)
+                __builtin_memcpy(srow + i, &b8, (size_t)(tail - i));
+            else
+                __builtin_memcpy(srow + i, &b8, 8);
+        }
+    }
+    return out - out0;
+}
+struct BeeAvx2 {
+    template <bool ALL, int OUT, bool RASTER>
+    static int64_t run(const LoopArgs &a) { return bee_avx2_body<ALL, OUT, RASTER>(a); }
+};
+static int64_t bee_avx2_fused(const LoopArgs &a) { return bee_fused<BeeAvx2>(a); }
+
 __attribute__((target("avx2"), flatten)) static void bee_avx2(const LoopArgs &a) { bee_body<4>(a); }
 __attribute__((target("avx2"), flatten)) static void exact_avx2(const LoopArgs &a) { exact_body<4>(a); }
 __attribute__((target("avx2"), flatten)) static void spinnaker_avx2(const LoopArgs &a) { spinnaker_body<4>(a); }
@@ -1015,8 +1155,13 @@ bool Trial::step_bee(const int64_t *active, const double *nz, double *frow, bool
     // LiquidSpec) runs the AVX2 loop and the passes after it (the ISA read once: lsm_set_isa may
     // switch it meanwhile)
     const int isa = isa_level();
+    if (isa == 1 && M->tref_typed) {  // the fused AVX2 loop
+        spikes.cnt = bee_avx2_fused(a);
+        bits_ok = true;
+        return true;
+    }
     run_loop(isa == 2 && !M->tref_typed ? 1 : isa, a, spikes, bee_avx512, bee_avx2, bee_sse2, *this);
-    return bits_ok;  // the AVX-512 loop fed the filter and wrote srow
+    return bits_ok;  // the fused loops fed the filter and wrote srow
 }
 
 // "exact": c = [Pmm, Pme, Pmi, Pmc, Pee, Pii] (exact propagators over dt, native.step_constants):

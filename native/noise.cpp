@@ -3,7 +3,11 @@
 // wyrand vector (two 8-lane gathers of (k, w) pairs); the draws that miss the fast test (1.5 %) are collected
 // branch-free and finished at the end of the row, 8 lanes refilled as they finish. Every path
 // computes the same integers and the same float32 / float64 operations, hence the same bits as the
-// scalar code.
+// scalar code. The AVX2 version draws 8 per vector of 4 wyrand words, fetches the (k, w) pairs by two
+// 4-lane 64-bit gathers (fewer gathered elements than two 8-lane 32-bit gathers of w and k: -9 % on the
+// fast path), lists the draws that miss the fast test with a table-driven register compress and
+// finishes them with the scalar gauss_slow: 600 x 1000 draws in 1.1 ms against 1.4 ms for the scalar code on
+// a loaded 2-core AMD EPYC (Zen 3); the fast path alone 0.75 ms.
 //
 // Measured (600 x 1000 draws, one core): 0.45 ms against 0.69 ms for the 64-bit-per-draw ziggurat
 // before it (fast path 0.35, slow path 0.10). A 128-layer table held in 16 zmm registers (permutes
@@ -17,6 +21,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "lsm.hpp"
 
@@ -325,13 +330,122 @@ LSM_AVX512_NOISE static void gauss_rows_avx512(uint64_t kn, uint64_t kx, uint64_
     }
 }
 
+// ---- AVX2: 8 draws (4 wyrand words) per vector, the same bits as the scalar code ----
+#define LSM_AVX2_NOISE __attribute__((target("avx2,bmi2")))
+
+// wyrand's 64 x 64 -> 128 product folded (hi ^ lo), 4 lanes, from four 32 x 32 -> 64 products
+LSM_AVX2_NOISE static inline __m256i mum4(__m256i s, __m256i t) {
+    const __m256i M32 = _mm256_set1_epi64x(0xffffffffLL);
+    const __m256i sh = _mm256_srli_epi64(s, 32), th = _mm256_srli_epi64(t, 32);
+    const __m256i p00 = _mm256_mul_epu32(s, t), p01 = _mm256_mul_epu32(s, th), p10 = _mm256_mul_epu32(sh, t),
+                  p11 = _mm256_mul_epu32(sh, th);
+    const __m256i mid = _mm256_add_epi64(_mm256_add_epi64(_mm256_srli_epi64(p00, 32), _mm256_and_si256(p01, M32)),
+                                         _mm256_and_si256(p10, M32));
+    const __m256i lo = _mm256_or_si256(_mm256_slli_epi64(mid, 32), _mm256_and_si256(p00, M32));
+    const __m256i hi = _mm256_add_epi64(_mm256_add_epi64(p11, _mm256_srli_epi64(p01, 32)),
+                                        _mm256_add_epi64(_mm256_srli_epi64(p10, 32), _mm256_srli_epi64(mid, 32)));
+    return _mm256_xor_si256(hi, lo);
+}
+
+Compress8::Compress8() {
+    for (int m = 0; m < 256; ++m) {
+        int c = 0;
+        for (int q = 0; q < 8; ++q)
+            if (m >> q & 1) idx[m][c++] = q;
+        for (; c < 8; ++c) idx[m][c] = 0;
+    }
+}
+const Compress8 COMPRESS8;
+
+SpikeBytes::SpikeBytes() {
+    for (int m = 0; m < 256; ++m) {
+        b[m] = 0;
+        for (int q = 0; q < 8; ++q) b[m] |= (uint64_t)(m >> q & 1) << (8 * q);
+    }
+}
+const SpikeBytes SPIKE_BYTES;
+
+// 8 draws (4 words of state sv, advanced) from lane i of row o on; the first c lanes are stored (c < 8:
+// a row's last vector); the positions i + lane of the live lanes that miss the fast
+// test are appended to slow[ns ...]
+LSM_AVX2_NOISE static inline __attribute__((always_inline)) void draw8(__m256i &sv, int64_t i, int c, __m256d SIG,
+                                                                    double *o, int32_t *slow, int64_t &ns) {
+    const __m256i MIDX = _mm256_set1_epi32(ZIG_LAYERS - 1);
+    const __m256i SGN = _mm256_set1_epi32((int)0x80000000u);
+    const __m256i P1v = _mm256_set1_epi64x((long long)WY_P1), P4 = _mm256_set1_epi64x((long long)(4 * WY_P0));
+    const __m256i u = mum4(sv, _mm256_xor_si256(sv, P1v));  // dword 2q = low half of word q: draws i .. i + 7
+    sv = _mm256_add_epi64(sv, P4);
+    const __m256i idx = _mm256_and_si256(u, MIDX);
+    const __m256i mag = _mm256_srli_epi32(u, ZIG_SHIFT);
+    // (k, w) pairs of 8 layers from two 4-lane 64-bit gathers, split by two shuffles and a lane permute
+    const __m256i g0 = _mm256_i32gather_epi64((const long long *)ZIG.wk, _mm256_castsi256_si128(idx), 8);
+    const __m256i g1 = _mm256_i32gather_epi64((const long long *)ZIG.wk, _mm256_extracti128_si256(idx, 1), 8);
+    const __m256 w = _mm256_castpd_ps(_mm256_permute4x64_pd(
+        _mm256_castps_pd(_mm256_shuffle_ps(_mm256_castsi256_ps(g0), _mm256_castsi256_ps(g1), 0x88)), 0xd8));
+    const __m256i kk = _mm256_permute4x64_epi64(
+        _mm256_castps_si256(_mm256_shuffle_ps(_mm256_castsi256_ps(g0), _mm256_castsi256_ps(g1), 0xdd)), 0xd8);
+    const __m256 x = _mm256_castsi256_ps(_mm256_xor_si256(_mm256_castps_si256(_mm256_mul_ps(_mm256_cvtepi32_ps(mag), w)),
+                                                          _mm256_and_si256(_mm256_slli_epi32(u, 31 - ZIG_BITS), SGN)));
+    const __m256d x0 = _mm256_mul_pd(_mm256_cvtps_pd(_mm256_castps256_ps128(x)), SIG);
+    const __m256d x1 = _mm256_mul_pd(_mm256_cvtps_pd(_mm256_extractf128_ps(x, 1)), SIG);
+    if (c == 8) {
+        _mm256_storeu_pd(o + i, x0);
+        _mm256_storeu_pd(o + i + 4, x1);
+    } else {  // the first c lanes
+        const __m256i L = _mm256_set_epi64x(3, 2, 1, 0);
+        _mm256_maskstore_pd(o + i, _mm256_cmpgt_epi64(_mm256_set1_epi64x(c), L), x0);
+        _mm256_maskstore_pd(o + i + 4, _mm256_cmpgt_epi64(_mm256_set1_epi64x(c - 4), L), x1);
+    }
+    const unsigned live = (1u << c) - 1;
+    // magnitudes and k are below 2^23: the signed compare is the unsigned one
+    const unsigned bad = live & ~(unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(kk, mag)));
+    const __m256i pos = _mm256_add_epi32(_mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0), _mm256_set1_epi32((int)i));
+    _mm256_storeu_si256((__m256i *)(slow + ns),
+                        _mm256_permutevar8x32_epi32(pos,
+                                                    _mm256_load_si256((const __m256i *)COMPRESS8.idx[bad])));
+    ns += __builtin_popcount(bad);
+}
+
+// Rows row0 .. row0 + R - 1 as gauss_rows_avx512 draws them, 8 draws per vector; the draws that miss
+// the fast test are collected per row and finished by gauss_slow (scalar: 1.5 % of the draws)
+LSM_AVX2_NOISE static void gauss_rows_avx2(uint64_t kn, uint64_t kx, uint64_t row0, int64_t R, int64_t n,
+                                          int64_t stride, double sigma, double *out) {
+    const __m256d SIG = _mm256_set1_pd(sigma);
+    const uint64_t nw = row_words(n);
+    int32_t slow_stack[1024 + 8];
+    std::vector<int32_t> slow_heap;
+    int32_t *slow = slow_stack;
+    if (n > 1024) {
+        slow_heap.resize((size_t)n + 8);
+        slow = slow_heap.data();
+    }
+    for (int64_t r = 0; r < R; ++r) {
+        const uint64_t row = row0 + (uint64_t)r, wb = row * nw;
+        double *o = out + r * stride;
+        const uint64_t s0 = kn + (wb + 1) * WY_P0;
+        __m256i sv = _mm256_set_epi64x((long long)(s0 + 3 * WY_P0), (long long)(s0 + 2 * WY_P0),
+                                       (long long)(s0 + WY_P0), (long long)s0);
+        int64_t ns = 0, i = 0;
+        for (; i + 8 <= n; i += 8) draw8(sv, i, 8, SIG, o, slow, ns);
+        if (i < n) draw8(sv, i, (int)(n - i), SIG, o, slow, ns);
+        const uint64_t ib = row * (uint64_t)n;
+        for (int64_t q = 0; q < ns; ++q) {
+            const int64_t p = slow[q];
+            o[p] = sigma * gauss_slow(kx, ib + (uint64_t)p, draw_u32(kn, wb, p));
+        }
+    }
+}
+
 void gauss_rows(uint64_t kn, uint64_t kx, uint64_t row0, int64_t rows, int64_t n, int64_t stride, double sigma,
                 double *out) {
     if (isa_level() == 2) {
         gauss_rows_avx512(kn, kx, row0, rows, n, stride, sigma, out);
         return;
     }
-    // AVX2 has no 16-lane permutes or compress: the scalar code (the same bits)
+    if (isa_level() == 1) {
+        gauss_rows_avx2(kn, kx, row0, rows, n, stride, sigma, out);
+        return;
+    }
     for (int64_t r = 0; r < rows; ++r) gauss_row_scalar(kn, kx, row0 + (uint64_t)r, n, sigma, out + r * stride);
 }
 
