@@ -37,11 +37,13 @@ def path_length(path) -> float:
 
 
 def nce(ideal, test) -> float:
-    """Normalised curve error (thesis Eq. 3.2): mean point distance / total ideal length (unitless)."""
+    """Normalised curve error (thesis Eq. 3.2-3.4, unitless): the mean distance between corresponding points
+    P_ideal(n), P_test(n) for n = 1 .. N (Eq. 3.3) over the ideal's length sum ||P_ideal(n) - P_ideal(n - 1)||
+    (Eq. 3.4), of two paths of the N + 1 points n = 0 .. N (the start, n = 0, is in the length, not the mean)."""
     length = path_length(ideal)
     if length <= 0:
         raise ValueError("ideal path has zero length; NCE is undefined")
-    return float(error_distance(ideal, test).mean() / length)
+    return float(error_distance(ideal, test)[1:].mean() / length)
 
 
 def dtw(a, b) -> float:

@@ -58,7 +58,7 @@ def test_training_values_follow_the_authors_step_order():
     v = reach_training_values(t, 100)
     assert v.shape == (251, 6)
     assert np.all(np.isnan(v[:100, 2:4])) and np.array_equal(v[100:250, 2:4], t.q[:150])
-    assert np.array_equal(v[0, 4:6], [0, 0]) and np.array_equal(v[1:250, 4:6], t.tau[:249])
+    assert np.array_equal(v[:250, 4:6], t.tau)  # the step's own torque (the author's input_spikes_tau[k])
     assert np.all(np.isnan(v[250])) and np.array_equal(v[:250, 0:2], np.tile(t.xy[-1], (250, 1)))
 
 
@@ -170,7 +170,8 @@ def test_the_clean_readout_has_no_ols_noise():
         tf.inputs(np.random.default_rng(0))
         X, y = tf.rows(np.zeros((251, 600)))
         tau = exp.teachers[500.0][1].tau
-        assert (np.abs(X).max() > 0) == noisy and np.array_equal(y[:250], tau) != noisy
+        want = np.vstack([tau[1:], [[0.0, 0.0]], tau[:1]])  # the next step's torque (the author's y[1:] + [0])
+        assert (np.abs(X).max() > 0) == noisy and np.array_equal(y, want) != noisy
 
 
 FIT = C.Ch3Config(sets=("C",), train_trials=2, test_trials=2, noise_levels=(1.0,), kill_levels=(0,), readout_trials=0,

@@ -61,7 +61,8 @@ def test_nce_hand_computed():
     assert path_length(ideal) == 2.0
     assert nce(ideal, test) == pytest.approx(0.25)
     test2 = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 3.0]])
-    assert nce(ideal, test2) == pytest.approx(0.5)
+    assert nce(ideal, test2) == pytest.approx(0.75)  # Eq. 3.3: the mean over n = 1 .. N, (0 + 3) / 2, over length 2
+    assert nce(ideal, ideal + [[5.0, 0.0], [0.0, 0.0], [0.0, 0.0]]) == 0.0  # the start, n = 0, is not in the mean
     assert np.allclose(error_distance(ideal, test2), [0, 0, 3])
     with pytest.raises(ValueError, match="zero length"):
         nce(np.zeros((3, 2)), np.zeros((3, 2)))

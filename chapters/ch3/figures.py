@@ -116,11 +116,12 @@ def fig_training_fit(exp, a, folder):
         t = exp.teachers[500.0][n]
         T = t.tau.shape[0]
         m, sd = out[:, :T].mean(axis=0), out[:, :T].std(axis=0, ddof=1)
+        when = t.t_ms + DT_MS  # the output of step k is the torque of step k + 1 (what it is trained to give)
         for j in range(2):
             axs[j, 0].plot(t.t_ms, t.tau[:, j], color=COLORS[n], lw=1.5, label=f"line {n}")
-            axs[j, 1].plot(t.t_ms, m[:, j], color=COLORS[n], lw=2, label=f"line {n}")
+            axs[j, 1].plot(when, m[:, j], color=COLORS[n], lw=2, label=f"line {n}")
             for b in (m[:, j] - sd[:, j], m[:, j] + sd[:, j]):
-                axs[j, 1].plot(t.t_ms, b, color=COLORS[n], lw=0.5)
+                axs[j, 1].plot(when, b, color=COLORS[n], lw=0.5)
     for j in range(2):
         axs[j, 0].set_ylabel(f"torque joint {j + 1} (N m)")
     for i in range(2):

@@ -195,13 +195,13 @@ def fit_table(result, a: dict) -> str:
         lines.append(f"- Set {c.mode} ({what}), its {ro.fit['n_rows']} training rows: R^2 "
                      + ", ".join(f"{x:.3f}" for x in np.atleast_1d(ro.fit["r2"])) + "; RMSE "
                      + ", ".join(f"{x:.4f}" for x in np.atleast_1d(ro.fit["rmse"])) + " N m")
-    exp = result.experiment
+    cyc = result.experiment.reach_training(FIT_SET)
     for n, out in a["fit"].items():
-        tau = exp.teachers[500.0][n].tau
-        sc = fit_scores(out[:, : tau.shape[0]], tau)
+        T = len(cyc.teachers[n].tau)
+        sc = fit_scores(out[:, :T], cyc.targets(n)[:T])
         lines.append(f"- Set {FIT_SET}, line {n}, {out.shape[0]} open-loop trials on the training inputs (the "
-                     f"{tau.shape[0]} movement steps): R^2 {sc['r2'][0]:.3f}, {sc['r2'][1]:.3f}; RMSE "
-                     f"{sc['rmse'][0]:.4f}, {sc['rmse'][1]:.4f} N m (torques 1, 2)")
+                     f"{T} movement steps, against the next step's torque): R^2 {sc['r2'][0]:.3f}, {sc['r2'][1]:.3f}; "
+                     f"RMSE {sc['rmse'][0]:.4f}, {sc['rmse'][1]:.4f} N m (torques 1, 2)")
     return "\n".join(lines)
 
 

@@ -420,9 +420,9 @@ class ReachInputMap(InputMap):
 
 def reach_training_values(tch: Teacher, delay_steps: int) -> np.ndarray:
     """The (T + 1, 6) values chapter 3's six input groups encode in a teacher-forced trial of ``tch`` (T samples;
-    the author's IJCNN2017 training notebooks): the destination every step, the joints silent (NaN) for
-    ``delay_steps`` and then theta(k - delay), the teacher torque tau(k - 1) (0 at k = 0), and one silent
-    step at the end."""
+    the author's IJCNN2017 training notebook ``2DofArm_simulation-Main.ipynb``, ``generates_input_spikes_lsm``):
+    the destination every step, the joints silent (NaN) for ``delay_steps`` and then theta(k - delay), the
+    teacher torque tau(k) of the step (``input_spikes_tau[k] = tau_lsm[k]``), and one silent step at the end."""
     if isinstance(delay_steps, bool) or int(delay_steps) != delay_steps or int(delay_steps) < 0:
         raise ValueError(f"delay_steps={delay_steps!r} is out of range; allowed integers in [0, inf)")
     d = int(delay_steps)
@@ -432,8 +432,7 @@ def reach_training_values(tch: Teacher, delay_steps: int) -> np.ndarray:
     k = np.arange(T)
     late = k >= d
     vals[np.flatnonzero(late), 2:4] = tch.q[k[late] - d]
-    vals[1:T, 4:6] = tch.tau[: T - 1]
-    vals[0, 4:6] = 0.0
+    vals[:T, 4:6] = tch.tau
     return vals
 
 
@@ -441,8 +440,12 @@ class ReachTraining:
     """Chapter 3's teacher-forced training trials of one readout for both torques (thesis section 3.2.5; the
     author's IJCNN2017 notebooks): trial k is line ``order[k % L]``; ``inputs(rng)`` gives its input indices
     (:func:`reach_training_values` on ``code``) with the index noise randint(-1, 2) on ``noisy_groups``;
-    ``rows(filtered)`` its rows X = every state + N(0, x_noise), y = the torque of the step (0 for the silent
-    last step) + N(0, y_noise), drawn from the trial's generator. The training loop calls inputs then rows
+    ``rows(filtered)`` its rows X = every state + N(0, x_noise), y = the next step's torque + N(0, y_noise),
+    drawn from the trial's generator: the author's ``2DofArm_simulation_linear_regression.ipynb`` appends a 0 to
+    each trial's T torques and shifts the concatenation of all trials by one row (``y[1:] + [0]``), so row k of a
+    trial is tau(k + 1), row T - 1 the appended 0 and the silent step's row T the next trial's tau(0) (here the
+    line's own tau(0): the author's trials of a line follow each other; he has the next line's at 3 of 80
+    rows and 0 at the last). The training loop calls inputs then rows
     once per trial, in order; anything else is refused. ``line_inputs(n, rng)`` draws one trial's inputs of line
     ``n`` without advancing the cycle (for open-loop tests on the training inputs)."""
 
@@ -467,6 +470,12 @@ class ReachTraining:
         self.pending = (n, rng)
         return self.line_inputs(n, rng)
 
+    def targets(self, n) -> np.ndarray:
+        """The (T + 1, 2) torques (N m) the readout is trained to give at each step of line ``n`` (without the
+        noise): the next step's torque."""
+        tau = self.teachers[n].tau
+        return np.vstack([tau[1:], np.zeros((1, tau.shape[1])), tau[:1]])
+
     def line_inputs(self, n, rng: np.random.Generator) -> np.ndarray:
         """One trial's input indices of line ``n`` with the training index noise drawn from ``rng``."""
         return self._noise(self.clean[n], self.code, self.groups, rng)
@@ -476,8 +485,7 @@ class ReachTraining:
             raise RuntimeError("ReachTraining.rows called before inputs: the training loop changed")
         n, rng = self.pending
         self.pending = None
-        tau = self.teachers[n].tau
-        y = np.vstack([tau, np.zeros((1, tau.shape[1]))])
+        y = self.targets(n)
         if filtered.shape[0] != y.shape[0]:
             raise RuntimeError(f"chapter-3 line {n}: {filtered.shape[0]} states for {y.shape[0]} targets")
         X = filtered + rng.normal(0.0, self.x_noise, filtered.shape)
