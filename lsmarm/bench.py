@@ -7,12 +7,25 @@ them). ``floor_ratio`` compares a native row with the measured floor of the same
 Gaussian noise plus one pass over the neuron arrays per step (the 7 arrays a ``bee`` step reads, 4
 it writes), in the same binary (:func:`lsmarm.backends.native.floor_ms`).
 
-Cases (see :data:`CASES`); backends register a runner per case with :func:`register`, so another
-backend adds rows by registering functions. Output: a table on stdout and ``<out>/bench.json``, a
+The physical limit of a case (a ``limit`` row, :data:`LIMITS`): per trial, the counts of what it has to do
+(Gaussian draws, neuron updates, synaptic deliveries including the input projection's, multiply-adds of the
+membrane filter, the readout and a training trial's X'X and X'y), counted on one trial of the case, times the
+unit cost of each, timed interleaved with the case's trials in the same run: a draw of the kernel's own
+noise generator, one neuron of a branch-free AVX2 LIF pass (``_kernel.unit_update``), one scattered synaptic
+add (``_kernel.unit_deliver`` over the liquid's out-lists and a trial's spikes) and one multiply-add of a
+512 x 512 BLAS matrix product (one thread). ``limit_ratio`` is the native row over its limit: how close to what
+the machine can do the case runs. ``numpy_draw_ratio`` is the native row over what numpy takes to draw the
+trial's Gaussian numbers (``standard_normal``, timed alongside: issue #22's yardstick).
+
+Cases (see :data:`CASES`; the ``scale_*`` rows scale the neurons of one open-loop liquid, 600 to 4800, and the
+liquids of a ``parallel`` closed loop, 1, 5 and 10); backends register a runner per case with :func:`register`,
+so another backend adds rows by registering functions. Output: a table on stdout and ``<out>/bench.json``, a
 list of records ``{case, backend, ms_per_trial (median), min, max, runs, floor_ratio}`` plus
 ``threads``, ``speedup`` and ``machine_speedup`` (batch case: the floor's own speedup on 2 threads,
-timed alongside, i.e. what the machine's two cores give independent work at the time) and ``note``
-where they apply.
+timed alongside, i.e. what the machine's two cores give independent work at the time), ``limit_ratio``,
+``numpy_draw_ratio``, ``<part>_ms`` (a training trial's simulation, timed alongside) and ``note`` where they
+apply; the limit rows carry ``counts`` and ``unit_ns``. Every record's ``meta`` names the machine (CPU model,
+cores, the kernel's instruction set, the load average at the start and at the end of the run).
 """
 
 from __future__ import annotations
@@ -36,7 +49,17 @@ CASES = {
     "closed_parallel5_2000": "2000-step closed-loop 'parallel' trial of five liquids",
     "batch_single_1000": "batch of 8 closed-loop 'single' 1000-step trials: ms per trial on 1 and 2 threads",
     "closed_ch3_250": "250-step chapter-3 closed-loop trial: the torque-driven planar arm, STP, brian1.4 rule",
+    "train_trial_1000": "chapter-5 training trial: 1000-step open loop + the Ridge accumulation of its 999 rows "
+                        "(X'X of 999 x 600)",
 }
+SCALE_NEURONS = {600: (20, 6, 5), 1200: (20, 6, 10), 2400: (20, 12, 10), 4800: (20, 24, 10)}
+"""Neurons -> grid of the scaling rows' Maass liquids (one per size, seed 0)."""
+SCALE_LIQUIDS = (1, 5, 10)
+"""Liquids of the scaling rows' 2000-step ``parallel`` closed loops (the five bench liquids, twice for ten)."""
+for _n in SCALE_NEURONS:
+    CASES[f"scale_open_{_n}"] = f"1000-step open-loop trial of one {_n}-neuron Maass liquid (filtered states)"
+for _L in SCALE_LIQUIDS:
+    CASES[f"scale_parallel_{_L}"] = f"2000-step closed-loop 'parallel' trial of {_L} liquid(s) of 600 neurons"
 TARGETS_MS = {"open_loop_1000": 1.5, "closed_single_1000": 2.0, "closed_parallel5_2000": 25.0}
 
 TRIANGLE_SEEDS = ([1604, 4865, 5606, 394, 3298], [7526, 7407, 4280, 6879, 2611], [1279, 9653, 5715, 3570, 4335],
@@ -80,6 +103,20 @@ class Context:
 
             self._specs = [bee_liquid(s) for s in TRIANGLE_SEEDS]
         return self._specs[:k]
+
+    def maass(self, n: int):
+        """The scaling rows' Maass liquid of ``n`` neurons (:data:`SCALE_NEURONS`), built once."""
+        cache = self.__dict__.setdefault("_maass", {})
+        if n not in cache:
+            from .liquid import maass_liquid
+
+            cache[n] = maass_liquid(SCALE_NEURONS[n], rng=0)
+        return cache[n]
+
+    def ensemble(self, L: int):
+        """``L`` bench liquids: the five, repeated as needed."""
+        five = self.specs(5)
+        return [five[i % len(five)] for i in range(L)]
 
     def inputs(self, T: int = 1000) -> np.ndarray:
         t = np.linspace(0, 2 * np.pi, T)[:, None]
@@ -125,10 +162,10 @@ def _native():
     return NativeBackend
 
 
-def _open(ctx, backend_cls, filtered: bool = True):
+def _open(ctx, backend_cls, filtered: bool = True, spec=None):
     from .backends.protocol import TrialSetup
 
-    b = backend_cls(ctx.specs(1)[0], ctx.code)
+    b = backend_cls(spec if spec is not None else ctx.specs(1)[0], ctx.code)
     act = ctx.inputs(1000)
     seeds = iter(range(10 ** 9))
 
@@ -142,7 +179,7 @@ def _open(ctx, backend_cls, filtered: bool = True):
 def _closed(ctx, L, mode, steps, backend_cls, **options):
     from .backends.protocol import TrialSetup
 
-    specs = ctx.specs(5)[:L]
+    specs = ctx.ensemble(L)
     task = ctx.task(L, mode, steps)
     seeds = iter(range(10 ** 9))
 
@@ -183,9 +220,62 @@ def _chapter3(ctx, backend_cls):
     return run
 
 
+class _Parts:
+    """A trial callable with parts timed alongside it (``parts``: {label: callable}), e.g. a training trial and
+    its simulation alone."""
+
+    def __init__(self, fn: Callable, parts: dict):
+        self.fn, self.parts = fn, parts
+
+    def __call__(self):
+        return self.fn()
+
+
+def _teacher(ctx, T: int = 1000):
+    """The bench's teacher joints (T, 4) rad and their normalisation (the inputs of :meth:`Context.inputs`)."""
+    from .encoding import normalisation
+
+    t = np.linspace(0, 2 * np.pi, T)[:, None]
+    theta = 0.9 * np.sin(t * np.array([1.0, 2.0, 1.5, 0.5]))
+    bias, span = normalisation(theta)
+    return theta, bias, span
+
+
+@register("train_trial_1000", "native")
+def _native_train(ctx):
+    """One chapter-5 training trial as :func:`lsmarm.experiment.fit_readout` runs it: reset, the open loop's
+    filtered states, the training rows built in them, the accumulation."""
+    from .backends.protocol import TrialSetup
+    from .readout import RidgeAccumulator, baxter_training_rows
+
+    b = _native()(ctx.specs(1)[0], ctx.code)
+    act = ctx.inputs(1000)
+    theta, bias, span = _teacher(ctx)
+    acc = RidgeAccumulator(1.0)
+    seeds = iter(range(10 ** 9))
+
+    def train():
+        b.reset(TrialSetup(seed=next(seeds)))
+        acc.partial_fit(*baxter_training_rows(b.run(act, filtered=True).filtered, theta, bias, span, overwrite=True))
+
+    def simulate():
+        b.reset(TrialSetup(seed=next(seeds)))
+        b.run(act, filtered=True)
+
+    return _Parts(train, {"simulation": simulate})
+
+
+for _n in SCALE_NEURONS:
+    register(f"scale_open_{_n}", "native")(lambda ctx, n=_n: _open(ctx, _native(), spec=ctx.maass(n)))
+for _L in SCALE_LIQUIDS:
+    register(f"scale_parallel_{_L}", "native")(lambda ctx, L=_L: _closed(ctx, L, "parallel", 2000, _native()))
+
 FLOOR_SHAPES = {"open_loop_1000": (600, 1000, 1), "open_loop_1000_spikes": (600, 1000, 1),
                 "closed_single_1000": (600, 1000, 2), "closed_parallel5_2000": (3000, 2000, 2),
-                "batch_single_1000": (600, 1000, 2), "closed_ch3_250": (600, 250, 2)}
+                "batch_single_1000": (600, 1000, 2), "closed_ch3_250": (600, 250, 2),
+                "train_trial_1000": (600, 1000, 1),
+                **{f"scale_open_{n}": (n, 1000, 1) for n in SCALE_NEURONS},
+                **{f"scale_parallel_{L}": (600 * L, 2000, 2) for L in SCALE_LIQUIDS}}
 """(neurons, steps, noise rows drawn at a time, as the case's trials draw them) of each case's floor."""
 
 
@@ -196,6 +286,142 @@ def _floor_fn(case: str, trials: int = 1, threads: int = 1) -> Callable:
     n, steps, rows = FLOOR_SHAPES[case]
     seeds = iter(range(0, 10 ** 9, trials))
     return lambda: floor_ms(n, steps, seed=next(seeds), repeats=trials, threads=threads, noise_rows=rows)
+
+
+# --------------------------------------------------------------------------------------------------
+# the physical limit: counts x unit costs
+
+
+def trial_counts(spec, code, spikes: np.ndarray, active: np.ndarray | None, filtered: bool = True,
+                 readout_outputs: int = 0, gram_rows: int = 0, targets: int = 0) -> dict:
+    """What one trial of one liquid does, counted: ``draws`` and ``updates`` (steps x neurons), ``deliveries``
+    (every spike's out-synapses: ``spikes.sum(0) @ out-degree``), ``inputs`` (the synapses of every active
+    input's projection), ``macs``: the membrane filter (steps x neurons, when ``filtered``), a readout of
+    ``readout_outputs`` outputs (steps x neurons x outputs) and a training trial's accumulation of ``gram_rows``
+    rows (X'X's upper triangle, N (N + 1) / 2 per row, and X'y, N x ``targets`` per row).
+
+    spikes: (steps, N) bool raster; active: (steps, G) input indices (-1 silent), or None for no input."""
+    spikes = np.asarray(spikes, dtype=bool)
+    T, N = spikes.shape
+    outdeg = np.bincount(np.asarray(spec.pre), minlength=N)
+    deliveries = int(spikes.sum(0).astype(np.int64) @ outdeg.astype(np.int64))
+    inputs = 0
+    if active is not None and code is not None:
+        fan = np.diff(code.projection(spec.inhibitory).start)
+        a = np.asarray(active).ravel()
+        inputs = int(fan[a[a >= 0]].sum())
+    macs = T * N * (int(bool(filtered)) + int(readout_outputs)) + int(gram_rows) * (N * (N + 1) // 2 + N * int(targets))
+    return {"draws": T * N, "updates": T * N, "deliveries": deliveries, "inputs": inputs, "macs": macs}
+
+
+COUNT_UNITS = {"draws": "draw", "updates": "update", "deliveries": "delivery", "inputs": "input", "macs": "mac"}
+"""Which unit cost each count is charged at."""
+
+
+def _sum_counts(parts: list) -> dict:
+    return {k: sum(int(c[k]) for c in parts) for k in COUNT_UNITS}
+
+
+def _count_open(ctx, spec, filtered=True, gram_rows=0, targets=0) -> tuple:
+    from .backends.protocol import TrialSetup
+
+    b = _native()(spec, ctx.code)
+    b.reset(TrialSetup(seed=0))
+    act = ctx.inputs(1000)
+    spk = b.run(act, filtered=False, record_spikes=True).spikes
+    return trial_counts(spec, ctx.code, spk, act, filtered, gram_rows=gram_rows, targets=targets), [(spec, spk, act)]
+
+
+def _count_closed(ctx, L, mode, steps) -> tuple:
+    """Counts of one closed-loop trial (seed 0 per liquid); the inputs are encoded from the recorded commands."""
+    from .backends.protocol import TrialSetup
+    from .encoding import normalise
+
+    specs = ctx.ensemble(L)
+    task = ctx.task(L, mode, steps)
+    res = _native().closed_loop(specs, task, [TrialSetup(seed=i) for i in range(L)], record_spikes=True)
+    act = ctx.code.indices(normalise(res.command[:-1], task.bias, task.range_))
+    J = len(task.bias)
+    parts = [trial_counts(s, ctx.code, spk, act, True, readout_outputs=J) for s, spk in zip(specs, res.spikes)]
+    return _sum_counts(parts), [(s, spk, act) for s, spk in zip(specs, res.spikes)]
+
+
+LIMITS: dict = {
+    "open_loop_1000": lambda ctx: _count_open(ctx, ctx.specs(1)[0]),
+    "open_loop_1000_spikes": lambda ctx: _count_open(ctx, ctx.specs(1)[0], filtered=False),
+    "closed_single_1000": lambda ctx: _count_closed(ctx, 1, "single", 1000),
+    "closed_parallel5_2000": lambda ctx: _count_closed(ctx, 5, "parallel", 2000),
+    "train_trial_1000": lambda ctx: _count_open(ctx, ctx.specs(1)[0], gram_rows=999, targets=4),
+    **{f"scale_open_{n}": (lambda ctx, n=n: _count_open(ctx, ctx.maass(n))) for n in SCALE_NEURONS},
+    **{f"scale_parallel_{L}": (lambda ctx, L=L: _count_closed(ctx, L, "parallel", 2000)) for L in SCALE_LIQUIDS},
+}
+"""case -> counts(ctx) returning (counts of one trial, [(spec, spike raster, active inputs)] of its liquids)."""
+
+UNITS = ("draw", "update", "delivery", "input", "mac")
+MAC_SIDE = 512
+
+
+def _csr(pre: np.ndarray, post: np.ndarray, weight: np.ndarray, n_pre: int) -> tuple:
+    """(start, post, weight) out-lists of synapses pre -> post, in order of pre (stable)."""
+    order = np.argsort(pre, kind="stable")
+    start = np.concatenate([[0], np.cumsum(np.bincount(pre, minlength=n_pre))]).astype(np.int64)
+    return start, np.asarray(post, np.int64)[order], np.asarray(weight, np.float64)[order]
+
+
+def _wall(_result) -> None:
+    """None: the unit's call is timed from outside (its result is dropped)."""
+    return None
+
+
+def unit_fns(ctx, rasters: list, seed: int = 0) -> dict:
+    """{unit: (callable, units per call)} of the unit costs of :data:`UNITS` and ``numpy_draw``. A callable
+    returns None (timed from outside) or the seconds its work took, timed in the kernel (the argument checks
+    left out). ``rasters`` [(spec, spikes, active)]: the delivery units run over the first liquid's out-lists
+    with that trial's spikes and over the input projection with its active inputs."""
+    from . import _kernel
+
+    rng = np.random.default_rng(seed)
+    n = 600
+    v0, io = rng.uniform(13.5, 14.9, n), rng.uniform(13.5, 14.5, n)
+    noise, vr = rng.normal(0.0, 1.0, (2, n)), rng.uniform(13.8, 14.5, n)
+    spec, spk, act = rasters[0]
+    N = spec.n
+    rec = _csr(np.asarray(spec.pre), spec.post, spec.weight, N)
+    fired = np.nonzero(np.asarray(spk))[1].astype(np.int64)  # every spike's neuron, step by step
+    proj = ctx.code.projection(spec.inhibitory)
+    inp = (np.asarray(proj.start, np.int64), np.asarray(proj.post, np.int64), np.asarray(proj.weight, np.float64))
+    active = np.asarray(act, np.int64).ravel()
+    active = active[active >= 0]
+
+    def deliver(csr, pres):
+        per_call = max(int(np.diff(csr[0])[pres].sum()), 1)
+        reps = max(1, 200_000 // per_call)
+        return (lambda: _kernel.unit_deliver(*csr, pres, N, reps)[0]), per_call * reps
+
+    A = rng.random((MAC_SIDE, MAC_SIDE))
+    B = rng.random((MAC_SIDE, MAC_SIDE))
+    draws = 600_000
+    counter = iter(range(10 ** 9))
+    rows = 100  # 60,000 draws per call into a 480 KB array (a trial draws a few rows at a time into a small buffer)
+
+    def kernel_draws():
+        for _ in range(draws // (rows * n)):
+            _kernel.lsm_draw_noise(next(counter), rows, n, 1.0)
+
+    return {
+        "draw": (kernel_draws, draws),
+        "update": (lambda: _kernel.unit_update(v0, io, noise, vr, 1000, 2.0 / 30.0, 2.0 / 30.0, 15.0, 2,
+                                               0.513, 0.716)[0], n * 1000),
+        "delivery": deliver(rec, fired),
+        "input": deliver(inp, active),
+        "mac": (lambda: _wall(A @ B), MAC_SIDE ** 3),
+        "numpy_draw": (lambda: _wall(rng.standard_normal(draws)), draws),
+    }
+
+
+def limit_ms(counts: dict, unit_ns: dict) -> float:
+    """The physical limit of a trial: sum of counts x unit costs (ns), in ms."""
+    return sum(float(counts[c]) * float(unit_ns[u]) for c, u in COUNT_UNITS.items()) / 1e6
 
 
 # --------------------------------------------------------------------------------------------------
@@ -325,9 +551,35 @@ def _run_benchmarks(backends, cases, runs, slow_runs) -> list:
                     records[-1]["note"] = f"the floor's own 2-thread speedup at the time: {machine:.2f}x"
                 continue
             if native:
-                timed = _time_interleaved({"trial": fn, "floor": floor_fn}, n_runs)
+                fns = {"trial": fn, "floor": floor_fn}
+                parts = dict(getattr(fn, "parts", {}))
+                fns.update({f"part:{k}": f for k, f in parts.items()})
+                counts = rasters = None
+                inner: dict = {}
+                if case in LIMITS:
+                    counts, rasters = LIMITS[case](ctx)
+                    units = unit_fns(ctx, rasters)
+                    for k, (f, _) in units.items():
+                        inner[k] = []
+                        fns[f"unit:{k}"] = (lambda f=f, out=inner[k]: out.append(f()))
+                timed = _time_interleaved(fns, n_runs)
                 ms, floor_ms_ = timed["trial"], timed["floor"]
                 rec = _record(case, be, ms, statistics.median(floor_ms_))
+                for k in parts:
+                    rec[f"{k}_ms"] = statistics.median(timed[f"part:{k}"])
+                if counts is not None:
+                    unit_ns = {}
+                    for k in units:  # the kernel's own timing where it gives one (after the warm-up call)
+                        own = [x for x in inner[k][1:] if x is not None]
+                        ms_k = [1e3 * x for x in own] if own else timed[f"unit:{k}"]
+                        unit_ns[k] = 1e6 * statistics.median(ms_k) / units[k][1]
+                    lim = limit_ms(counts, unit_ns)
+                    rec["limit_ratio"] = rec["ms_per_trial"] / lim
+                    rec["numpy_draw_ratio"] = rec["ms_per_trial"] / (counts["draws"] * unit_ns["numpy_draw"] / 1e6)
+                    records.append({"case": case, "backend": "limit", "ms_per_trial": lim, "min": None, "max": None,
+                                    "runs": n_runs, "floor_ratio": None, "counts": counts, "unit_ns": unit_ns,
+                                    "note": "counts x unit costs: " + ", ".join(
+                                        f"{u} {unit_ns[u]:.3g} ns" for u in UNITS)})
             else:
                 rec = _record(case, be, _time(fn, n_runs))
             if case in TARGETS_MS:
@@ -358,6 +610,10 @@ def format_table(records: list) -> str:
         extra = []
         if r.get("speedup") is not None:
             extra.append(f"speedup {r['speedup']:.2f}x")
+        if r.get("limit_ratio") is not None:
+            extra.append(f"{r['limit_ratio']:.2f}x its limit, {r['numpy_draw_ratio']:.2f}x numpy's draws")
+        if r.get("simulation_ms") is not None:
+            extra.append(f"simulation alone {r['simulation_ms']:.3f} ms")
         if r.get("note"):
             extra.append(r["note"])
         lines.append(f"{r['case']:24s} {r['backend']:16s} {f(r['ms_per_trial'], 10)} {f(r['min'], 9)} {f(r['max'], 9)} "
@@ -414,12 +670,14 @@ def main(argv=None) -> int:
         ap.error(f"unknown case(s) {bad}; choose from {tuple(CASES)}")
     if a.runs < 1 or a.slow_runs < 1:
         ap.error("--runs and --slow-runs must be >= 1")
+    load_start = machine()["load_average"]
     recs = run_benchmarks([b for b in a.backends.split(",") if b], cases, a.runs, a.slow_runs)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     from . import _kernel
 
-    meta = {"isa": _kernel.lsm_set_isa("auto"), "time": time.strftime("%Y-%m-%d %H:%M:%S"), "machine": machine()}
+    meta = {"isa": _kernel.lsm_set_isa("auto"), "time": time.strftime("%Y-%m-%d %H:%M:%S"), "machine": machine(),
+            "load_average_start": load_start}
     for r in recs:
         r.setdefault("meta", meta)
     (out / "bench.json").write_text(json.dumps(recs, indent=1))

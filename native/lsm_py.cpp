@@ -993,4 +993,7 @@ void register_lsm(py::module_ &m) {
         "Benchmark floor: `trials` floor trials (a trial's Gaussian noise, `noise_rows` steps at a time as a trial "
         "draws it, plus one pass over the neuron arrays per step, floor_trial; seeds seed, seed + 1, ...) on "
         "`threads` workers.");
+
+    void register_unitcost(py::module_ & m);  // native/unitcost.cpp: the bench's unit costs (lsmarm.bench)
+    register_unitcost(m);
 }
