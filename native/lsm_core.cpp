@@ -654,6 +654,7 @@ struct LoopArgs {
     double *rbe, *rbi;  // spinnaker: this tick's ring slots
     const double *c;
     double vth, vrest, dt;
+    double ts, gap;  // exact with Brian 1.4's rule: this step's time (s) and the gap (Model::b14_dt, b14_gap)
     int32_t *spk_out;  // AVX-512 loops: the spike list is written here directly (count returned)
     uint8_t *smask;    // AVX-512 loops: and the spike bits
     double *fx;        // the AVX-512 bee loop: the filter (fed in the loop, x = x * fdecay + spike)
@@ -755,6 +756,34 @@ inline int64_t exact_body(const LoopArgs &a) {
         L::st(t_ + i, al ? ZERO : t0);
         L::st(ie_ + i, al ? e * PEE : e);
         L::st(ii_ + i, al ? h * PII : h);
+        Sink::put(a, i, spk, cnt);
+    }
+    return cnt;
+}
+
+// "exact" with Brian 1.4's refractoriness as it ran (step_exact): every live neuron integrates, a spike
+// needs v > v_thresh and next_allowed (the timer array) <= t; an allowed spike sets next_allowed = t + gap
+template <int W, class Sink = FlagSink, bool ALL = false>
+inline int64_t b14_body(const LoopArgs &a) {
+    int64_t cnt = 0;
+    double *const __restrict v_ = a.v, *const __restrict t_ = a.t, *const __restrict ie_ = a.ie, *const __restrict ii_ = a.ii;
+    const double *const io_ = a.io, *const nz_ = a.nz;
+    const int64_t *const am_ = a.am;
+    const int64_t np = a.np;
+    typedef Lane<W> L;
+    typedef typename L::d d;
+    typedef typename L::m m;
+    const d PMM = L::bc(a.c[0]), PME = L::bc(a.c[1]), PMI = L::bc(a.c[2]), PMC = L::bc(a.c[3]), PEE = L::bc(a.c[4]),
+            PII = L::bc(a.c[5]), VTH = L::bc(a.vth), VREST = L::bc(a.vrest), TS = L::bc(a.ts), NEXT = L::bc(a.ts + a.gap);
+    for (int64_t i = 0; i < np; i += W) {
+        const m al = ALL ? L::ones() : L::ldm(am_ + i);
+        const d v0 = L::ld(v_ + i), e = L::ld(ie_ + i), h = L::ld(ii_ + i), t0 = L::ld(t_ + i);
+        const d vn = VREST + (v0 - VREST) * PMM + e * PME + h * PMI + (L::ld(io_ + i) + L::ld(nz_ + i)) * PMC;
+        const m spk = al & (vn > VTH) & (t0 <= TS);
+        L::st(v_ + i, al ? vn : v0);
+        L::st(ie_ + i, al ? e * PEE : e);
+        L::st(ii_ + i, al ? h * PII : h);
+        L::st(t_ + i, spk ? NEXT : t0);
         Sink::put(a, i, spk, cnt);
     }
     return cnt;
@@ -914,6 +943,9 @@ static int64_t bee_avx512(const LoopArgs &a) { return bee_fused<BeeAvx512>(a); }
 LSM_AVX512 static int64_t exact_avx512(const LoopArgs &a) {
     return a.all_alive ? exact_body<8, ListSink8, true>(a) : exact_body<8, ListSink8, false>(a);
 }
+LSM_AVX512 static int64_t b14_avx512(const LoopArgs &a) {
+    return a.all_alive ? b14_body<8, ListSink8, true>(a) : b14_body<8, ListSink8, false>(a);
+}
 LSM_AVX512 static int64_t spinnaker_avx512(const LoopArgs &a) {
     return a.all_alive ? spinnaker_body<8, ListSink8, true>(a) : spinnaker_body<8, ListSink8, false>(a);
 }
@@ -1038,9 +1070,11 @@ static int64_t bee_avx2_fused(const LoopArgs &a) { return bee_fused<BeeAvx2>(a);
 
 __attribute__((target("avx2"), flatten)) static void bee_avx2(const LoopArgs &a) { bee_body<4>(a); }
 __attribute__((target("avx2"), flatten)) static void exact_avx2(const LoopArgs &a) { exact_body<4>(a); }
+__attribute__((target("avx2"), flatten)) static void b14_avx2(const LoopArgs &a) { b14_body<4>(a); }
 __attribute__((target("avx2"), flatten)) static void spinnaker_avx2(const LoopArgs &a) { spinnaker_body<4>(a); }
 __attribute__((flatten)) static void bee_sse2(const LoopArgs &a) { bee_body<2>(a); }
 __attribute__((flatten)) static void exact_sse2(const LoopArgs &a) { exact_body<2>(a); }
+__attribute__((flatten)) static void b14_sse2(const LoopArgs &a) { b14_body<2>(a); }
 __attribute__((flatten)) static void spinnaker_sse2(const LoopArgs &a) { spinnaker_body<2>(a); }
 
 // run a semantics' per-neuron loop on the chosen ISA and leave this step's spike list in `spikes`
@@ -1177,29 +1211,11 @@ void Trial::step_exact(const int64_t *active, const double *nz) {
     const int64_t n = m.n;
     double *pv = v.data(), *pt = timer.data();
     if (m.b14) {
-        // Brian 1.4 as it ran (lsmarm.params): every live neuron integrates (no hold); a spike needs
-        // v > v_thresh and next_allowed <= t (t = k b14_dt, s); an allowed spike sets next_allowed = t + gap
-        const double *c = m.c.data();
-        const double Pmm = c[0], Pme = c[1], Pmi = c[2], Pmc = c[3], Pee = c[4], Pii = c[5];
-        const double vrest = m.v_rest, vth = m.v_thresh, ts = (double)k * m.b14_dt;
-        double *pe = pie(), *ph = pii();
-        const double *io = ioff.data();
-        int64_t *sf = sflag.data();
-        for (int64_t i = 0; i < n; ++i) {
-            if (!amask[i]) {
-                sf[i] = 0;
-                continue;
-            }
-            const double vn = vrest + (pv[i] - vrest) * Pmm + pe[i] * Pme + ph[i] * Pmi + (io[i] + nz[i]) * Pmc;
-            pv[i] = vn;
-            pe[i] = pe[i] * Pee;
-            ph[i] = ph[i] * Pii;
-            const bool spk = vn > vth && pt[i] <= ts;
-            if (spk) pt[i] = ts + m.b14_gap;
-            sf[i] = spk ? -1 : 0;
-        }
-        bits_ok = false;
-        collect_spikes();
+        // Brian 1.4 as it ran (lsmarm.params): b14_body, t = k b14_dt (s)
+        LoopArgs a = loop_args(nz, nullptr, nullptr);
+        a.ts = (double)k * m.b14_dt;
+        a.gap = m.b14_gap;
+        run_loop(isa_level(), a, spikes, b14_avx512, b14_avx2, b14_sse2, *this);
     } else {
         const LoopArgs a = loop_args(nz, nullptr, nullptr);
         run_loop(isa_level(), a, spikes, exact_avx512, exact_avx2, exact_sse2, *this);

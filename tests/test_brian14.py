@@ -139,3 +139,36 @@ def test_brian2_own_reset_draws_are_the_kernels():
     b.reset(own)
     act = _inputs(code)
     assert np.array_equal(a.run(act).spikes, b.run(act).spikes)
+
+
+@pytest.mark.parametrize("isa", ["avx2", "sse2"])
+def test_every_instruction_set_with_dead_neurons(isa):
+    """The vectorised brian1.4 neuron loop on the ``isa`` path, with 60 neurons killed (dead neurons are not
+    updated and never spike), gives the numpy reference's spikes and filtered states."""
+    from lsmarm import _kernel
+    from lsmarm.backends.protocol import Damage
+    from lsmarm.liquid import kill_neurons
+
+    best = _kernel.lsm_set_isa("auto")
+    if isa == "avx2" and best == "sse2":
+        pytest.skip("this CPU has no AVX2: the avx2 kernel paths cannot run here")
+    code = arm2dof_code([-12.0, -2.3], [10.0, 3.4])
+    act = _inputs(code, seed=2)
+    spec = _spec(stp=True)
+    alive = kill_neurons(spec, 60, np.random.default_rng(3))
+    st = _setup(spec, seed=7)
+    st = TrialSetup(seed=st.seed, noise=st.noise, reset_draws=st.reset_draws, constants=st.constants,
+                    damage=Damage(neuron_alive=alive))
+    ref = backends.get("reference")(spec, code)
+    ref.reset(st)
+    want = ref.run(act, filtered=True)
+    try:
+        _kernel.lsm_set_isa(isa)
+        sim = backends.get("native")(spec, code)
+        sim.reset(st)
+        got = sim.run(act, filtered=True)
+    finally:
+        _kernel.lsm_set_isa("auto")
+    assert want.spikes[:, ~alive].sum() == 0 and want.spikes.sum() > 1000
+    assert np.array_equal(got.spikes, want.spikes)
+    np.testing.assert_array_equal(got.filtered, want.filtered)
