@@ -106,3 +106,20 @@ def test_changed_parameters_get_their_own_result_folder():
     a = experiment.experiment_name(Ch5Config(test_trials=10))
     assert a == experiment.experiment_name(Ch5Config(test_trials=10))
     assert a != experiment.experiment_name(Ch5Config(test_trials=11))
+
+
+def test_outputs_run_the_replay_beside_the_figures_and_report_the_same(tmp_path):
+    from chapters.ch5 import outputs
+
+    cfg = Ch5Config(shapes=("square",), train_trials=2, test_trials=2, large_trials=4, steps=60, n_liquids=2)
+    res = experiment.run(cfg, out=tmp_path / "r", workers=1, progress=False)
+    with_figs = outputs.outputs(res, tmp_path / "a", figures=True)
+    without = outputs.outputs(res, tmp_path / "b", figures=False)
+    pngs = {p.name for p in with_figs.files if p.suffix == ".png"}
+    assert {"fig5_4_shapes.png", "fig5_19_square_dtw.png", "fig5_7_square_parallel_overlay.png"} <= pngs
+    assert (tmp_path / "a" / "baxter_square_parallel_playback.csv").exists()  # written by the replay job in the pool
+    text = {k: (tmp_path / k / "report.md").read_text() for k in ("a", "b")}
+    replay = [t[t.index("MuJoCo replay"):].split("\n## ")[0].replace(str(tmp_path / k), "") for k, t in text.items()]
+    assert "| square | parallel |" in replay[0] and replay[0] == replay[1]
+    rendered = "baxter_square_parallel.png" in pngs
+    assert rendered != ("Baxter rendering skipped" in text["a"])  # the picture, or the warning saying why not

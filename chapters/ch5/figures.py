@@ -181,9 +181,14 @@ def _baxter_render_or_warning(folder: Path, result, a) -> list:
         return [f"Baxter rendering skipped: {type(e).__name__}: {e}"]
 
 
-def make_all(result, analysis: dict, folder: str | Path) -> tuple[list[Path], list[str]]:
+def _one(job) -> list:
+    return [("also", job())]
+
+
+def make_all(result, analysis: dict, folder: str | Path, also=()) -> tuple[list[Path], list[str], list]:
     """Every chapter-5 figure this run's shapes allow, drawn by forked processes
-    (:func:`lsmarm.plotting.draw_all`; the Baxter rendering, the longest, first); returns (paths, warnings)."""
+    (:func:`lsmarm.plotting.draw_all`; the Baxter rendering, the longest, first), and the jobs ``also``
+    (callables, e.g. the MuJoCo replay) in the same pool; returns (paths, warnings, the results of ``also``)."""
     from functools import partial
 
     from lsmarm.plotting import draw_all
@@ -191,6 +196,7 @@ def make_all(result, analysis: dict, folder: str | Path) -> tuple[list[Path], li
     folder = Path(folder)
     shapes = result.experiment.shapes
     jobs = [partial(_baxter_render_or_warning, folder, result, analysis)] if "square" in analysis else []
+    jobs += [partial(_one, job) for job in also]
     jobs.append(partial(fig_shapes, folder))
     if "triangle" in shapes:
         jobs.append(partial(fig_triangle_teacher, folder, shapes["triangle"]))
@@ -202,4 +208,6 @@ def make_all(result, analysis: dict, folder: str | Path) -> tuple[list[Path], li
                      partial(fig_xy_time, folder, shape, m, shapes[shape], a), partial(fig_z, folder, shape, m, a)]
         jobs.append(partial(fig_dtw, folder, shape, shapes[shape], a))
     done = draw_all(jobs)
-    return [p for p in done if not isinstance(p, str)], [w for w in done if isinstance(w, str)]
+    others = [x[1] for x in done if isinstance(x, tuple) and x[:1] == ("also",)]
+    done = [x for x in done if not isinstance(x, tuple)]
+    return [p for p in done if not isinstance(p, str)], [w for w in done if isinstance(w, str)], others

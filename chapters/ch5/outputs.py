@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 from chapters.reporting import seed_combiner
@@ -31,11 +32,14 @@ def outputs(result: RunResult, folder: Path, figures: bool = True) -> Outputs:
     from . import figures as figs
 
     analysis = experiment.analyse(result)
-    extra = experiment.extra_outputs(result, analysis, folder, result.experiment.author_data)
-    sections = list(extra.get("sections", []))
+    replay = functools.partial(experiment.extra_outputs, result, analysis, folder, result.experiment.author_data)
     res = Outputs()
+    if figures:  # the MuJoCo replay (one process, seconds) runs in the figure pool beside the figures
+        paths, warnings, (extra,) = figs.make_all(result, analysis, folder, also=[replay])
+    else:
+        extra = replay()
+    sections = list(extra.get("sections", []))
     if figures:
-        paths, warnings = figs.make_all(result, analysis, folder)
         if warnings:
             sections.append(("Warnings", "\n".join(f"- {w}" for w in warnings)))
         res.files += paths
