@@ -25,7 +25,8 @@ list of records ``{case, backend, ms_per_trial (median), min, max, runs, floor_r
 timed alongside, i.e. what the machine's two cores give independent work at the time), ``limit_ratio``,
 ``numpy_draw_ratio``, ``<part>_ms`` (a training trial's simulation, timed alongside) and ``note`` where they
 apply; the limit rows carry ``counts`` and ``unit_ns``. Every record's ``meta`` names the machine (CPU model,
-cores, the kernel's instruction set, the load average at the start and at the end of the run).
+cores, the kernel's instruction set, the load average at the start and at the end of the run), the git revision
+(``-dirty`` with uncommitted changes) and the hash of the compiled kernel that was timed.
 """
 
 from __future__ import annotations
@@ -676,8 +677,11 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     from . import _kernel
 
+    from .results import code_fingerprint, git_revision
+
     meta = {"isa": _kernel.lsm_set_isa("auto"), "time": time.strftime("%Y-%m-%d %H:%M:%S"), "machine": machine(),
-            "load_average_start": load_start}
+            "load_average_start": load_start, "git_revision": git_revision(),
+            "kernel": code_fingerprint().get("kernel")}  # the compiled module's hash: which binary was timed
     for r in recs:
         r.setdefault("meta", meta)
     (out / "bench.json").write_text(json.dumps(recs, indent=1))

@@ -123,6 +123,7 @@ def test_bench_limit_and_scaling_rows(tmp_path):
     assert by["scale_parallel_1", "limit"]["counts"]["macs"] == 600 * 2000 * 5
     meta = recs[0]["meta"]
     assert len(meta["load_average_start"]) == 3 and meta["machine"]["cpu"] and meta["machine"]["isa"]
+    assert meta["git_revision"] and meta["kernel"]
 
 
 def test_ten_liquid_scaling_row_counts_ten_liquids():
