@@ -686,6 +686,10 @@ def main(argv=None) -> int:
         r.setdefault("meta", meta)
     (out / "bench.json").write_text(json.dumps(recs, indent=1))
     print(format_table(recs))
+    m = meta["machine"]
+    loads = [", ".join(f"{x:.1f}" for x in la) if la else "n/a" for la in (load_start, m["load_average"])]
+    print(f"\nmachine: {m['cpu']}, {m['cores']} cores (kernel: {m['isa']}); load average {loads[0]} at the start, "
+          f"{loads[1]} at the end (1, 5, 15 min); revision {meta['git_revision']}")
     print(f"\nwrote {out / 'bench.json'}")
     return 0
 
