@@ -1,8 +1,9 @@
 // Dynamic time warping with Euclidean local cost (the author's DTW repository, dtw_python/src/dtw_python.c):
 //   A[i,j] = d(a_i, b_j) + min(A[i-1,j-1], A[i-1,j], A[i,j-1]),  cost = A[n-1, m-1].
-// Two rolling rows, O(n m) time, O(m) memory; the GIL is released for the loop.
+// Rolling rows, O(n m) time, O(m) memory; the GIL is released for the loop.
 #include <pybind11/pybind11.h>
 #include <pybind11/numpy.h>
+#include <immintrin.h>
 
 #include <algorithm>
 #include <cmath>
@@ -17,33 +18,79 @@ namespace {
 
 using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
-double dtw_raw(const double *a, py::ssize_t n, const double *b, py::ssize_t m, py::ssize_t d) {
+// c[j] = sqrt(c[j]), 4 lanes at a time (vsqrtpd is the IEEE square root, as sqrtsd)
+__attribute__((target("avx2"))) static void sqrt_avx2(double *c, py::ssize_t m) {
+    py::ssize_t j = 0;
+    for (; j + 4 <= m; j += 4) _mm256_storeu_pd(c + j, _mm256_sqrt_pd(_mm256_loadu_pd(c + j)));
+    for (; j < m; ++j) c[j] = std::sqrt(c[j]);
+}
+
+// Row by row: the row's local costs first (sqrt of the sum of squares in dimension order, lane-parallel over
+// j: b is transposed once), then the serial recurrence cur[j] = cost[j] + min(cur[j - 1], min(prev[j],
+// prev[j - 1])), one min and one add on the chain through cur (the min of three is the same value in any
+// order: no NaN arises from finite inputs, and no -0, every cost being >= +0; so these are A[i,j] bit for
+// bit). Two rows run interleaved, row i + 1 right behind row i: two such chains at once.
+template <bool AVX2>
+static inline __attribute__((always_inline)) double dtw_body(const double *a, py::ssize_t n, const double *b,
+                                                             py::ssize_t m, py::ssize_t d) {
     const double inf = std::numeric_limits<double>::infinity();
-    std::vector<double> prev(m, inf), cur(m, inf);
-    for (py::ssize_t i = 0; i < n; ++i) {
-        const double *ai = a + i * d;
-        for (py::ssize_t j = 0; j < m; ++j) {
-            const double *bj = b + j * d;
-            double s = 0.0;
-            for (py::ssize_t k = 0; k < d; ++k) {
-                const double diff = ai[k] - bj[k];
-                s += diff * diff;
+    std::vector<double> bt((size_t)(d * m)), c0(m), c1(m), prev(m), r0(m), r1(m);
+    for (py::ssize_t j = 0; j < m; ++j)
+        for (py::ssize_t k = 0; k < d; ++k) bt[(size_t)(k * m + j)] = b[j * d + k];
+    const auto costs = [&](const double *ai, double *__restrict c) {
+        for (py::ssize_t j = 0; j < m; ++j) c[j] = 0.0;
+        for (py::ssize_t k = 0; k < d; ++k) {
+            const double x = ai[k];
+            const double *__restrict bk = bt.data() + k * m;
+            for (py::ssize_t j = 0; j < m; ++j) {
+                const double diff = x - bk[j];
+                c[j] += diff * diff;
             }
-            const double cost = std::sqrt(s);
-            double best;
-            if (i == 0 && j == 0) {
-                best = 0.0;
-            } else {
-                best = inf;
-                if (i > 0) best = prev[j];
-                if (j > 0) best = std::min(best, cur[j - 1]);
-                if (i > 0 && j > 0) best = std::min(best, prev[j - 1]);
-            }
-            cur[j] = cost + best;
         }
-        std::swap(prev, cur);
+        if (AVX2)
+            sqrt_avx2(c, m);
+        else
+            for (py::ssize_t j = 0; j < m; ++j) c[j] = std::sqrt(c[j]);
+    };
+    // row 0: A[0,0] = cost + 0, A[0,j] = cost + A[0,j-1]
+    costs(a, c0.data());
+    prev[0] = c0[0] + 0.0;
+    for (py::ssize_t j = 1; j < m; ++j) prev[j] = c0[j] + std::min(inf, prev[j - 1]);
+    py::ssize_t i = 1;
+    for (; i + 1 < n; i += 2) {  // rows i and i + 1 from prev = row i - 1
+        costs(a + i * d, c0.data());
+        costs(a + (i + 1) * d, c1.data());
+        double *__restrict p = prev.data(), *__restrict u = r0.data(), *__restrict w = r1.data();
+        const double *__restrict k0 = c0.data(), *__restrict k1 = c1.data();
+        u[0] = k0[0] + p[0];
+        w[0] = k1[0] + u[0];
+        for (py::ssize_t j = 1; j < m; ++j) {
+            u[j] = k0[j] + std::min(u[j - 1], std::min(p[j], p[j - 1]));
+            w[j] = k1[j] + std::min(w[j - 1], std::min(u[j], u[j - 1]));
+        }
+        std::swap(prev, r1);
+    }
+    for (; i < n; ++i) {
+        costs(a + i * d, c0.data());
+        double *__restrict p = prev.data(), *__restrict u = r0.data();
+        u[0] = c0[0] + p[0];
+        for (py::ssize_t j = 1; j < m; ++j) u[j] = c0[j] + std::min(u[j - 1], std::min(p[j], p[j - 1]));
+        std::swap(prev, r0);
     }
     return prev[m - 1];
+}
+
+__attribute__((target("avx2"))) static double dtw_avx2(const double *a, py::ssize_t n, const double *b, py::ssize_t m,
+                                                       py::ssize_t d) {
+    return dtw_body<true>(a, n, b, m, d);
+}
+static double dtw_generic(const double *a, py::ssize_t n, const double *b, py::ssize_t m, py::ssize_t d) {
+    return dtw_body<false>(a, n, b, m, d);
+}
+
+double dtw_raw(const double *a, py::ssize_t n, const double *b, py::ssize_t m, py::ssize_t d) {
+    static const bool avx2 = __builtin_cpu_supports("avx2");
+    return avx2 ? dtw_avx2(a, n, b, m, d) : dtw_generic(a, n, b, m, d);
 }
 
 Array as_2d(const py::handle &obj, const char *name) {

@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -76,6 +78,41 @@ finite = st.floats(-10, 10, allow_nan=False, allow_infinity=False)
        arrays(np.float64, st.tuples(st.integers(1, 15), st.just(2)), elements=finite))
 def test_dtw_matches_brute_force(a, b):
     assert dtw(a, b) == pytest.approx(dtw_reference(a, b), rel=1e-12, abs=1e-12)
+
+
+def _dtw_scalar(a, b):
+    """The recurrence cell by cell with the kernel's float operations in its original order (sum of
+    squares in dimension order, sqrt, then cost + min(A[i-1,j], A[i,j-1], A[i-1,j-1]))."""
+    n, m = len(a), len(b)
+    prev = [math.inf] * m
+    for i in range(n):
+        cur = [math.inf] * m
+        for j in range(m):
+            s = 0.0
+            for k in range(a.shape[1]):
+                diff = float(a[i, k]) - float(b[j, k])
+                s += diff * diff
+            if i == 0 and j == 0:
+                best = 0.0
+            else:
+                best = prev[j] if i else math.inf
+                if j:
+                    best = min(best, cur[j - 1])
+                if i and j:
+                    best = min(best, prev[j - 1])
+            cur[j] = math.sqrt(s) + best
+        prev = cur
+    return prev[-1]
+
+
+@pytest.mark.parametrize("d", [1, 2, 3, 5])
+def test_dtw_bit_for_bit_the_cell_by_cell_recurrence(rng, d):
+    """The kernel's row-interleaved DTW gives the cell-by-cell recurrence's double exactly, on odd and even
+    row counts (the interleaved pairs and the last row alone), single rows and columns, and repeated points."""
+    for n, m in [(1, 1), (1, 7), (7, 1), (2, 2), (3, 5), (4, 4), (9, 13), (16, 3)]:
+        a, b = rng.normal(size=(n, d)), rng.normal(size=(m, d))
+        b[: min(n, m) // 2] = a[: min(n, m) // 2]
+        assert dtw(a, b) == _dtw_scalar(a, b)
 
 
 def test_dtw_properties_and_errors(rng):
