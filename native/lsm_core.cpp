@@ -1633,8 +1633,10 @@ void run_torque_loop(const TorqueLoop &tl, Trial &T, double *command, double *st
         const double *tg = tl.targets.data() + 2 * std::min(k, tl.R - 1);
         val[0] = tg[0];
         val[1] = tg[1];
-        val[2] = k >= tl.delay ? states[4 * (k - tl.delay)] : nan;
-        val[3] = k >= tl.delay ? states[4 * (k - tl.delay) + 1] : nan;
+        // the author's teta[k - d]: for d > 0 the arm after step k - d (states[k - d + 1]), for d = 0 before step k
+        const int64_t th = k - tl.delay + (tl.delay > 0 ? 1 : 0);
+        val[2] = k >= tl.delay ? states[4 * th] : nan;
+        val[3] = k >= tl.delay ? states[4 * th + 1] : nan;
         val[4] = fb[0];
         val[5] = fb[1];
         for (int g = 0; g < 6; ++g) {

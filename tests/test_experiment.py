@@ -206,10 +206,32 @@ def test_reach_input_map_silences_the_joints_for_the_delay():
     m.reset(s0)
     v0 = m.values(0, s0, np.zeros(2))
     assert np.array_equal(v0[:2], [0.1, 0.2]) and np.isnan(v0[2:4]).all() and np.array_equal(v0[4:], [0, 0])
-    m.values(1, s0 + 1, np.ones(2))
-    v2 = m.values(2, s0 + 2, np.ones(2))
-    assert np.array_equal(v2[2:4], s0[:2])  # theta(0) at k = 2
-    assert np.array_equal(m.values(3, s0 + 3, np.ones(2))[2:4], s0[:2] + 1)
+    assert np.isnan(m.values(1, s0 + 1, np.ones(2))[2:4]).all()
+    # at k = 2 the state given at k = 1, i.e. the arm after step 1 - 1 = 0 (the author's teta[k - d])
+    assert np.array_equal(m.values(2, s0 + 2, np.ones(2))[2:4], s0[:2] + 1)
+
+
+@pytest.mark.parametrize("delay", [0, 1, 3])
+def test_reach_input_map_joints_are_the_authors_list(delay):
+    """The joints at step k are the author's ``teta[k - delay]`` (IJCNN2017 test notebooks): his list starts
+    with the start pose when the delay is 0, gains the start at the end of step 0 (the step-0 output never
+    drives the arm) and the arm's state after every later step."""
+    from lsmarm.robots.planar2dof import ReachInputMap
+
+    rng = np.random.default_rng(delay)
+    states = rng.normal(size=(12, 4))  # states[k]: the arm before step k's torque acts
+    m = ReachInputMap(np.array([[0.1, 0.2]]), delay_steps=delay)
+    m.reset(states[0])
+    teta = [states[0, :2]] if delay == 0 else []
+    for k in range(11):
+        got = m.values(k, states[k], np.zeros(2))[2:4]
+        if k >= delay:
+            assert np.array_equal(got, teta[k - delay])
+        else:
+            assert np.isnan(got).all()
+        teta.append(states[k + 1, :2] if k > 0 else states[0, :2])  # the author: start at step 0, then after each step
+        if k == 0:
+            states[1] = states[0]  # step 0 leaves the arm where it is
 
 
 def test_baxter_host_path_matches_the_kernels_fast_path():

@@ -388,9 +388,11 @@ class TorquePlant(Plant):
 class ReachInputMap(InputMap):
     """Chapter 3's inputs at step k (thesis sections 3.2.2-3.2.3; the author's IJCNN2017 test notebooks),
     in the order of :func:`lsmarm.encoding.arm2dof_code`'s groups: the target ``targets[k]`` (x_dest,
-    y_dest; the last row repeats past the end), the joints ``theta(k - delay)`` (silent, NaN, for
-    k < delay; theta(j) is the plant's state before step j's torque acts, theta(0) the start), and the
-    fed-back previous torque (0 at k = 0: the task's start)."""
+    y_dest; the last row repeats past the end), the joints as the author's list ``teta[k - delay]`` holds
+    them (silent, NaN, for k < delay): for a delay d > 0 the arm after step k - d's torque acted (his list
+    starts with the start pose and gains the state after every step, step 0 leaving the arm still), for
+    d = 0 the state before step k's torque acts (his extra first entry); and the fed-back previous torque
+    (0 at k = 0: the task's start)."""
 
     def __init__(self, targets, delay_steps: int):
         self.targets = np.asarray(targets, dtype=np.float64)
@@ -411,7 +413,8 @@ class ReachInputMap(InputMap):
         if len(self.history) < k + 1:  # the state before step k's torque acts, once per step
             self.history.append(np.asarray(state, dtype=np.float64)[:2].copy())
         xy = self.targets[min(k, self.targets.shape[0] - 1)]
-        theta = self.history[k - self.delay] if k >= self.delay else np.full(2, np.nan)
+        # history[j]: the state before step j's torque acts, i.e. after step j - 1's
+        theta = self.history[k - self.delay + (self.delay > 0)] if k >= self.delay else np.full(2, np.nan)
         return np.concatenate([xy, theta, np.asarray(feedback, dtype=np.float64)])
 
 
