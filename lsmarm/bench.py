@@ -19,8 +19,8 @@ trial's Gaussian numbers (``standard_normal``, timed alongside: issue #22's yard
 
 Cases (see :data:`CASES`; the ``scale_*`` rows scale the neurons of one open-loop liquid, 600 to 4800, and the
 liquids of a ``parallel`` closed loop, 1, 5 and 10); backends register a runner per case with :func:`register`,
-so another backend adds rows by registering functions. Output: a table on stdout and ``<out>/bench.json``, a
-list of records ``{case, backend, ms_per_trial (median), min, max, runs, floor_ratio}`` plus
+so another backend adds rows by registering functions. Output: a table on stdout, ``<out>/bench.md`` (the same as
+markdown, each row with its machine and load) and ``<out>/bench.json``, a list of records ``{case, backend, ms_per_trial (median), min, max, runs, floor_ratio}`` plus
 ``threads``, ``speedup`` and ``machine_speedup`` (batch case: the floor's own speedup on 2 threads,
 timed alongside, i.e. what the machine's two cores give independent work at the time), ``limit_ratio``,
 ``numpy_draw_ratio``, ``<part>_ms`` (a training trial's simulation, timed alongside) and ``note`` where they
@@ -622,6 +622,24 @@ def format_table(records: list) -> str:
     return "\n".join(lines)
 
 
+def format_markdown(records: list) -> str:
+    """The records as a markdown table, one row per case and backend, each number with the machine and the
+    load it was measured under (the README's speed table)."""
+    def num(x, p=3):
+        return "-" if x is None else f"{x:.{p}g}"
+
+    lines = ["| case | backend | ms per trial (median) | / floor | / limit | / numpy's draws | machine, load |",
+             "|---|---|---|---|---|---|---|"]
+    for r in records:
+        m = (r.get("meta") or {}).get("machine") or {}
+        la = (r.get("meta") or {}).get("load_average_start") or m.get("load_average")
+        where = f"{m.get('cpu', '?')} ({m.get('isa', '?')}), load {la[0]:.1f}" if la else f"{m.get('cpu', '?')}"
+        extra = f" (speedup {r['speedup']:.2f}x)" if r.get("speedup") is not None else ""
+        lines.append(f"| {r['case']} | {r['backend']} | {num(r['ms_per_trial'])}{extra} | {num(r.get('floor_ratio'))} | "
+                     f"{num(r.get('limit_ratio'))} | {num(r.get('numpy_draw_ratio'))} | {where} |")
+    return "\n".join(lines)
+
+
 def machine() -> dict:
     """The machine a run ran on: CPU model, logical cores (and how many this process may use), the kernel's
     instruction set, the platform, Python and the load average at the time (wall times depend on it)."""
@@ -685,6 +703,7 @@ def main(argv=None) -> int:
     for r in recs:
         r.setdefault("meta", meta)
     (out / "bench.json").write_text(json.dumps(recs, indent=1))
+    (out / "bench.md").write_text(format_markdown(recs) + "\n")
     print(format_table(recs))
     m = meta["machine"]
     loads = [", ".join(f"{x:.1f}" for x in la) if la else "n/a" for la in (load_start, m["load_average"])]

@@ -131,3 +131,14 @@ def test_ten_liquid_scaling_row_counts_ten_liquids():
     assert len(rasters) == 10 and counts["draws"] == 10 * 600 * 2000
     assert counts["deliveries"] == sum(int(np.asarray(spk).sum(0) @ np.bincount(s.pre, minlength=s.n))
                                        for s, spk, _ in rasters)
+
+
+def test_markdown_table_names_the_machine_and_load_of_every_row():
+    meta = {"machine": {"cpu": "Some CPU", "isa": "avx2", "load_average": [0.5, 0.4, 0.3]},
+            "load_average_start": [1.25, 1.0, 1.0]}
+    recs = [{"case": "open_loop_1000", "backend": "native", "ms_per_trial": 3.21, "floor_ratio": 1.5, "limit_ratio": 1.1,
+             "numpy_draw_ratio": 0.3, "meta": meta},
+            {"case": "batch_single_1000", "backend": "native-2thread", "ms_per_trial": 2.0, "speedup": 1.9, "meta": meta}]
+    lines = bench.format_markdown(recs).splitlines()
+    assert len(lines) == 4 and all("Some CPU (avx2), load 1.2" in x for x in lines[2:])  # the load at the start
+    assert "| 3.21 | 1.5 | 1.1 | 0.3 |" in lines[2] and "2 (speedup 1.90x)" in lines[3]
