@@ -100,6 +100,45 @@ def test_pen_tip_numpy_matches_mujoco():
     np.testing.assert_allclose(tip, baxter.pen_tip_mujoco(q4), rtol=0, atol=1e-9)
 
 
+def _chain_numpy(q7, frames=False):
+    """The forward kinematics as numpy's stacked matmuls give it (one BLAS call per pose and product)."""
+    shape = q7.shape[:-1]
+    p = np.broadcast_to(baxter._P_MOUNT, shape + (3,))
+    r = np.broadcast_to(baxter._R_MOUNT, shape + (3, 3))
+    rz = baxter._rz(q7)
+    axes, origins = [], []
+    for i in range(7):
+        p = p + r @ baxter._POS[i]
+        r = r @ baxter._ROT[i]
+        axes.append(r[..., :, 2])
+        origins.append(p)
+        r = r @ rz[..., i, :, :]
+    z = r[..., :, 2]
+    return p + (baxter.FLANGE + baxter.PEN_LENGTH) * z, z, np.stack(axes, -2), np.stack(origins, -2)
+
+
+def test_pen_chain_bit_for_bit_numpys_matmuls():
+    """The kernel's per-pose z-rotation product and the one-call link transforms give numpy's stacked
+    matmuls' values exactly (the FMA chain OpenBLAS forms a 3 x 3 product with), for single poses,
+    trajectories, stacks of them and zero joints; and a wrong shape is refused."""
+    import platform
+
+    from lsmarm import _kernel
+
+    if platform.machine() not in ("x86_64", "AMD64"):
+        pytest.skip("the reference is numpy's OpenBLAS product, whose rounding is that of x86-64's FMA kernels")
+    rng = np.random.default_rng(3)
+    for shape in [(4,), (7,), (1, 4), (2, 4), (500, 4), (3, 40, 7)]:
+        for scale in (0.1, 1.0, 10.0):
+            q = rng.normal(0, scale, shape)
+            q[..., 0] = np.where(rng.random(shape[:-1]) < 0.3, 0.0, q[..., 0])
+            q7 = baxter.as_sdk_joints(q)
+            for got, want in zip(baxter._chain(q7, frames=True), _chain_numpy(q7)):
+                assert got.shape == want.shape and np.array_equal(got, want)
+    with pytest.raises(ValueError, match="shaped"):
+        _kernel.rz_product(np.zeros((2, 3, 3)), np.zeros(3), np.zeros(2))
+
+
 def test_world_frame_matches_thesis():
     tip = baxter.pen_tip(baxter.SQUARE_START)
     assert np.max(np.abs(tip - [-0.3408, 0.2965, 0.7398])) < 1e-3
