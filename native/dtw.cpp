@@ -7,7 +7,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -33,7 +32,6 @@ __attribute__((target("avx2"))) static void sqrt_avx2(double *c, py::ssize_t m) 
 template <bool AVX2>
 static inline __attribute__((always_inline)) double dtw_body(const double *a, py::ssize_t n, const double *b,
                                                              py::ssize_t m, py::ssize_t d) {
-    const double inf = std::numeric_limits<double>::infinity();
     std::vector<double> bt((size_t)(d * m)), c0(m), c1(m), prev(m), r0(m), r1(m);
     for (py::ssize_t j = 0; j < m; ++j)
         for (py::ssize_t k = 0; k < d; ++k) bt[(size_t)(k * m + j)] = b[j * d + k];
@@ -52,10 +50,10 @@ static inline __attribute__((always_inline)) double dtw_body(const double *a, py
         else
             for (py::ssize_t j = 0; j < m; ++j) c[j] = std::sqrt(c[j]);
     };
-    // row 0: A[0,0] = cost + 0, A[0,j] = cost + A[0,j-1]
+    // row 0: A[0,0] = cost (+ 0, which changes no cost >= +0), A[0,j] = cost + A[0,j-1]
     costs(a, c0.data());
-    prev[0] = c0[0] + 0.0;
-    for (py::ssize_t j = 1; j < m; ++j) prev[j] = c0[j] + std::min(inf, prev[j - 1]);
+    prev[0] = c0[0];
+    for (py::ssize_t j = 1; j < m; ++j) prev[j] = c0[j] + prev[j - 1];
     py::ssize_t i = 1;
     for (; i + 1 < n; i += 2) {  // rows i and i + 1 from prev = row i - 1
         costs(a + i * d, c0.data());

@@ -17,7 +17,7 @@ namespace {
 
 using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
-template <int V>  // V: the instance (0 generic, 1 with the FMA instructions inlined): the same values
+// inlined into both instances below (the generic one, and one with the FMA instructions inlined): the same values
 static inline __attribute__((always_inline)) void rz_body(const double *r, const double *c, const double *s,
                                                         py::ssize_t n, double *out) {
     for (py::ssize_t k = 0; k < n; ++k) {
@@ -32,10 +32,10 @@ static inline __attribute__((always_inline)) void rz_body(const double *r, const
 
 __attribute__((target("fma"))) static void rz_fma(const double *r, const double *c, const double *s, py::ssize_t n,
                                                  double *out) {
-    rz_body<1>(r, c, s, n, out);
+    rz_body(r, c, s, n, out);
 }
 static void rz_generic(const double *r, const double *c, const double *s, py::ssize_t n, double *out) {
-    rz_body<0>(r, c, s, n, out);
+    rz_body(r, c, s, n, out);
 }
 
 void rz_product(const double *r, const double *c, const double *s, py::ssize_t n, double *out) {

@@ -1210,14 +1210,13 @@ void Trial::step_exact(const int64_t *active, const double *nz) {
     const Model &m = *M;
     const int64_t n = m.n;
     double *pv = v.data(), *pt = timer.data();
+    LoopArgs a = loop_args(nz, nullptr, nullptr);
     if (m.b14) {
         // Brian 1.4 as it ran (lsmarm.params): b14_body, t = k b14_dt (s)
-        LoopArgs a = loop_args(nz, nullptr, nullptr);
         a.ts = (double)k * m.b14_dt;
         a.gap = m.b14_gap;
         run_loop(isa_level(), a, spikes, b14_avx512, b14_avx2, b14_sse2, *this);
     } else {
-        const LoopArgs a = loop_args(nz, nullptr, nullptr);
         run_loop(isa_level(), a, spikes, exact_avx512, exact_avx2, exact_sse2, *this);
     }
     const double tnow = (double)k * m.dt;

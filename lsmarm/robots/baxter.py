@@ -147,7 +147,7 @@ def _chain(q7: np.ndarray, frames: bool = False):
     shape = q7.shape[:-1]
     p = np.broadcast_to(_P_MOUNT, shape + (3,))
     r = np.broadcast_to(_R_MOUNT, shape + (3, 3))
-    c, s = np.cos(q7).reshape(-1, 7), np.sin(q7).reshape(-1, 7)
+    c, s = np.cos(q7).reshape(-1, 7).T.copy(), np.sin(q7).reshape(-1, 7).T.copy()  # (7, poses): joint i's row
     axes, origins = [], []
     for i in range(7):
         p = p + _times(r, _POS[i])
@@ -155,8 +155,7 @@ def _chain(q7: np.ndarray, frames: bool = False):
         if frames:
             axes.append(r[..., :, 2])
             origins.append(p)
-        r = _kernel.rz_product(np.ascontiguousarray(r).reshape(-1, 3, 3), np.ascontiguousarray(c[:, i]),
-                               np.ascontiguousarray(s[:, i])).reshape(shape + (3, 3))
+        r = _kernel.rz_product(np.ascontiguousarray(r).reshape(-1, 3, 3), c[i], s[i]).reshape(shape + (3, 3))
     z = r[..., :, 2]
     tip = p + (FLANGE + PEN_LENGTH) * z
     if frames:
