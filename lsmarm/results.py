@@ -76,7 +76,7 @@ except ImportError:  # pragma: no cover - non-POSIX
 
 MANIFEST_VERSION = 2
 """1: configuration, seeds, runs; 2: adds the code fingerprint(s) and every batch's digest."""
-NUMERICS_VERSION = 7
+NUMERICS_VERSION = 8
 """Raised whenever a change to the code changes the numbers a trial gives for the same configuration
 and seed (1: the first kernel; 2: its noise drawn as 32-bit ziggurat draws, two per random word;
 3: the closed-loop readout summed with fused multiply-adds; 4: the membrane filter evaluated
@@ -84,7 +84,10 @@ recursively, ``x = x exp(-dt/tau) + spike``, instead of from the age of the last
 liquids' weights from Gaussian draws rounded to float32 first, as Bee computes them; 6: chapter 3's
 training pairs as the author's (step k encodes the teacher torque tau(k), its row's target is
 tau(k + 1)) and its NCE's mean over the points after the start, Eq. 3.3; 7: chapter 3's test loop
-encodes the joints as the author's list holds them, for a delay d > 0 the arm after step k - d)."""
+encodes the joints as the author's list holds them, for a delay d > 0 the arm after step k - d; 8: the
+host loop (Brian2's and the SpiNNaker emulator's closed loops, the generic stepwise path) sums its readout's
+dot products as the kernel's closed loops do, so they agree bit for bit; the native kernel's own loops are
+unchanged)."""
 RESUME_ENV = "LSMARM_RESUME_ACROSS_CODE_CHANGE"
 """Set to 1 to let a store written by other code be resumed (the manifest records the mix)."""
 LOCK_WAIT_ENV = "LSMARM_LOCK_WAIT"

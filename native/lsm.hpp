@@ -433,7 +433,26 @@ struct ClosedLoop {
 void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *command, double *outputs,
                      const std::vector<uint8_t *> &spikes, int64_t check_every = CHECK_EVERY);
 
+// A liquid the closed loop can step besides the kernel's Trial (the SpiNNaker emulator's core with its host
+// link and membrane filter, native/spinnaker_core.cpp): advance by one step with J active input indices
+// (-1 none), writing its spikes row when srow is not null; read() is the (size(),) filter read after it
+struct LoopLiquid {
+    virtual ~LoopLiquid() = default;
+    virtual int64_t size() const = 0;
+    virtual void advance(const int64_t *active, uint8_t *srow) = 0;
+    virtual const double *read() const = 0;
+};
+
+// the same loop (the same host arithmetic: encoding, readout dot products, modes) over other liquids
+void run_closed_loop(const ClosedLoop &cl, const std::vector<LoopLiquid *> &liquids, double *command, double *outputs,
+                     const std::vector<uint8_t *> &spikes);
+
 int64_t encode_index(const double *grid, int64_t M, bool sorted, double value);
+
+// out[j] = C[j] . x (C: J x n row-major) summed as every closed loop of the kernel sums its readout (8
+// interleaved fused multiply-add partial sums per output by neuron index mod 8, combined pairwise): the
+// same bits on every instruction set; the host loop (lsmarm.backends.hostloop) uses it too
+void readout_dots(const double *x, const double *C, int J, int64_t n, double *out);
 
 // the chapter-3 closed loop (lsmarm.robots.planar2dof.TorquePlant + ReachInputMap, mode single): one liquid,
 // six input groups (x_dest, y_dest, theta1, theta2, tau1, tau2), the planar arm integrated by RK4 with the

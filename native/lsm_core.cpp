@@ -1489,8 +1489,17 @@ static void readout_dot(const double *x, const double *C, int64_t ldc, int J, in
     dot_scalar(x, C, ldc, J, 0, n, off, acc);
 }
 
-void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *command, double *outputs,
-                     const std::vector<uint8_t *> &spikes, int64_t check_every) {
+void readout_dots(const double *x, const double *C, int J, int64_t n, double *out) {
+    std::vector<double> acc((size_t)J * DOTW, 0.0);
+    readout_dot(x, C, n, J, n, 0, acc.data());
+    for (int j = 0; j < J; ++j) out[j] = dot_combine(acc.data() + DOTW * j);
+}
+
+// The closed loop's steps over any kind of liquid: Ls gives n(l), advance(l, active, spikes row), fx(l) (the
+// filter read after the step) and check() (every liquid's state, NonFinite on the first non-finite)
+template <class Ls>
+static void closed_loop_steps(const ClosedLoop &cl, Ls &liqs, double *command, double *outputs,
+                              const std::vector<uint8_t *> &spikes, int64_t check_every) {
     const int L = cl.L, J = cl.J;
     const bool mono = cl.mode == MONOLITHIC;
     const int n_out = mono ? 1 : L;
@@ -1507,8 +1516,7 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
         if (mono) std::fill(acc.begin(), acc.end(), 0.0);
         int64_t gbase = 0;  // monolithic: global neuron offset of liquid l
         for (int l = 0; l < L; ++l) {
-            Trial &T = trials[l];
-            const int64_t n = T.M->n;
+            const int64_t n = liqs.n(l);
             const double *f = fb.data() + (size_t)l * J;
             int64_t *act = active.data() + (size_t)l * J;
             for (int j = 0; j < J; ++j)
@@ -1517,7 +1525,7 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
             for (int j = 0; j < J; ++j)
                 if (act[j] < j * cl.M) act[j] = -1;
             // step the liquid, feed its filter (the read at t = k dt), write its spikes row
-            T.advance(act, nullptr, spikes[l] ? reinterpret_cast<bool *>(spikes[l] + (size_t)k * n) : nullptr);
+            liqs.advance(l, act, spikes[l] ? spikes[l] + (size_t)k * n : nullptr);
             // the readout dot product (8 interleaved partial sums per output, see dot_scalar)
             if (!mono) std::fill(acc.begin(), acc.end(), 0.0);
             if (mono && !cl.alive[l]) {  // a disconnected column's block of the state is zero
@@ -1526,7 +1534,7 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
             }
             const double *C = cl.coef[mono ? 0 : l].data();
             const int64_t off = mono ? gbase : 0, ldc = mono ? cl.n_total : n;
-            readout_dot(T.fx.data(), C, ldc, J, n, off, acc.data());
+            readout_dot(liqs.fx(l), C, ldc, J, n, off, acc.data());
             if (!mono) {
                 double *o = out.data() + (size_t)l * J;
                 for (int j = 0; j < J; ++j) {
@@ -1554,7 +1562,7 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
         // step's outputs and command (a few values: every step); the checks out of line
         if (__builtin_expect(++since >= check_every || k + 1 == cl.steps, 0)) {
             since = 0;
-            check_liquids(trials);
+            liqs.check();
         }
         if (__builtin_expect(!all_finite(out.data(), (int64_t)n_out * J) || !all_finite(cmd.data(), J), 0))
             throw_nonfinite_output(k, out.data(), n_out, J, mono, cmd.data());
@@ -1569,6 +1577,37 @@ void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *c
             for (int j = 0; j < J; ++j)
                 fb[(size_t)l * J + j] = (cl.mode == SERIAL || cl.mode == SINGLE) ? out[(size_t)l * J + j] : cmd[j];
     }
+}
+
+namespace {
+// the kernel's own trials
+struct TrialLiquids {
+    std::vector<Trial> &t;
+    int64_t n(int l) const { return t[l].M->n; }
+    void advance(int l, const int64_t *act, uint8_t *srow) { t[l].advance(act, nullptr, reinterpret_cast<bool *>(srow)); }
+    const double *fx(int l) const { return t[l].fx.data(); }
+    void check() const { check_liquids(t); }
+};
+// any other liquid (the SpiNNaker emulator's cores): its state is checked by its own step
+struct OtherLiquids {
+    const std::vector<LoopLiquid *> &t;
+    int64_t n(int l) const { return t[l]->size(); }
+    void advance(int l, const int64_t *act, uint8_t *srow) { t[l]->advance(act, srow); }
+    const double *fx(int l) const { return t[l]->read(); }
+    void check() const {}
+};
+}  // namespace
+
+void run_closed_loop(const ClosedLoop &cl, std::vector<Trial> &trials, double *command, double *outputs,
+                     const std::vector<uint8_t *> &spikes, int64_t check_every) {
+    TrialLiquids ls{trials};
+    closed_loop_steps(cl, ls, command, outputs, spikes, check_every);
+}
+
+void run_closed_loop(const ClosedLoop &cl, const std::vector<LoopLiquid *> &liquids, double *command, double *outputs,
+                     const std::vector<uint8_t *> &spikes) {
+    OtherLiquids ls{liquids};
+    closed_loop_steps(cl, ls, command, outputs, spikes, CHECK_EVERY);
 }
 
 // the arm's q'' (planar2dof._accel, the same operations in the same order)

@@ -19,6 +19,7 @@
 
 #include "guard.hpp"
 #include "lsm.hpp"
+#include "loop_py.hpp"
 
 namespace py = pybind11;
 
@@ -277,6 +278,73 @@ int64_t elements(std::initializer_list<int64_t> dims, const char *what) {
 PyObject *g_nonfinite = nullptr;  // lsmarm._kernel.NonFiniteError
 
 }  // namespace
+
+namespace lsm {
+
+ClosedLoop closed_loop_of(int mode, const py::array_t<double, py::array::c_style | py::array::forcecast> &grid,
+                          const std::vector<py::array_t<double, py::array::c_style | py::array::forcecast>> &coefs,
+                          const py::array_t<double, py::array::c_style | py::array::forcecast> &intercepts,
+                          const py::array_t<double, py::array::c_style | py::array::forcecast> &bias,
+                          const py::array_t<double, py::array::c_style | py::array::forcecast> &range,
+                          const py::array_t<double, py::array::c_style | py::array::forcecast> &start, int64_t steps,
+                          const py::array_t<bool, py::array::c_style | py::array::forcecast> &alive,
+                          const std::vector<LoopShape> &liquids) {
+    ClosedLoop cl;
+    const int L = (int)liquids.size();
+    if (L < 1) throw py::value_error("closed loop needs at least one liquid");
+    if (mode < 0 || mode > 3) throw py::value_error("mode code must be 0..3");
+    if (mode == SINGLE && L != 1) throw py::value_error("mode 'single' needs exactly one liquid, got " + std::to_string(L));
+    cl.mode = mode;
+    cl.L = L;
+    if (grid.ndim() != 2) throw py::value_error("grid must be shaped (J, M)");
+    if (grid.shape(0) > (1 << 20)) throw py::value_error("grid has " + std::to_string(grid.shape(0)) + " groups; allowed at most 2**20");
+    const int J = (int)grid.shape(0);
+    cl.J = J;
+    cl.M = grid.shape(1);
+    if (J > 0 && cl.M < 1) throw py::value_error("grid must have at least one point per group, got shape " + shape_str(grid));
+    cl.steps = steps;
+    if (steps < 1 || steps > (int64_t(1) << 40))
+        throw py::value_error("steps=" + std::to_string(steps) + " is out of range; allowed [1, 2**40]");
+    cl.grid.assign(grid.data(), grid.data() + grid.size());
+    need_finite(cl.grid.data(), grid.size(), "grid");
+    cl.grid_sorted = true;
+    for (int j = 0; j < J; ++j)
+        for (int64_t i = 1; i < cl.M; ++i)
+            if (!(cl.grid[j * cl.M + i - 1] <= cl.grid[j * cl.M + i])) cl.grid_sorted = false;
+    const bool mono = mode == MONOLITHIC;
+    const int nR = mono ? 1 : L;
+    if ((int)coefs.size() != nR) throw py::value_error("expected " + std::to_string(nR) + " readout coefficient arrays, got " + std::to_string(coefs.size()));
+    int64_t ntot = 0;
+    for (const LoopShape &md : liquids) {
+        if (md.G != J) throw py::value_error("every liquid's code must have J = " + std::to_string(J) + " groups");
+        if (md.n_inputs != J * cl.M) throw py::value_error("the code's inputs must be J x M");
+        ntot += md.n;
+    }
+    for (int r = 0; r < nR; ++r) {
+        const int64_t nr = mono ? ntot : liquids[r].n;
+        const auto &C = coefs[r];
+        if (C.ndim() != 2 || C.shape(0) != J || C.shape(1) != nr)
+            throw py::value_error("readout " + std::to_string(r) + " coef must be shaped (" + std::to_string(J) + ", " + std::to_string(nr) + "), got " + shape_str(C));
+        need_finite(C.data(), C.size(), "coef");
+        cl.coef.emplace_back(C.data(), C.data() + C.size());
+    }
+    cl.n_total = ntot;
+    if (intercepts.ndim() != 2 || intercepts.shape(0) != nR || intercepts.shape(1) != J)
+        throw py::value_error("intercepts must be shaped (" + std::to_string(nR) + ", " + std::to_string(J) + ")");
+    cl.intercept.assign(intercepts.data(), intercepts.data() + intercepts.size());
+    need_finite(cl.intercept.data(), intercepts.size(), "intercept");
+    cl.bias = vec_f(bias, J, "bias");
+    cl.range = vec_f(range, J, "range");
+    cl.start = vec_f(start, J, "start");
+    need_1d(alive, L, "column_alive");
+    cl.alive.assign(alive.data(), alive.data() + L);
+    int na = 0;
+    for (auto a : cl.alive) na += a ? 1 : 0;
+    if (na == 0) throw py::value_error("column_alive kills every liquid");
+    return cl;
+}
+
+}  // namespace lsm
 
 void register_lsm(py::module_ &m) {
     // lsmarm._kernel.NonFiniteError: a ValueError and a FloatingPointError, with the fields of lsm::NonFinite
@@ -670,61 +738,16 @@ void register_lsm(py::module_ &m) {
         [](std::vector<ModelPtr> models, int mode, Arr<double> grid, std::vector<Arr<double>> coefs, Arr<double> intercepts,
            Arr<double> bias, Arr<double> range, Arr<double> start, int64_t steps, Arr<bool> alive,
            std::vector<std::vector<ConfigPtr>> cfgs, int threads, bool record_outputs, bool record_spikes) {
-            lsm::ClosedLoop cl;
             if (models.size() < 1) throw py::value_error("closed loop needs at least one liquid");
             if (models.size() > 4096) throw py::value_error("closed loop of " + std::to_string(models.size()) + " liquids; allowed at most 4096");
             const int L = (int)models.size();
             for (int l = 0; l < L; ++l) need_obj(models[l], "models[" + std::to_string(l) + "]", "LsmModel");
-            if (mode < 0 || mode > 3) throw py::value_error("mode code must be 0..3");
-            if (mode == lsm::SINGLE && L != 1) throw py::value_error("mode 'single' needs exactly one liquid, got " + std::to_string(L));
             need_threads(threads);
-            cl.mode = mode;
-            cl.L = L;
-            if (grid.ndim() != 2) throw py::value_error("grid must be shaped (J, M)");
-            if (grid.shape(0) > (1 << 20)) throw py::value_error("grid has " + std::to_string(grid.shape(0)) + " groups; allowed at most 2**20");
-            const int J = (int)grid.shape(0);
-            cl.J = J;
-            cl.M = grid.shape(1);
-            if (J > 0 && cl.M < 1) throw py::value_error("grid must have at least one point per group, got shape " + shape_str(grid));
-            cl.steps = steps;
-            if (steps < 1 || steps > (int64_t(1) << 40))
-                throw py::value_error("steps=" + std::to_string(steps) + " is out of range; allowed [1, 2**40]");
-            cl.grid.assign(grid.data(), grid.data() + grid.size());
-            need_finite(cl.grid.data(), grid.size(), "grid");
-            cl.grid_sorted = true;
-            for (int j = 0; j < J; ++j)
-                for (int64_t i = 1; i < cl.M; ++i)
-                    if (!(cl.grid[j * cl.M + i - 1] <= cl.grid[j * cl.M + i])) cl.grid_sorted = false;
-            const bool mono = mode == lsm::MONOLITHIC;
-            const int nR = mono ? 1 : L;
-            if ((int)coefs.size() != nR) throw py::value_error("expected " + std::to_string(nR) + " readout coefficient arrays, got " + std::to_string(coefs.size()));
-            int64_t ntot = 0;
-            for (auto &md : models) {
-                if (md->G != J) throw py::value_error("every liquid's code must have J = " + std::to_string(J) + " groups");
-                if (md->n_inputs != J * cl.M) throw py::value_error("the code's inputs must be J x M");
-                ntot += md->n;
-            }
-            for (int r = 0; r < nR; ++r) {
-                const int64_t nr = mono ? ntot : models[r]->n;
-                const Arr<double> &C = coefs[r];
-                if (C.ndim() != 2 || C.shape(0) != J || C.shape(1) != nr)
-                    throw py::value_error("readout " + std::to_string(r) + " coef must be shaped (" + std::to_string(J) + ", " + std::to_string(nr) + "), got " + shape_str(C));
-                need_finite(C.data(), C.size(), "coef");
-                cl.coef.emplace_back(C.data(), C.data() + C.size());
-            }
-            cl.n_total = ntot;
-            if (intercepts.ndim() != 2 || intercepts.shape(0) != nR || intercepts.shape(1) != J)
-                throw py::value_error("intercepts must be shaped (" + std::to_string(nR) + ", " + std::to_string(J) + ")");
-            cl.intercept.assign(intercepts.data(), intercepts.data() + intercepts.size());
-            need_finite(cl.intercept.data(), intercepts.size(), "intercept");
-            cl.bias = vec_f(bias, J, "bias");
-            cl.range = vec_f(range, J, "range");
-            cl.start = vec_f(start, J, "start");
-            need_1d(alive, L, "column_alive");
-            cl.alive.assign(alive.data(), alive.data() + L);
-            int na = 0;
-            for (auto a : cl.alive) na += a ? 1 : 0;
-            if (na == 0) throw py::value_error("column_alive kills every liquid");
+            std::vector<lsm::LoopShape> shapes;
+            for (auto &md : models) shapes.push_back({md->n, md->G, md->n_inputs});
+            const lsm::ClosedLoop cl = lsm::closed_loop_of(mode, grid, coefs, intercepts, bias, range, start, steps, alive, shapes);
+            const int J = cl.J;
+            const int nR = cl.mode == lsm::MONOLITHIC ? 1 : L;
             const size_t B = cfgs.size();
             for (size_t b = 0; b < B; ++b) {
                 if ((int)cfgs[b].size() != L)
@@ -947,6 +970,24 @@ void register_lsm(py::module_ &m) {
         },
         py::arg("grid"), py::arg("values"),
         "The closed loop's encoder on one grid: argmin |grid - value| (first on ties), NaN -> -1 (tests).");
+
+    m.def(
+        "lsm_readout_dots",
+        [](Arr<double> x, Arr<double> coef) {
+            if (x.ndim() != 1) throw py::value_error("x must be 1-D, got shape " + shape_str(x));
+            const int64_t n = x.shape(0);
+            if (coef.ndim() != 2 || coef.shape(1) != n || coef.shape(0) > (1 << 20))
+                throw py::value_error("coef must be shaped (J <= 2**20, " + std::to_string(n) + "), got " + shape_str(coef));
+            const int J = (int)coef.shape(0);
+            py::array_t<double> out(J);
+            {
+                py::gil_scoped_release rel;
+                lsm::readout_dots(x.data(), coef.data(), J, n, out.mutable_data());
+            }
+            return out;
+        },
+        py::arg("x"), py::arg("coef"),
+        "coef @ x (J,) summed as the kernel's closed loops sum their readouts (the same bits on every instruction set).");
 
     m.def(
         "lsm_numpy_uniforms",

@@ -16,12 +16,15 @@
 #include <pybind11/stl.h>
 
 #include <algorithm>
+#include <cmath>
+#include <memory>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "guard.hpp"
+#include "loop_py.hpp"
 #include "lsm.hpp"
 
 namespace py = pybind11;
@@ -302,8 +305,12 @@ class SpinCore {
         return d;
     }
 
-   private:
+    int64_t size() const { return n_; }
+    int64_t n_inputs() const { return n_inputs_; }
+    lsm::ThreadGuard &guard() { return guard_; }
     static constexpr const char *WHAT = "this SpinCore (a SpiNNaker emulator core)";
+
+   private:
     static constexpr int64_t MAX_N = int64_t(1) << 24;          // neurons or input sources
     static constexpr int64_t MAX_SLOTS = int64_t(1) << 16;      // delay slots (the word's delay field has < 16 bits)
     static constexpr int64_t MAX_RING = int64_t(1) << 30;       // ring-buffer entries (uint16)
@@ -376,6 +383,226 @@ class SpinCore {
     lsm::ThreadGuard guard_;
 };
 
+// One liquid of the emulator's closed loop (SpinnakerBackend.closed_loop, spinnaker/emulator.py): the core,
+// the trial's raw currents, the host link and the float64 membrane filter of lsmarm.readout.MembraneFilter
+// (x = x * e + heard spike). Step k: the inputs computed at step max(0, k - latency) are sent (the host
+// latency), those with in_drop[k] set are lost (counted when they were inputs), the core ticks, its spikes
+// row is recorded, the spikes with out_drop[k] set are lost on the way to the host (counted), the rest feed
+// the filter.
+struct SpinLiquid final : lsm::LoopLiquid {
+    SpinCore *core;
+    const int32_t *cur;               // (steps, n)
+    int64_t n, G, latency;
+    double e;
+    const uint8_t *in_drop = nullptr;   // (steps, G) of this liquid, or null
+    const uint8_t *out_drop = nullptr;  // (steps, n), or null
+    int64_t *inputs = nullptr;          // (steps, G) record of the inputs sent, or null
+    std::vector<int64_t> sent;          // (steps, G) the inputs computed per step (for the latency)
+    std::vector<int64_t> now;
+    std::vector<uint8_t> spk;
+    std::vector<double> x;
+    int64_t k = 0, lost_in = 0, lost_out = 0;
+
+    SpinLiquid(SpinCore *c, const int32_t *cu, int64_t steps, int64_t g, int64_t lat, double decay)
+        : core(c), cur(cu), n(c->size()), G(g), latency(lat), e(decay), sent((size_t)(lat ? steps : 1) * g),
+          now(g), spk(c->size()), x(c->size(), 0.0) {}
+
+    int64_t size() const override { return n; }
+    const double *read() const override { return x.data(); }
+
+    void advance(const int64_t *active, uint8_t *srow) override {
+        const int64_t *a = active;
+        if (latency) {
+            std::copy(active, active + G, sent.data() + (size_t)k * G);
+            a = sent.data() + (size_t)std::max<int64_t>(0, k - latency) * G;
+        }
+        std::copy(a, a + G, now.data());
+        if (in_drop) {
+            const uint8_t *d = in_drop + (size_t)k * G;
+            for (int64_t g = 0; g < G; ++g)
+                if (d[g] && now[g] >= 0) {
+                    now[g] = -1;
+                    ++lost_in;
+                }
+        }
+        if (inputs) std::copy(now.begin(), now.end(), inputs + (size_t)k * G);
+        core->tick_raw(now.data(), G, cur + (size_t)k * n, spk.data());
+        if (srow) std::copy(spk.begin(), spk.end(), srow);
+        if (out_drop) {
+            const uint8_t *d = out_drop + (size_t)k * n;
+            for (int64_t i = 0; i < n; ++i)
+                if (spk[i] && d[i]) {
+                    spk[i] = 0;
+                    ++lost_out;
+                }
+        }
+        for (int64_t i = 0; i < n; ++i) x[i] = x[i] * e + (spk[i] ? 1.0 : 0.0);
+        ++k;
+    }
+};
+
+template <class T>
+using CArr = py::array_t<T, py::array::c_style | py::array::forcecast>;
+
+std::string dims(const py::array &a) {
+    std::string s = "(";
+    for (py::ssize_t d = 0; d < a.ndim(); ++d) s += std::to_string(a.shape(d)) + (a.ndim() == 1 || d + 1 < a.ndim() ? "," : "");
+    return s + ")";
+}
+
+void need_rows(const py::array &a, int64_t steps, int64_t n, const std::string &name) {
+    if (a.ndim() != 2 || a.shape(0) != steps || a.shape(1) != n)
+        throw py::value_error(name + " must be shaped (" + std::to_string(steps) + ", " + std::to_string(n) + "), got " + dims(a));
+}
+
+// The emulator's closed loop in one call: the kernel's host arithmetic (lsm::run_closed_loop) over SpinLiquids
+py::tuple spin_closed_loop(py::list cores_in, int mode, CArr<double> grid, std::vector<CArr<double>> coefs,
+                           CArr<double> intercepts, CArr<double> bias, CArr<double> range, CArr<double> start,
+                           int64_t steps, CArr<bool> alive, std::vector<CArr<int32_t>> currents, double fdecay,
+                           int64_t latency, py::object in_drop, py::object out_drop, bool record_outputs,
+                           bool record_spikes, bool record_inputs) {
+    const int L = (int)py::len(cores_in);
+    if (L < 1) throw py::value_error("closed loop needs at least one liquid");
+    if (L > 4096) throw py::value_error("closed loop of " + std::to_string(L) + " liquids; allowed at most 4096");
+    std::vector<SpinCore *> cores;
+    for (int l = 0; l < L; ++l) {
+        try {
+            cores.push_back(&cores_in[l].cast<SpinCore &>());
+        } catch (const py::cast_error &) {
+            throw py::value_error("cores[" + std::to_string(l) + "] must be a SpinCore");
+        }
+    }
+    if (grid.ndim() != 2) throw py::value_error("grid must be shaped (J, M)");
+    const int64_t G = grid.shape(0);
+    std::vector<lsm::LoopShape> shapes;
+    for (SpinCore *c : cores) shapes.push_back({c->size(), G, c->n_inputs()});
+    const lsm::ClosedLoop cl = lsm::closed_loop_of(mode, grid, coefs, intercepts, bias, range, start, steps, alive, shapes);
+    if (!(std::isfinite(fdecay) && fdecay >= 0.0 && fdecay <= 1.0))
+        throw py::value_error("fdecay=" + std::to_string(fdecay) + " is out of range; allowed [0, 1]");
+    if (latency < 0 || latency > steps) throw py::value_error("latency=" + std::to_string(latency) + " is out of range; allowed [0, steps]");
+    if ((int)currents.size() != L) throw py::value_error("currents must hold one (steps, n) array per liquid");
+    for (int l = 0; l < L; ++l) need_rows(currents[l], steps, cores[l]->size(), "currents[" + std::to_string(l) + "]");
+    CArr<uint8_t> ind;
+    std::vector<CArr<uint8_t>> outd;
+    const bool has_in = !in_drop.is_none();
+    if (has_in) {
+        ind = in_drop.cast<CArr<uint8_t>>();
+        if (ind.ndim() != 3 || ind.shape(0) != steps || ind.shape(1) != L || ind.shape(2) != G)
+            throw py::value_error("in_drop must be shaped (" + std::to_string(steps) + ", " + std::to_string(L) + ", " +
+                                  std::to_string(G) + "), got " + dims(ind));
+    }
+    if (!out_drop.is_none()) {
+        outd = out_drop.cast<std::vector<CArr<uint8_t>>>();
+        if ((int)outd.size() != L) throw py::value_error("out_drop must hold one (steps, n) array per liquid");
+        for (int l = 0; l < L; ++l) need_rows(outd[l], steps, cores[l]->size(), "out_drop[" + std::to_string(l) + "]");
+    }
+    const int nR = cl.mode == lsm::MONOLITHIC ? 1 : L;
+    const int J = cl.J;
+    lsm::checked_mul(steps + 1, J, int64_t(1) << 40, "steps x outputs");
+    py::array_t<double> command({(py::ssize_t)steps + 1, (py::ssize_t)J});
+    py::object outputs = py::none(), inputs = py::none(), spikes = py::none();
+    double *po = nullptr;
+    int64_t *pi = nullptr;
+    if (record_outputs) {
+        lsm::checked_mul(steps * nR, J, int64_t(1) << 40, "steps x readouts x outputs");
+        py::array_t<double> a({(py::ssize_t)steps, (py::ssize_t)nR, (py::ssize_t)J});
+        po = a.mutable_data();
+        outputs = a;
+    }
+    if (record_inputs) {
+        lsm::checked_mul(steps * L, G, int64_t(1) << 40, "steps x liquids x groups");
+        py::array_t<int64_t> a({(py::ssize_t)steps, (py::ssize_t)L, (py::ssize_t)G});
+        pi = a.mutable_data();
+        inputs = a;
+    }
+    std::vector<uint8_t *> sp(L, nullptr);
+    if (record_spikes) {
+        py::list per;
+        for (int l = 0; l < L; ++l) {
+            lsm::checked_mul(steps, cores[l]->size(), int64_t(1) << 40, "steps x neurons");
+            py::array_t<bool> a({(py::ssize_t)steps, (py::ssize_t)cores[l]->size()});
+            sp[l] = reinterpret_cast<uint8_t *>(a.mutable_data());
+            per.append(a);
+        }
+        spikes = per;
+    }
+    std::vector<SpinLiquid> liqs;
+    liqs.reserve(L);
+    for (int l = 0; l < L; ++l) {
+        liqs.emplace_back(cores[l], currents[l].data(), steps, G, latency, fdecay);
+    }
+    // in_drop is (steps, L, G): each liquid gets its own (steps, G) rows
+    std::vector<std::vector<uint8_t>> ind_l;
+    if (has_in) {
+        ind_l.assign(L, std::vector<uint8_t>((size_t)steps * G));
+        const uint8_t *d = ind.data();
+        for (int64_t k = 0; k < steps; ++k)
+            for (int l = 0; l < L; ++l)
+                std::copy(d + ((size_t)k * L + l) * G, d + ((size_t)k * L + l + 1) * G, ind_l[l].data() + (size_t)k * G);
+        for (int l = 0; l < L; ++l) liqs[l].in_drop = ind_l[l].data();
+    }
+    std::vector<std::vector<int64_t>> in_l;
+    if (pi) {
+        in_l.assign(L, std::vector<int64_t>((size_t)steps * G));
+        for (int l = 0; l < L; ++l) liqs[l].inputs = in_l[l].data();
+    }
+    for (int l = 0; l < L; ++l)
+        if (!outd.empty()) liqs[l].out_drop = outd[l].data();
+    std::vector<lsm::LoopLiquid *> ptrs;
+    for (auto &q : liqs) ptrs.push_back(&q);
+    {
+        std::vector<std::unique_ptr<lsm::GuardedCall>> use;
+        for (SpinCore *c : cores) {
+            use.emplace_back(new lsm::GuardedCall(c->guard(), SpinCore::WHAT));
+            c->guard().check_owner(SpinCore::WHAT);
+        }
+        py::gil_scoped_release rel;
+        lsm::run_closed_loop(cl, ptrs, command.mutable_data(), po, sp);
+    }
+    if (pi)
+        for (int64_t k = 0; k < steps; ++k)
+            for (int l = 0; l < L; ++l)
+                std::copy(in_l[l].data() + (size_t)k * G, in_l[l].data() + (size_t)(k + 1) * G, pi + ((size_t)k * L + l) * G);
+    int64_t lost[2] = {0, 0};
+    for (auto &q : liqs) {
+        lost[0] += q.lost_in;
+        lost[1] += q.lost_out;
+    }
+    return py::make_tuple(command, outputs, spikes, inputs, py::array_t<int64_t>(2, lost));
+}
+
+// spinn_common 7.4.1's mars_kiss64_seed (src/random.c), count outputs of every 4-word state (x, y, z, c)
+py::array_t<uint32_t> spin_kiss(CArr<uint64_t> seeds, int64_t count) {
+    if (seeds.ndim() != 2 || seeds.shape(1) != 4) throw py::value_error("seeds must be shaped (S, 4), got " + dims(seeds));
+    if (count < 0 || count > (int64_t(1) << 36)) throw py::value_error("count=" + std::to_string(count) + " is out of range; allowed [0, 2**36]");
+    const int64_t S = seeds.shape(0);
+    lsm::checked_mul(S, count, int64_t(1) << 36, "seeds x count");
+    for (int64_t i = 0; i < S * 4; ++i)
+        if (seeds.data()[i] > 0xFFFFFFFFull) throw py::value_error("seeds must be 32-bit words");
+    py::array_t<uint32_t> out({(py::ssize_t)S, (py::ssize_t)count});
+    const uint64_t *sd = seeds.data();
+    uint32_t *o = out.mutable_data();
+    {
+        py::gil_scoped_release rel;
+        for (int64_t s = 0; s < S; ++s) {
+            uint32_t x = (uint32_t)sd[4 * s], y = (uint32_t)sd[4 * s + 1], z = (uint32_t)sd[4 * s + 2];
+            uint64_t c = sd[4 * s + 3];
+            uint32_t *row = o + (size_t)s * count;
+            for (int64_t i = 0; i < count; ++i) {
+                x = 314527869u * x + 1234567u;
+                y ^= y << 5;
+                y ^= y >> 7;
+                y ^= y << 22;
+                const unsigned __int128 t = (unsigned __int128)4294584393ull * z + c;
+                c = (uint64_t)(t >> 32);
+                z = (uint32_t)t;
+                row[i] = x + y + z;
+            }
+        }
+    }
+    return out;
+}
+
 }  // namespace
 
 void register_spinnaker(py::module_ &m) {
@@ -388,4 +615,13 @@ void register_spinnaker(py::module_ &m) {
         .def("run", &SpinCore::run, "T ticks: (T, G) inputs, (T, n) currents, record_v -> (spikes, v)")
         .def("counters", &SpinCore::counters, "per core: saturations, wraps, spikes")
         .def("state", &SpinCore::state, "raw state: v, isyn_exc, isyn_inh, timer, ring, t");
+    m.def("spin_kiss", &spin_kiss, "mars_kiss64_seed outputs: (S, 4) states (x, y, z, c), count -> (S, count) uint32",
+          py::arg("seeds"), py::arg("count"));
+    m.def("spin_closed_loop", &spin_closed_loop,
+          "the emulator's closed loop: SpinCores (reset), the host arithmetic of lsm_closed_loop, the host link "
+          "(latency, dropped inputs and spikes) -> (command, outputs, spikes, inputs, lost)",
+          py::arg("cores"), py::arg("mode"), py::arg("grid"), py::arg("coefs"), py::arg("intercepts"), py::arg("bias"),
+          py::arg("range"), py::arg("start"), py::arg("steps"), py::arg("column_alive"), py::arg("currents"),
+          py::arg("fdecay"), py::arg("latency") = 0, py::arg("in_drop") = py::none(), py::arg("out_drop") = py::none(),
+          py::arg("record_outputs") = false, py::arg("record_spikes") = false, py::arg("record_inputs") = false);
 }

@@ -253,6 +253,18 @@ def kiss_streams(seeds, count: int, lane: int = 128) -> np.ndarray:
     return out[:, :count]
 
 
+def kiss_block(seeds, count: int) -> np.ndarray:
+    """(len(seeds), count) uint32: the same outputs as :func:`kiss_streams`, from the kernel's loop of the C
+    source (``lsmarm._kernel.spin_kiss``)."""
+    from lsmarm import _kernel
+
+    count = int(count)
+    if count < 0:
+        raise ValueError(f"count={count} is out of range; allowed [0, inf)")
+    st = np.array([[int(v) for v in sd] for sd in seeds], dtype=np.uint64).reshape(-1, 4)
+    return _kernel.spin_kiss(st, count)
+
+
 def _lane_starts(seeds, n_lanes: int, lane: int):
     """(x, y, z, c) uint64 arrays (streams x lanes, stream-major): lane j of a stream starts j * lane steps
     after its seed. Built by doubling: the lanes known so far are jumped ahead by their count x lane."""
@@ -314,7 +326,7 @@ def core_currents(seeds, ticks: int, sizes, mean_raw: int, stdev_raw: int) -> li
     sizes = [int(n) for n in sizes]
     if len(seeds) != len(sizes):
         raise ValueError(f"seeds must hold one state per core ({len(sizes)}), got {len(seeds)}")
-    u = kiss_streams(seeds, int(ticks) * max(sizes, default=0))
+    u = kiss_block(seeds, int(ticks) * max(sizes, default=0))
     tab = norminv_table()
     out = []
     for c, n in enumerate(sizes):
@@ -324,5 +336,5 @@ def core_currents(seeds, ticks: int, sizes, mean_raw: int, stdev_raw: int) -> li
     return out
 
 
-__all__ = ["core_currents", "kiss_jump", "kiss_sequential", "kiss_stream", "kiss_streams", "norminv_rbits", "norminv_table", "source_seed",
+__all__ = ["core_currents", "kiss_block", "kiss_jump", "kiss_sequential", "kiss_stream", "kiss_streams", "norminv_rbits", "norminv_table", "source_seed",
            "validate_seed"]

@@ -179,18 +179,19 @@ def to_s1615(values, name: str = "value") -> np.ndarray:
     Raises ``ValueError`` naming ``name`` for NaN or a value outside [-65536, 65535.99997]."""
     arr = np.asarray(values, dtype=np.float64)
     flat = arr.reshape(-1)
-    bad = ~np.isfinite(flat) | (flat < S1615_MIN) | (flat > S1615_MAX)
-    if bad.any():
+    if flat.size and not (flat.min() >= S1615_MIN and flat.max() <= S1615_MAX):  # (a NaN fails too)
+        bad = ~np.isfinite(flat) | (flat < S1615_MIN) | (flat > S1615_MAX)
         i = int(np.nonzero(bad)[0][0])
         raise ValueError(f"{name}={flat[i]!r} (element {i}) is out of the s16.15 range; allowed "
                          f"[{S1615_MIN:g}, {S1615_MAX:.5f}]")
     scaled = flat * S1615_SCALE  # exact (power of two)
     out = np.rint(scaled)
-    # the host rounds the decimal repr, not the binary value: redo the rare near-ties exactly
-    near = np.abs(np.abs(scaled - np.floor(scaled)) - 0.5) < 1e-6
-    for i in np.nonzero(near)[0]:
-        out[i] = int(round(Decimal(str(float(flat[i]))) * S1615_SCALE))
-    return out.astype(np.int64).clip(-2 ** 31, 2 ** 31 - 1).astype(np.int32).reshape(arr.shape)
+    if not np.array_equal(out, scaled):  # (values already on the s16.15 grid have no ties to look at)
+        # the host rounds the decimal repr, not the binary value: redo the rare near-ties exactly
+        near = np.abs(np.abs(scaled - np.floor(scaled)) - 0.5) < 1e-6
+        for i in np.nonzero(near)[0]:
+            out[i] = int(round(Decimal(str(float(flat[i]))) * S1615_SCALE))
+    return out.astype(np.int32).reshape(arr.shape)  # (in range: integers of [-2**31, 2**31 - 1])
 
 
 def from_s1615(raw) -> np.ndarray:

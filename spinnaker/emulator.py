@@ -54,7 +54,11 @@ one thread at a time: the trial belongs to the thread that reset it, and a secon
 RuntimeError; the closed loop's cached cores are per thread.
 
 The host side of the closed loop (encoder, membrane filter, readout, de-normalisation, ensemble
-combination) runs once per tick in float64, exactly as :mod:`lsmarm.backends.protocol` describes.
+combination) runs once per tick in float64, exactly as :mod:`lsmarm.backends.protocol` describes. The
+Baxter joint loop on the C++ core runs whole in one kernel call (``_kernel.spin_closed_loop``: the
+native backend's host arithmetic over the SpinCores, with the host link below); any other plant or
+input map, or the numpy core, runs tick by tick through :class:`~lsmarm.backends.hostloop.HostLoop`.
+Both give the same bits (tests/test_spinnaker_emulator.py).
 An input chosen after tick k-1's readout is sent by the input source at tick k and, with the
 minimum delay of one tick, acts at tick k+1. Two closed-loop options model a host on a real machine:
 
@@ -80,8 +84,8 @@ import numpy as np
 
 from lsmarm.encoding import PopulationCode
 from lsmarm.liquid import LiquidSpec, trial_constants
-from lsmarm.backends.protocol import (Backend, ClosedLoopResult, ClosedLoopTask, TrialResult, TrialSetup,
-                                      check_ensemble, check_setup)
+from lsmarm.backends.protocol import (Backend, ClosedLoopResult, ClosedLoopTask, NonFiniteError, TrialResult,
+                                      TrialSetup, check_ensemble, check_setup)
 from lsmarm.backends.hostloop import HostLoop
 from lsmarm.readout import FILTER_TAU_MS, MembraneFilter
 
@@ -127,10 +131,22 @@ def _mul(a: np.ndarray, b: np.ndarray, counter=None, mask=None) -> np.ndarray:
 
 def noise_currents(rng: np.random.Generator, steps: int, n: int, mean_raw: int, stdev_raw: int) -> np.ndarray:
     """(steps, n) int32 NoisyCurrentSource currents ``mean + mul_k(stdev, z)``, z = s16.15 of N(0, 1)."""
-    z = np.rint(rng.standard_normal((steps, n)) * D.S1615_SCALE).clip(-_I32, _I32 - 1).astype(np.int64)
-    cur = ((int(stdev_raw) * z) >> 15)
-    cur = _wrap(_wrap(cur) + int(mean_raw))
-    return cur.astype(np.int32)
+    s = rng.standard_normal((steps, n))
+    s *= D.S1615_SCALE
+    np.rint(s, out=s)
+    if s.size and (s.min() < -_I32 or s.max() > _I32 - 1):
+        s.clip(-_I32, _I32 - 1, out=s)
+    z = s.astype(np.int64)
+    z *= int(stdev_raw)
+    z >>= 15
+    mean = int(mean_raw)
+    # the wraps change nothing when every value and its sum with the mean are int32 (the usual case)
+    if not z.size or (z.min() >= -_I32 and z.max() < _I32 and z.min() + mean >= -_I32 and z.max() + mean < _I32):
+        if mean:
+            z += mean
+    else:
+        z = _wrap(_wrap(z) + mean)
+    return z.astype(np.int32)
 
 
 def noise_generator(seed: int) -> np.random.Generator:
@@ -628,49 +644,108 @@ class SpinnakerBackend(Backend):
         liqs = _ensemble(specs, task.code, options)
         for lq, st in zip(liqs, setups):
             lq.reset(st)
-        loop = HostLoop(specs, task, f"the trial (seed {', '.join(str(st.seed) for st in setups)})")
+        name = f"the trial (seed {', '.join(str(st.seed) for st in setups)})"
         steps = int(task.steps)
         cur = [lq.currents(steps) for lq in liqs]
-        outputs = np.zeros((steps, loop.n_out_rows, loop.J)) if record_outputs else None
-        rasters = [np.zeros((steps, s.n), dtype=bool) for s in specs] if record_spikes else None
-        inputs = np.zeros((steps, L, task.code.n_groups), dtype=np.int64) if record_inputs else None
         lossy = np.random.default_rng(np.random.SeedSequence([int(st.seed) & 0xFFFFFFFFFFFFFFFF for st in setups]
                                                              + [_LOSS_DOMAIN])) if loss > 0 else None
-        lost = np.zeros(2, dtype=np.int64)  # inputs, outputs
-        pending = []  # inputs computed, not yet sent (host latency)
-        first = None
-        for k in range(steps):
-            act = loop.active(k)
-            if latency:
-                if first is None:
-                    first = act
-                pending.append(act)
-                act = pending.pop(0) if len(pending) > latency else first
-            if lossy is not None:
-                drop = (lossy.random(act.shape) < loss) & (act >= 0)
-                lost[0] += int(drop.sum())
-                act = np.where(drop, -1, act)
-            if inputs is not None:
-                inputs[k] = act
-            states = []
-            for li, lq in enumerate(liqs):
-                s = lq.core.tick(act[li], cur[li][k])
-                if rasters is not None:
-                    rasters[li][k] = s
-                if lossy is not None:
-                    heard = s & (lossy.random(s.shape[0]) >= loss)
-                    lost[1] += int(s.sum() - heard.sum())
-                    s = heard
-                states.append(lq.filter.update(s))
-            outs = loop.step(k, states)
-            if outputs is not None:
-                outputs[k] = outs
+        args = (specs, task, liqs, cur, latency, loss, lossy, name, record_outputs, record_spikes, record_inputs)
+        if task.joint_position and all(isinstance(lq.core, NativeCore) for lq in liqs):
+            command, outputs, rasters, inputs, lost, states = _kernel_loop(*args)
+        else:
+            command, outputs, rasters, inputs, lost, states = _host_loop(*args)
         extras = {"counters": [lq.core.counters() for lq in liqs], "lost": lost,
                   "noise_seeds": [lq.kiss_start for lq in liqs]}
         if inputs is not None:
             extras["inputs"] = inputs
-        return ClosedLoopResult(command=loop.command, outputs=outputs, spikes=rasters, state=loop.states,
-                                extras=extras)
+        return ClosedLoopResult(command=command, outputs=outputs, spikes=rasters, state=states, extras=extras)
+
+
+def _loss_masks(lossy, loss: float, steps: int, L: int, G: int, sizes: list, chunk: int = 256):
+    """The host loop's packet-loss draws, made in advance in its order: per tick L x G (the inputs), then each
+    liquid's N (its spikes), as one stream from ``lossy``; (steps, L, G) and per liquid (steps, N) uint8 masks of
+    the packets lost."""
+    width = L * G + sum(sizes)
+    cuts = np.cumsum([L * G] + list(sizes))
+    ins = np.empty((steps, L, G), dtype=np.uint8)
+    outs = [np.empty((steps, n), dtype=np.uint8) for n in sizes]
+    for k0 in range(0, steps, chunk):
+        k1 = min(steps, k0 + chunk)
+        lost = lossy.random((k1 - k0) * width).reshape(k1 - k0, width) < loss
+        ins[k0:k1] = lost[:, :L * G].reshape(k1 - k0, L, G)
+        for li, (a, b) in enumerate(zip(cuts[:-1], cuts[1:])):
+            outs[li][k0:k1] = lost[:, a:b]
+    return ins, outs
+
+
+def _kernel_loop(specs, task, liqs, cur, latency, loss, lossy, name, record_outputs, record_spikes, record_inputs):
+    """The closed loop in one kernel call (``_kernel.spin_closed_loop``): the SpinCores, the kernel's host
+    arithmetic (the native backend's Baxter loop), the host link; the same bits as :func:`_host_loop`."""
+    from lsmarm import _kernel
+    from lsmarm.backends.native import MODE_CODE
+
+    checked = task.check(specs)
+    L = len(specs)
+    grid = np.array([np.asarray(g, dtype=np.float64) for g in task.code.grids])
+    coefs = [np.ascontiguousarray(c, dtype=np.float64) for c, _ in checked.readouts]
+    icpts = np.array([np.asarray(i, dtype=np.float64) for _, i in checked.readouts])
+    in_drop = out_drop = None
+    if lossy is not None:
+        in_drop, out_drop = _loss_masks(lossy, loss, int(checked.steps), L, task.code.n_groups,
+                                        [s.n for s in specs])
+    try:
+        command, outputs, spikes, inputs, lost = _kernel.spin_closed_loop(
+            [lq.core._c for lq in liqs], MODE_CODE[task.mode], grid, coefs, icpts, checked.bias, checked.span,
+            checked.start, int(checked.steps), np.asarray(checked.alive, bool),
+            [np.ascontiguousarray(c, np.int32) for c in cur], float(liqs[0].filter.e), latency, in_drop, out_drop,
+            bool(record_outputs), bool(record_spikes), bool(record_inputs))
+    except _kernel.NonFiniteError as e:
+        raise NonFiniteError(name, e.step, e.quantity, e.index, e.value, e.liquid) from None
+    states = None
+    if task.plant is not None:  # a JointPositionPlant: its state is the command
+        states = command.copy()
+    return command, outputs, spikes, inputs, np.asarray(lost, dtype=np.int64), states
+
+
+def _host_loop(specs, task, liqs, cur, latency, loss, lossy, name, record_outputs, record_spikes, record_inputs):
+    """The closed loop tick by tick in Python (:class:`~lsmarm.backends.hostloop.HostLoop`): any plant, any
+    input map, either core."""
+    L = len(specs)
+    loop = HostLoop(specs, task, name)
+    steps = int(task.steps)
+    outputs = np.zeros((steps, loop.n_out_rows, loop.J)) if record_outputs else None
+    rasters = [np.zeros((steps, s.n), dtype=bool) for s in specs] if record_spikes else None
+    inputs = np.zeros((steps, L, task.code.n_groups), dtype=np.int64) if record_inputs else None
+    lost = np.zeros(2, dtype=np.int64)  # inputs, outputs
+    pending = []  # inputs computed, not yet sent (host latency)
+    first = None
+    for k in range(steps):
+        act = loop.active(k)
+        if latency:
+            if first is None:
+                first = act
+            pending.append(act)
+            act = pending.pop(0) if len(pending) > latency else first
+        if lossy is not None:
+            drop = (lossy.random(act.shape) < loss) & (act >= 0)
+            lost[0] += int(drop.sum())
+            act = np.where(drop, -1, act)
+        if inputs is not None:
+            inputs[k] = act
+        states = []
+        for li, lq in enumerate(liqs):
+            s = lq.core.tick(act[li], cur[li][k])
+            if rasters is not None:
+                rasters[li][k] = s
+            if lossy is not None:
+                heard = s & (lossy.random(s.shape[0]) >= loss)
+                lost[1] += int(s.sum() - heard.sum())
+                s = heard
+            states.append(lq.filter.update(s))
+        outs = loop.step(k, states)
+        if outputs is not None:
+            outputs[k] = outs
+    return loop.command, outputs, rasters, inputs, lost, loop.states
 
 
 _ENSEMBLE_CACHE: dict = {}

@@ -235,8 +235,8 @@ def test_reach_input_map_joints_are_the_authors_list(delay):
 
 
 def test_baxter_host_path_matches_the_kernels_fast_path():
-    """The native kernel's C++ Baxter loop and the generic host path give the same spikes (the
-    readout's dot product sums in another order: commands agree to rounding)."""
+    """The native kernel's C++ Baxter loop and the generic host path give the same spikes and the same
+    commands bit for bit (the host loop sums the readout's dot products as the kernel does)."""
     from lsmarm.equivalence import closed_loop_task, square_spec
 
     spec = square_spec()
@@ -247,7 +247,7 @@ def test_baxter_host_path_matches_the_kernels_fast_path():
     host = run_stepwise(NB, [spec, spec], task, setups, record_spikes=True)
     for a, b in zip(fast.spikes, host.spikes):
         assert np.array_equal(a, b)
-    np.testing.assert_allclose(fast.command, host.command, rtol=0, atol=1e-12)
+    assert np.array_equal(fast.command, host.command)
 
 
 def test_bad_plant_and_input_map_are_refused():

@@ -113,6 +113,44 @@ def test_numpy_and_native_agree_bit_for_bit_closed_loop(square_pair):
     assert a.extras["counters"][0]["spikes"].sum() == a.spikes[0].sum()
 
 
+@pytest.mark.parametrize("mode,options", [
+    ("parallel", {"host_latency": 3, "packet_loss": 0.2}),
+    ("serial", {"packet_loss": 0.05}),
+    ("monolithic", {"host_latency": 1}),
+    ("parallel", {"noise": "chip"}),
+])
+def test_kernel_loop_is_the_host_loop(square_pair, mode, options, monkeypatch):
+    """The whole-trial kernel loop (``_kernel.spin_closed_loop``) and the tick-by-tick host loop give the same
+    commands, outputs, spikes, inputs sent, losses and counters, in every mode, with latency and packet loss
+    and with a dead column."""
+    from spinnaker import emulator as E
+
+    specs, code, theta, bias, span, ros = square_pair
+    if mode == "monolithic":
+        ros = [(np.concatenate([c for c, _ in ros], axis=1) / 2, np.mean([i for _, i in ros], axis=0))]
+    alive = [True, False] if mode == "monolithic" else None
+    task = ClosedLoopTask(code=code, readouts=ros, bias=bias, range_=span, start=theta[0], steps=400, mode=mode,
+                          column_alive=alive)
+    setups = [TrialSetup(seed=21), TrialSetup(seed=22)]
+    got = {}
+    for name in ("kernel", "host"):
+        if name == "host":
+            monkeypatch.setattr(E, "_kernel_loop", E._host_loop)
+        got[name] = SpinnakerBackend.closed_loop(specs, task, setups, record_spikes=True, record_outputs=True,
+                                                 record_inputs=True, **options)
+    a, b = got["kernel"], got["host"]
+    assert np.array_equal(a.command, b.command) and np.array_equal(a.outputs, b.outputs)
+    assert np.array_equal(a.extras["inputs"], b.extras["inputs"]) and np.array_equal(a.extras["lost"], b.extras["lost"])
+    for sa, sb in zip(a.spikes, b.spikes):
+        assert np.array_equal(sa, sb)
+    for ca, cb in zip(a.extras["counters"], b.extras["counters"]):
+        for k in ca:
+            assert np.array_equal(ca[k], cb[k])
+    assert np.abs(np.diff(a.command, axis=0)).max() > 0
+    if options.get("packet_loss"):
+        assert a.extras["lost"].min() > 0
+
+
 def test_saturation_and_wraps_agree(square_pair):
     """A too-small expected summed weight saturates ring buffers, a tiny C_m wraps the membrane maths."""
     specs, code = square_pair[0], square_pair[1]

@@ -30,8 +30,9 @@ def test_kiss_first_output_by_hand():
 def test_kiss_lanes_equal_sequential(count, lane):
     seeds = [C.source_seed(11, k) for k in range(3)] + [(0xFFFFFFFF, 0xFFFFFFFF, 0xFFFFFFFF, 698769068)]
     got = C.kiss_streams(seeds, count, lane)
-    for s, g in zip(seeds, got):
-        assert np.array_equal(g, C.kiss_sequential(s, count))
+    block = C.kiss_block(seeds, count)  # the kernel's loop
+    for s, g, b in zip(seeds, got, block):
+        assert np.array_equal(g, C.kiss_sequential(s, count)) and np.array_equal(b, g)
     assert np.array_equal(C.kiss_sequential(C.kiss_jump(seeds[0], 500), 5), C.kiss_sequential(seeds[0], 505)[500:])
 
 

@@ -2,7 +2,8 @@
 
 :class:`HostLoop` is the protocol's closed-loop arithmetic (:mod:`lsmarm.backends.protocol`): the
 input map (by default the fed-back outputs, normalised) encoded on the code's grid, the readouts
-applied to the filtered states, de-normalisation, the combination of outputs by mode, and the
+applied to the filtered states (their dot products summed as the native kernel's closed loops sum them,
+so that a host loop and the kernel's fast paths give the same bits), de-normalisation, the combination of outputs by mode, and the
 plant's step. The Brian2 backend calls it from a network operation once per step, the SpiNNaker
 emulator once per tick (as a host would from live spikes), and :func:`run_stepwise` drives any
 backend's ``reset`` / ``step`` / ``read_filter`` with it -- how a new plant is first written and how
@@ -15,8 +16,16 @@ from typing import Sequence
 
 import numpy as np
 
+from .. import _kernel
 from ..liquid import LiquidSpec
 from .protocol import ClosedLoopResult, ClosedLoopTask, FeedbackMap, NonFiniteError, TrialSetup
+
+
+def _dots(x: np.ndarray, coef: np.ndarray) -> np.ndarray:
+    """coef @ x summed as the kernel's closed loops sum a readout (``_kernel.lsm_readout_dots``: fixed partial
+    sums, the same bits on every instruction set), so that a host loop and the kernel's fast paths agree bit
+    for bit."""
+    return _kernel.lsm_readout_dots(np.asarray(x, dtype=np.float64), coef)
 
 
 class HostLoop:
@@ -75,12 +84,12 @@ class HostLoop:
         if mode == "monolithic":
             x = np.concatenate([s if a else np.zeros_like(s) for s, a in zip(states, self.alive)])
             coef, icpt = self.readouts[0]
-            out = self.bias + (coef @ x + icpt) * self.span
+            out = self.bias + (_dots(x, coef) + icpt) * self.span
             outs = out[None, :]
             cmd = out
             self.feedback = np.tile(out, (self.L, 1))
         else:
-            outs = np.stack([self.bias + (c @ s + b) * self.span for (c, b), s in zip(self.readouts, states)])
+            outs = np.stack([self.bias + (_dots(s, c) + b) * self.span for (c, b), s in zip(self.readouts, states)])
             cmd = outs[self.alive].mean(axis=0)
             if mode in ("parallel", "modular"):
                 self.feedback = np.tile(cmd, (self.L, 1))
