@@ -137,8 +137,8 @@ def draw_damage(experiment: str, level: float, specs, rng: np.random.Generator, 
 
 
 def ch6_config(config: Ch7Config):
-    """Chapter 6's configuration whose training gives this run's readouts: chapter 6's thesis preset with
-    this run's training fields (so the defaults name chapter 6's own result folder), always trained on the
+    """Chapter 6's configuration whose training gives this run's readouts (``config`` a chapter-7 or chapter-6
+    configuration): chapter 6's thesis preset with this run's training fields (so the defaults name chapter 6's own result folder), always trained on the
     native backend (the thesis's simulator; ``backend`` here selects only the tests' simulator)."""
     return CH6_THESIS.replace(systems=tuple(config.systems), train_trials=config.train_trials,
                               train_steps=config.train_steps, noise_sigma=config.noise_sigma, alpha=config.alpha,

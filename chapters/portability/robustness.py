@@ -40,13 +40,40 @@ def chapter_configs(seed: int) -> dict:
     return {"ch6": {b: c6.replace(backend=b) for b in BACKENDS}, "ch7": {b: c7.replace(backend=b) for b in BACKENDS}}
 
 
+def _ch6_float():
+    """Chapter 6 at the study's levels on the float kernel with chapter 6's own readouts: loaded from chapter 6's
+    result folder (or trained there, as chapter 6 trains them; the same seeds, so the same readouts as a
+    training of this run's own), as chapter 7 gets them (:class:`chapters.ch7.experiment.ReadoutSource`)."""
+    from chapters.ch6.experiment import Ch6Experiment
+    from chapters.ch7.experiment import ReadoutSource, ch6_config
+
+    class Ch6Float(Ch6Experiment):
+        def prepare(self) -> None:
+            super().prepare()
+            self.source = ReadoutSource(ch6_config(self.config), self.author_data)
+            self._given: dict = {}
+
+        def given_readouts(self) -> dict:
+            return dict(self._given)
+
+        def run(self, out="results", workers=None, progress=True, repair=False):
+            src = self.source.run(out, workers, progress, repair)
+            src.store.close()
+            self._given = dict(src.readouts)
+            return super().run(out, workers, progress, repair)
+
+    return Ch6Float
+
+
 def run(seed: int, out, workers=None, progress: bool = True, author_data=None, **options) -> dict:
-    """Run (or read) the four experiments; {chapter: {backend: RunResult}}."""
+    """Run (or read) the four experiments; {chapter: {backend: RunResult}}. The emulator's chapter 6 trains its
+    readouts on emulator spikes; the float one uses chapter 6's own (:func:`_ch6_float`)."""
     from chapters.ch6.experiment import Ch6Experiment
     from chapters.ch7.experiment import Ch7Experiment
 
-    cls = {"ch6": Ch6Experiment, "ch7": Ch7Experiment}
-    return {ch: {b: cls[ch](cfg, author_data).run(out, workers, progress, **options) for b, cfg in cfgs.items()}
+    cls = {("ch6", "native"): _ch6_float(), ("ch6", "spinnaker"): Ch6Experiment}
+    return {ch: {b: cls.get((ch, b), Ch7Experiment)(cfg, author_data).run(out, workers, progress, **options)
+                 for b, cfg in cfgs.items()}
             for ch, cfgs in chapter_configs(seed).items()}
 
 
