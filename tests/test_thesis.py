@@ -127,3 +127,45 @@ def test_a_missing_or_failing_chapter_is_reported_not_fatal(tmp_path, monkeypatc
     assert data["rows"] == [] and data["machine"]["cores"] >= 1
     md = (tmp_path / "fig" / "report.md").read_text()
     assert "Steps that did not give a report" in md and "ch99" in md
+
+
+def test_commands_run_at_once_wait_for_what_they_read(tmp_path, monkeypatch):
+    """Two commands at a time: chapter 7 and the study start after chapter 6's commands, one chapter's commands
+    run in turn, never more than two at once, and the records stay in plan order."""
+    import threading
+    import time as _t
+
+    from chapters.thesis.config import after
+
+    monkeypatch.delenv("LSMARM_AUTHOR_DATA", raising=False)
+    plan = steps(THESIS, tmp_path)  # with the author-data steps: several commands per chapter
+    waits = after(plan)
+    label = [s.label for s in plan]
+    assert {label[j] for j in waits[label.index("ch7")]} == {"ch6 author-readouts", "ch6", "ch7 author-readouts"}
+    assert {label[j] for j in waits[label.index("portability")]} == {"ch6 author-readouts", "ch6"}
+    assert waits[label.index("ch4")] == set() and waits[label.index("ch3 hold")] == {label.index("ch3")}
+    spans, lock = {}, threading.Lock()
+
+    def fake(step, *a, **k):
+        with lock:
+            spans[step.label] = [_t.perf_counter(), None]
+        _t.sleep(0.02 if step.chapter != "ch6" else 0.08)
+        with lock:
+            spans[step.label][1] = _t.perf_counter()
+        return TE.StepRecord(step.chapter, step.label, [], "done", 0.01)
+
+    monkeypatch.setattr(TE, "run_step", fake)
+    exp = TE.ThesisExperiment(THESIS, tmp_path)
+    recs = exp._run_plan(plan, tmp_path / "r", None, None, False, False)
+    assert [r.label for r in recs] == label
+    for k, st in enumerate(plan):
+        for j in waits[k]:
+            assert spans[label[j]][1] <= spans[st.label][0], (label[j], st.label)
+    edges = sorted([(a, 1) for a, _ in spans.values()] + [(b, -1) for _, b in spans.values()], key=lambda e: (e[0], e[1]))
+    depth = peak = 0
+    for _, d in edges:
+        depth += d
+        peak = max(peak, depth)
+    assert peak == 2  # two at once, never three
+    one = TE.ThesisExperiment(THESIS.replace(concurrent=1), tmp_path)._run_plan(plan, tmp_path / "r", None, None, False, False)
+    assert [r.label for r in one] == label

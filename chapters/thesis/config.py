@@ -1,7 +1,8 @@
 """The whole thesis's configuration: which chapters run, with or without the runs ``make chapterN`` adds,
 the root seed, and the demo (each chapter's reduced preset).
 
-What each chapter runs (:func:`steps`) follows the Makefile's chapter targets: chapter 3's thesis run
+What each chapter runs (:func:`steps`) follows the Makefile's chapter targets (``concurrent`` of them at a
+time, :func:`after` says which wait for which): chapter 3's thesis run
 and its ``--hold`` preset; chapter 4; chapter 5 (and, with the author's data, its V-REP-teacher and
 author-readout runs); chapters 6 and 7 (the author's readouts first, with the author's data); the
 SpiNNaker portability study. The demo (the field ``reduced``) runs every chapter's ``--demo`` preset and
@@ -34,10 +35,21 @@ class ThesisConfig(ChapterConfig):
     reduced: bool = param(False, "every chapter's reduced demo preset (the portability study's --quick) instead of "
                               "the thesis's counts")
     seed: int = param(0, "root seed passed to every chapter", low=0, high=2 ** 32 - 1)
+    concurrent: int = param(2, "chapter commands run at the same time, each with the given workers (a command "
+                               "starts once the commands it reads have ended: chapter 7 and the portability "
+                               "study read chapter 6's result folder; one chapter's commands run in turn); "
+                               "1 runs every command in turn", low=1, high=16)
 
 
 THESIS = ThesisConfig()
 DEMO = ThesisConfig(reduced=True, variants=False)
+
+
+READS = {"ch7": ("ch6",), "portability": ("ch6",)}
+"""The chapters whose result folders a chapter's commands read (they start after those chapters' commands)."""
+START_ORDER = ("ch6", "portability", "ch3", "ch7", "ch5", "ch4")
+"""Which ready command starts first when commands run at once: the longest first, and chapter 6 early (two
+chapters wait for it), so that the short ones fill the end."""
 
 
 @dataclass(frozen=True)
@@ -76,3 +88,18 @@ def steps(config: ThesisConfig, author_data: str | Path | None = None) -> list[S
             out.append(Step(ch, "ch5 vrep-teacher", ("--teacher", "vrep") + seed))
             out.append(Step(ch, "ch5 author-readouts", ("--readouts", "author")))
     return out
+
+
+def after(plan: list[Step]) -> list[set]:
+    """For each step of ``plan`` the indices of the earlier steps it waits for: its own chapter's (they share
+    result folders) and those of the chapters it reads (:data:`READS`)."""
+    out = []
+    for k, st in enumerate(plan):
+        need = {st.chapter, *READS.get(st.chapter, ())}
+        out.append({j for j in range(k) if plan[j].chapter in need})
+    return out
+
+
+def start_rank(step: Step) -> int:
+    """Start priority of a ready step (lower first; :data:`START_ORDER`)."""
+    return START_ORDER.index(step.chapter) if step.chapter in START_ORDER else len(START_ORDER)

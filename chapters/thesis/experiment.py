@@ -23,7 +23,7 @@ from lsmarm.experiment import Experiment, RunResult
 from lsmarm.results import ResultStore
 from lsmarm.runner import current_scheduler
 
-from .config import Step, steps
+from .config import Step, after, start_rank, steps
 
 TAIL_BYTES = 4000
 
@@ -119,6 +119,8 @@ def run_step(step: Step, out: str | Path, workers: int | None = None, scheduler:
     t0 = time.time()
     before = report.stat().st_mtime if report.exists() else None
     env = dict(os.environ)
+    # commands run at once may want a result folder another holds for a moment (chapter 6's readouts): wait
+    env.setdefault("LSMARM_LOCK_WAIT", "3600")
     code, tail = _run_teed(cmd, env)
     seconds = round(time.time() - t0, 2)
     fresh = report.exists() and report.stat().st_mtime >= t0 and report.stat().st_mtime != before
@@ -150,17 +152,58 @@ class ThesisExperiment(Experiment):
         store = ResultStore(out, self.store_name(), self.store_config())
         store.acquire()  # one thesis run at a time on this folder (each chapter also locks its own)
         scheduler = current_scheduler()
-        records = []
         try:
             plan = self.steps()
-            for k, step in enumerate(plan):
-                if progress:
-                    print(f"== thesis step {k + 1}/{len(plan)}", file=sys.stderr, flush=True)
-                records.append(run_step(step, out, workers, scheduler, progress, repair, self.author_data))
+            records = self._run_plan(plan, out, workers, scheduler, progress, repair)
             seconds = time.perf_counter() - t0
             store.note(thesis_steps=[{"label": r.label, "status": r.status, "seconds": r.seconds} for r in records],
-                       wall_seconds=round(seconds, 2), workers=workers, scheduler=scheduler)
+                       wall_seconds=round(seconds, 2), workers=workers, scheduler=scheduler,
+                       concurrent=int(self.config.concurrent))
         finally:
             store.close()
         return RunResult(self.config, store, self, {}, {}, seconds,
-                         extras={"steps": records, "machine": machine(), "workers": workers, "scheduler": scheduler})
+                         extras={"steps": records, "machine": machine(), "workers": workers, "scheduler": scheduler,
+                                 "concurrent": int(self.config.concurrent)})
+
+    def _run_plan(self, plan: list[Step], out, workers, scheduler, progress: bool, repair: bool) -> list[StepRecord]:
+        """Every step of ``plan``, ``config.concurrent`` at a time, each once the steps it waits for
+        (:func:`~chapters.thesis.config.after`) have ended (whatever their status); the records in plan order."""
+        import threading
+
+        waits = after(plan)
+        records: list = [None] * len(plan)
+        started: set = set()
+        lock = threading.Condition()
+        slots = max(1, int(self.config.concurrent))
+        running = 0
+
+        def work(k: int) -> None:
+            nonlocal running
+            try:
+                rec = run_step(plan[k], out, workers, scheduler, progress, repair, self.author_data)
+            except BaseException as e:  # noqa: BLE001 - recorded, the others go on
+                rec = StepRecord(plan[k].chapter, plan[k].label, [], "failed", 0.0, error=f"{type(e).__name__}: {e}")
+            with lock:
+                records[k] = rec
+                running -= 1
+                lock.notify_all()
+
+        threads = []
+        with lock:
+            while len(started) < len(plan):
+                ready = [k for k in range(len(plan)) if k not in started
+                         and all(records[j] is not None for j in waits[k])]
+                if running < slots and ready:
+                    k = min(ready, key=lambda i: (start_rank(plan[i]), i))
+                    started.add(k)
+                    running += 1
+                    if progress:
+                        print(f"== thesis step {len(started)}/{len(plan)}", file=sys.stderr, flush=True)
+                    t = threading.Thread(target=work, args=(k,), name=f"thesis-{plan[k].label}", daemon=True)
+                    threads.append(t)
+                    t.start()
+                    continue
+                lock.wait()
+        for t in threads:
+            t.join()
+        return records

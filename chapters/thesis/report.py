@@ -194,6 +194,9 @@ def outputs(result, folder: Path, figures: bool = True) -> Outputs:
     ctx = {"command": "python -m chapters.thesis", "chapters": ", ".join(TITLES.get(c, c) for c in result.config.chapters),
            "configuration": json.dumps(result.config.to_dict()),
            "workers": result.extras.get("workers"), "scheduler": result.extras.get("scheduler") or "local pool",
+           "commands at once": (f"{result.extras.get('concurrent', 1)} (a step's wall time includes the time it shared the cores "
+                                "with the steps beside it)"
+                                if int(result.extras.get("concurrent", 1) or 1) > 1 else "1 (one after another)"),
            "author data": "used" if any("author" in r["label"] or "vrep" in r["label"] for r in recs) else "not used"}
     data = aggregate(recs, result.extras["machine"], result.seconds, ctx)
     md, js = write(data, folder)
