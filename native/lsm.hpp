@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <exception>
 #include <functional>
+#include <memory>
 #include <mutex>
 #include <new>
 #include <stdexcept>
@@ -404,6 +405,26 @@ double floor_trial(int64_t n, int64_t steps, uint64_t seed, double sigma, int no
 // numpy's np.random.default_rng(seed).uniform(lo[j], hi[j], n) for j = 0 .. k - 1 in turn (one generator),
 // bit for bit, into out (k, n) (numpy_rng.cpp)
 void numpy_uniforms(uint64_t seed, const double *lo, const double *hi, int64_t k, int64_t n, double *out);
+
+// numpy's standard-normal ziggurat tables (read from numpy itself: spinnaker/emulator.py, _zig_tables)
+struct ZigTables {
+    uint64_t ki[256];
+    double wi[256], fi[256];
+};
+
+// numpy Generator(PCG64).standard_normal from the PCG64 (state, inc): fill() draws the next n in order; state() is the
+// generator's state after the draws so far (numpy_rng.cpp)
+class NormalStream {
+   public:
+    NormalStream(__uint128_t state, __uint128_t inc, const ZigTables &z);
+    ~NormalStream();
+    void fill(double *out, int64_t n);
+    __uint128_t state() const;
+
+   private:
+    struct Impl;
+    std::unique_ptr<Impl> p_;
+};
 
 // reset draws lo + (hi - lo) * U[0,1) for counters step*n + i
 void fill_resets(uint64_t seed, int64_t step, int64_t n, double lo, double hi, double *out);

@@ -4,7 +4,9 @@
 // algorithms are numpy's (numpy/random/bit_generator.pyx: SeedSequence; numpy/random/src/pcg64:
 // PCG64 = 128-bit LCG with XSL-RR output; distributions.c: uniform = lo + (hi - lo) * next_double);
 // tests compare every value with numpy's for many seeds.
+#include <cmath>
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "lsm.hpp"
@@ -79,6 +81,119 @@ void numpy_uniforms(uint64_t seed, const double *lo, const double *hi, int64_t k
             const uint64_t r = (x >> rot) | (x << ((64u - rot) & 63u));
             out[j * n + i] = low + range * ((double)(r >> 11) * (1.0 / 9007199254740992.0));
         }
+    }
+}
+
+namespace {
+
+inline uint64_t pcg_out(__uint128_t state) {
+    const uint64_t x = (uint64_t)(state >> 64) ^ (uint64_t)state;
+    const unsigned rot = (unsigned)(state >> 122);
+    return (x >> rot) | (x << ((64u - rot) & 63u));
+}
+
+// the state delta steps after `state` (the LCG jump by squaring, as PCG's pcg_advance)
+__uint128_t pcg_advance(__uint128_t state, __uint128_t inc, uint64_t delta) {
+    __uint128_t acc_mult = 1, acc_plus = 0, cur_mult = PCG_MULT, cur_plus = inc;
+    while (delta > 0) {
+        if (delta & 1) {
+            acc_mult *= cur_mult;
+            acc_plus = acc_plus * cur_mult + cur_plus;
+        }
+        cur_plus = (cur_mult + 1) * cur_plus;
+        cur_mult *= cur_mult;
+        delta >>= 1;
+    }
+    return acc_mult * state + acc_plus;
+}
+
+// PCG64's outputs in order, made four streams at a time (lane j holds every fourth state from step j + 1, each
+// advanced by four steps at once: independent multiplies instead of one dependent chain)
+class PcgWords {
+   public:
+    PcgWords(__uint128_t s0, __uint128_t inc) : s0_(s0), inc_(inc) {
+        __uint128_t st = s0;
+        for (int j = 0; j < LANES; ++j) {
+            st = st * PCG_MULT + inc;
+            lane_[j] = st;
+        }
+        m4_ = 1;
+        c4_ = 0;
+        for (int j = 0; j < LANES; ++j) {  // x -> M x + inc, four times
+            c4_ = c4_ * PCG_MULT + inc;
+            m4_ *= PCG_MULT;
+        }
+    }
+    inline uint64_t next() {
+        if (__builtin_expect(pos_ == BUF, 0)) refill();
+        ++used_;
+        return buf_[pos_++];
+    }
+    inline double next_double() { return (double)(next() >> 11) * (1.0 / 9007199254740992.0); }
+    __uint128_t state() const { return pcg_advance(s0_, inc_, used_); }
+
+   private:
+    static constexpr int LANES = 4, BUF = 1024;
+    void refill() {
+        for (int i = 0; i < BUF; i += LANES)
+            for (int j = 0; j < LANES; ++j) {
+                buf_[i + j] = pcg_out(lane_[j]);
+                lane_[j] = lane_[j] * m4_ + c4_;
+            }
+        pos_ = 0;
+    }
+    __uint128_t s0_, inc_, lane_[LANES], m4_, c4_;
+    uint64_t buf_[BUF];
+    int pos_ = BUF;
+    uint64_t used_ = 0;
+};
+
+constexpr double ZIG_NOR_R = 3.6541528853610088, ZIG_NOR_INV_R = 0.27366123732975828;
+
+}  // namespace
+
+// numpy's random_standard_normal (numpy/random/src/distributions/distributions.c, the 256-layer ziggurat), one
+// draw per value in order
+struct NormalStream::Impl {
+    PcgWords w;
+    ZigTables z;
+    Impl(__uint128_t s, __uint128_t inc, const ZigTables &t) : w(s, inc), z(t) {}
+};
+
+NormalStream::NormalStream(__uint128_t state, __uint128_t inc, const ZigTables &z) : p_(new Impl(state, inc, z)) {}
+NormalStream::~NormalStream() = default;
+__uint128_t NormalStream::state() const { return p_->w.state(); }
+
+void NormalStream::fill(double *out, int64_t n) {
+    PcgWords &w = p_->w;
+    const ZigTables &z = p_->z;
+    for (int64_t i = 0; i < n; ++i) {
+        double x;
+        for (;;) {
+            uint64_t r = w.next();
+            const int idx = (int)(r & 0xff);
+            r >>= 8;
+            const uint64_t rabs = (r >> 1) & 0x000fffffffffffffULL;
+            x = (double)rabs * z.wi[idx];
+            uint64_t bits;  // negated when the sign bit is set, without a branch on a coin flip
+            __builtin_memcpy(&bits, &x, 8);
+            bits ^= (r & 1) << 63;
+            __builtin_memcpy(&x, &bits, 8);
+            if (__builtin_expect(rabs < z.ki[idx], 1)) break;
+            if (idx == 0) {
+                for (;;) {
+                    const double xx = -ZIG_NOR_INV_R * std::log1p(-w.next_double());
+                    const double yy = -std::log1p(-w.next_double());
+                    if (yy + yy > xx * xx) {
+                        x = ((rabs >> 8) & 0x1) ? -(ZIG_NOR_R + xx) : ZIG_NOR_R + xx;
+                        break;
+                    }
+                }
+                break;
+            }
+            if (((z.fi[idx - 1] - z.fi[idx]) * w.next_double() + z.fi[idx]) < std::exp(-0.5 * x * x)) break;
+        }
+        out[i] = x;
     }
 }
 

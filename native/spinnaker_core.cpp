@@ -571,6 +571,68 @@ py::tuple spin_closed_loop(py::list cores_in, int mode, CArr<double> grid, std::
     return py::make_tuple(command, outputs, spikes, inputs, py::array_t<int64_t>(2, lost));
 }
 
+// numpy's ziggurat tables and a PCG64 state from Python (checked)
+lsm::NormalStream normal_stream(uint64_t s_hi, uint64_t s_lo, uint64_t i_hi, uint64_t i_lo, const CArr<uint64_t> &ki,
+                                const CArr<double> &wi, const CArr<double> &fi) {
+    if (ki.size() != 256 || wi.size() != 256 || fi.size() != 256) throw py::value_error("ki, wi and fi must hold 256 values");
+    lsm::ZigTables z;
+    std::copy(ki.data(), ki.data() + 256, z.ki);
+    std::copy(wi.data(), wi.data() + 256, z.wi);
+    std::copy(fi.data(), fi.data() + 256, z.fi);
+    return lsm::NormalStream((__uint128_t)s_hi << 64 | s_lo, (__uint128_t)i_hi << 64 | i_lo, z);
+}
+
+py::tuple with_state(py::object out, const lsm::NormalStream &g) {
+    const __uint128_t st = g.state();
+    return py::make_tuple(out, (uint64_t)(st >> 64), (uint64_t)st);
+}
+
+// The emulator's PCG64 noise currents (spinnaker/emulator.py, noise_currents): for steps x n standard normals x drawn
+// as numpy draws them, z = the s16.15 rounding of x (half to even, clipped to int32), current = mean + mul_k(stdev, z)
+// with int32 wraps; the generator's state (hi, lo words of state and inc) -> (currents, new state words)
+py::tuple spin_noise(uint64_t s_hi, uint64_t s_lo, uint64_t i_hi, uint64_t i_lo, CArr<uint64_t> ki, CArr<double> wi,
+                     CArr<double> fi, int64_t steps, int64_t n, int64_t mean_raw, int64_t stdev_raw) {
+    if (steps < 0 || n < 0) throw py::value_error("steps and n must be >= 0");
+    lsm::checked_mul(steps, n, int64_t(1) << 34, "steps x n");
+    if (mean_raw < INT32_MIN || mean_raw > INT32_MAX || stdev_raw < INT32_MIN || stdev_raw > INT32_MAX)
+        throw py::value_error("mean_raw and stdev_raw must be int32 values");
+    lsm::NormalStream g = normal_stream(s_hi, s_lo, i_hi, i_lo, ki, wi, fi);
+    py::array_t<int32_t> out({(py::ssize_t)steps, (py::ssize_t)n});
+    int32_t *o = out.mutable_data();
+    {
+        py::gil_scoped_release rel;
+        constexpr int64_t CHUNK = 4096;
+        std::vector<double> x(CHUNK);
+        const int64_t total = steps * n;
+        for (int64_t a = 0; a < total; a += CHUNK) {
+            const int64_t m = std::min(CHUNK, total - a);
+            g.fill(x.data(), m);
+            for (int64_t i = 0; i < m; ++i) {
+                const double sx = x[i] * 32768.0;
+                // round half to even: the 1.5 * 2^52 shift for |sx| < 2^51 (exact there), else nearbyint
+                double v = std::fabs(sx) < 2251799813685248.0 ? (sx + 6755399441055744.0) - 6755399441055744.0
+                                                              : std::nearbyint(sx);
+                if (v < -2147483648.0) v = -2147483648.0;
+                if (v > 2147483647.0) v = 2147483647.0;
+                const int64_t zi = (int64_t)v;
+                const int64_t cur = (stdev_raw * zi) >> 15;
+                o[a + i] = wrap32((int64_t)wrap32(cur) + mean_raw);
+            }
+        }
+    }
+    return with_state(out, g);
+}
+
+// numpy Generator(PCG64).standard_normal(n) from the state words (the reference check of spin_noise's draws)
+py::tuple spin_normals(uint64_t s_hi, uint64_t s_lo, uint64_t i_hi, uint64_t i_lo, CArr<uint64_t> ki, CArr<double> wi,
+                       CArr<double> fi, int64_t n) {
+    if (n < 0 || n > (int64_t(1) << 34)) throw py::value_error("n=" + std::to_string(n) + " is out of range; allowed [0, 2**34]");
+    lsm::NormalStream g = normal_stream(s_hi, s_lo, i_hi, i_lo, ki, wi, fi);
+    py::array_t<double> out(n);
+    g.fill(out.mutable_data(), n);
+    return with_state(out, g);
+}
+
 // spinn_common 7.4.1's mars_kiss64_seed (src/random.c), count outputs of every 4-word state (x, y, z, c)
 py::array_t<uint32_t> spin_kiss(CArr<uint64_t> seeds, int64_t count) {
     if (seeds.ndim() != 2 || seeds.shape(1) != 4) throw py::value_error("seeds must be shaped (S, 4), got " + dims(seeds));
@@ -615,6 +677,14 @@ void register_spinnaker(py::module_ &m) {
         .def("run", &SpinCore::run, "T ticks: (T, G) inputs, (T, n) currents, record_v -> (spikes, v)")
         .def("counters", &SpinCore::counters, "per core: saturations, wraps, spikes")
         .def("state", &SpinCore::state, "raw state: v, isyn_exc, isyn_inh, timer, ring, t");
+    m.def("spin_noise", &spin_noise,
+          "the emulator's PCG64 noise currents: PCG64 state and inc words, numpy's ziggurat tables, steps, n, mean_raw, "
+          "stdev_raw -> ((steps, n) int32, state hi, state lo)",
+          py::arg("state_hi"), py::arg("state_lo"), py::arg("inc_hi"), py::arg("inc_lo"), py::arg("ki"), py::arg("wi"),
+          py::arg("fi"), py::arg("steps"), py::arg("n"), py::arg("mean_raw"), py::arg("stdev_raw"));
+    m.def("spin_normals", &spin_normals, "numpy's standard_normal(n) from PCG64 state words -> (draws, state hi, lo)",
+          py::arg("state_hi"), py::arg("state_lo"), py::arg("inc_hi"), py::arg("inc_lo"), py::arg("ki"), py::arg("wi"),
+          py::arg("fi"), py::arg("n"));
     m.def("spin_kiss", &spin_kiss, "mars_kiss64_seed outputs: (S, 4) states (x, y, z, c), count -> (S, count) uint32",
           py::arg("seeds"), py::arg("count"));
     m.def("spin_closed_loop", &spin_closed_loop,

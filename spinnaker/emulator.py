@@ -77,6 +77,7 @@ chip's semantics, whatever ``spec.semantics`` says.
 
 from __future__ import annotations
 
+import functools
 import threading
 from typing import Sequence
 
@@ -130,7 +131,75 @@ def _mul(a: np.ndarray, b: np.ndarray, counter=None, mask=None) -> np.ndarray:
 
 
 def noise_currents(rng: np.random.Generator, steps: int, n: int, mean_raw: int, stdev_raw: int) -> np.ndarray:
-    """(steps, n) int32 NoisyCurrentSource currents ``mean + mul_k(stdev, z)``, z = s16.15 of N(0, 1)."""
+    """(steps, n) int32 NoisyCurrentSource currents ``mean + mul_k(stdev, z)``, z = s16.15 of N(0, 1) drawn by
+    ``rng.standard_normal((steps, n))``; with a PCG64 generator the kernel draws them (``_kernel.spin_noise``,
+    numpy's ziggurat on numpy's tables, :func:`zig_tables`) and advances ``rng`` as numpy would: the same bits
+    as :func:`noise_currents_numpy`."""
+    bg = rng.bit_generator
+    st = bg.state
+    if st.get("bit_generator") != "PCG64" or stdev_raw != int(stdev_raw) or not -_I32 <= int(stdev_raw) < _I32 \
+            or not -_I32 <= int(mean_raw) < _I32:
+        return noise_currents_numpy(rng, steps, n, mean_raw, stdev_raw)
+    from lsmarm import _kernel
+
+    m64 = (1 << 64) - 1
+    s, inc = int(st["state"]["state"]), int(st["state"]["inc"])
+    ki, wi, fi = zig_tables()
+    cur, hi, lo = _kernel.spin_noise(s >> 64, s & m64, inc >> 64, inc & m64, ki, wi, fi, int(steps), int(n),
+                                     int(mean_raw), int(stdev_raw))
+    st["state"]["state"] = (int(hi) << 64) | int(lo)
+    bg.state = st
+    return cur
+
+
+@functools.lru_cache(maxsize=1)
+def zig_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """numpy's standard-normal ziggurat tables (ki, wi, fi), read from numpy itself: a PCG64 set to emit a chosen
+    word r (= idx + 2^9 rabs: layer idx, 52-bit rabs) draws ``rabs * wi[idx]`` when ``rabs < ki[idx]`` with that one
+    word, so wi is the draw at rabs = 1 (accepted in the wedge test for the layer whose ki is 0) and ki the first
+    rabs that needs a second word (a binary search); fi[i] = exp(-x_i^2 / 2) at the layer edges x_i = 2^52 wi[i]
+    (fi[0] = 1), as numpy's table generator computes them."""
+    mult = 2549297995355413924 << 64 | 4865540595714422341
+    mask = (1 << 128) - 1
+    inv = pow(mult, -1, 1 << 128)
+    bg = np.random.PCG64(0)
+    g = np.random.Generator(bg)
+
+    def draw(idx: int, rabs: int, hi: int = 0) -> tuple[float, int]:
+        s1 = (hi << 64) | ((idx | (rabs << 9)) ^ hi)  # hi < 2^58: no rotation, the output is hi ^ lo
+        bg.state = {"bit_generator": "PCG64", "state": {"state": ((s1 - 1) * inv) & mask, "inc": 1},
+                    "has_uint32": 0, "uinteger": 0}
+        x = float(g.standard_normal())
+        s, k, now = s1, 1, int(bg.state["state"]["state"])
+        while s != now and k < 64:
+            s, k = (s * mult + 1) & mask, k + 1
+        return x, k
+
+    ki = np.zeros(256, np.uint64)
+    wi = np.zeros(256)
+    for idx in range(256):
+        x, k = draw(idx, 1)
+        h = 0
+        while k != 1:  # not on the first word: find a second word that accepts x = wi[idx]
+            h += 1
+            x, k = draw(idx, 1, h)
+            if k == 2:
+                break
+            if h > 10000:
+                raise RuntimeError(f"numpy's ziggurat layer {idx} could not be read")
+        wi[idx] = x
+        lo, hi = -1, 1 << 52  # draw(lo) on one word, draw(hi) not
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            lo, hi = (mid, hi) if draw(idx, mid)[1] == 1 else (lo, mid)
+        ki[idx] = hi
+    fi = np.exp(-0.5 * (wi * 2.0 ** 52) ** 2)
+    fi[0] = 1.0
+    return ki, wi, fi
+
+
+def noise_currents_numpy(rng: np.random.Generator, steps: int, n: int, mean_raw: int, stdev_raw: int) -> np.ndarray:
+    """:func:`noise_currents` in numpy (any generator; the reference of the kernel's draws)."""
     s = rng.standard_normal((steps, n))
     s *= D.S1615_SCALE
     np.rint(s, out=s)

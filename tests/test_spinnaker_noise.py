@@ -162,3 +162,27 @@ def test_packet_loss(spec):
     assert 0.2 * sent < n_in < 0.4 * sent and n_out > 0
     assert (a.extras["inputs"] == -1).sum() >= n_in
     assert not np.array_equal(a.command, base.command)
+
+
+def test_pcg_noise_from_the_kernel_is_numpys():
+    """The kernel's PCG64 noise (numpy's ziggurat on the tables read from numpy) draws numpy's standard normals bit
+    for bit (20 million draws over several seeds, so thousands through the wedge and tail paths), the currents
+    equal the numpy path's for any mean and stdev (wraps included), and the generator ends where numpy's does."""
+    from lsmarm import _kernel
+    from spinnaker import emulator as E
+
+    ki, wi, fi = E.zig_tables()
+    m64 = (1 << 64) - 1
+    for seed in range(4):
+        g = E.noise_generator(seed)
+        st = g.bit_generator.state["state"]
+        s, inc = st["state"], st["inc"]
+        got, hi, lo = _kernel.spin_normals(s >> 64, s & m64, inc >> 64, inc & m64, ki, wi, fi, 5_000_000)
+        want = g.standard_normal(5_000_000)
+        assert np.array_equal(got, want)
+        assert ((int(hi) << 64) | int(lo)) == g.bit_generator.state["state"]["state"]
+    for steps, n, mean, stdev in [(400, 600, 0, 32768), (333, 7, 5, 3 * 32768 + 17), (50, 300, -2 ** 31 + 5, 2 ** 31 - 1)]:
+        a, b = E.noise_generator(9), E.noise_generator(9)
+        for _ in range(2):  # the second call continues the stream
+            assert np.array_equal(E.noise_currents(a, steps, n, mean, stdev), E.noise_currents_numpy(b, steps, n, mean, stdev))
+            assert a.bit_generator.state == b.bit_generator.state
