@@ -774,20 +774,23 @@ class ResultStore:
         return st.st_ino, st.st_mtime_ns, st.st_size
 
     def _current(self) -> dict:
-        """The manifest as it is on disk now (other processes write it), checked against this store. While
-        this store holds the folder's lock nobody else writes it: if the file is the one this store last
-        wrote or read (same inode, time and size), the manifest in memory is it, and is not read again
-        (a run of thousands of batches would otherwise parse its growing manifest once per batch)."""
-        if self._holding and self._known is not None and self._known == self._stat_key():
+        """The manifest as it is on disk now (other processes write it), checked against this store. If the
+        file is the one this store last wrote or read (same inode, time and size: every write replaces the
+        file), the manifest in memory is it, and is not read again (a run of thousands of batches would
+        otherwise parse its growing manifest once per batch, and a resumed run twice per condition). A read
+        is remembered only when the file did not change while it was read (the same key before and after)."""
+        if self._known is not None and self._known == self._stat_key():
             return self.manifest
         self._known = None
+        before = self._stat_key()
         stored, problem = self._read_manifest()
         if stored is None:
             self._problem = problem
             raise ManifestError(self._manifest_message(problem))
         self._problem = None
         self.manifest = self._accept(stored)
-        self._known = self._stat_key()
+        after = self._stat_key()
+        self._known = after if after == before else None
         return self.manifest
 
     def _write_manifest(self) -> None:
@@ -1059,7 +1062,9 @@ class ResultStore:
                                                  tuple(e.get("trials", ()))))
                     continue
             try:
-                trials = _trials_in(data, strict=True)
+                # bytes whose digest is the one written hold the arrays that were written: their trials are read
+                # from the archive's index alone (every array is parsed only for a batch without a digest)
+                trials = _trials_in(data, strict=e is None or "sha256" not in e)
             except Exception as ex:
                 problems.append(BatchProblem(condition, name, "corrupt", f"cannot be read as a batch "
                                              f"({type(ex).__name__}: {ex})", tuple(e["trials"]) if e else ()))
@@ -1151,10 +1156,9 @@ class ResultStore:
         out: dict[int, dict[str, np.ndarray]] = {}
         for name in sorted(ok):
             try:
-                with np.load(io.BytesIO(ok[name][1]), allow_pickle=False) as z:
-                    for k in z.files:
-                        t, field = k.split("__", 1)
-                        out.setdefault(int(t[1:]), {})[field] = z[k]
+                for k, arr in _batch_arrays(ok[name][1]).items():
+                    t, field = k.split("__", 1)
+                    out.setdefault(int(t[1:]), {})[field] = arr
             except Exception as ex:
                 raise self._integrity_error([BatchProblem(condition, name, "corrupt", f"cannot be read as a batch "
                                                           f"({type(ex).__name__}: {ex})", tuple(ok[name][0]))]) from ex
@@ -1170,6 +1174,43 @@ class ResultStore:
         """One field of every stored trial of ``condition``, stacked in trial order."""
         rows = self.load(condition)
         return np.stack([r[field_name] for r in rows.values()]) if rows else np.empty((0,))
+
+
+_NPY_HEADER = re.compile(r"\{'descr': '([<>|=][a-zA-Z]\d*)', 'fortran_order': False, 'shape': \(((?:\d+, ?)*\d*)\), \}\s*$")
+
+
+def _batch_arrays(data: bytes) -> dict[str, np.ndarray]:
+    """{name: array} of a batch's bytes (an uncompressed .npz as ``np.savez`` writes it), read straight from the
+    archive's bytes (each array a copy): numpy's reader parses every array's header with ``ast.literal_eval``,
+    which was most of a resumed chapter's reading (113,000 arrays). Anything else (a compressed member, another
+    header form) is read by ``np.load``. The batch's bytes were checked against their digest before."""
+    import zipfile
+
+    out: dict[str, np.ndarray] = {}
+    buf = memoryview(data)
+    with zipfile.ZipFile(io.BytesIO(data)) as zf:
+        for info in zf.infolist():
+            arr = None
+            local = info.header_offset
+            if info.compress_type == zipfile.ZIP_STORED and data[local:local + 4] == b"PK\x03\x04":
+                start = local + 30 + int.from_bytes(data[local + 26:local + 28], "little") + \
+                    int.from_bytes(data[local + 28:local + 30], "little")
+                raw = buf[start:start + info.file_size]
+                if bytes(raw[:6]) == b"\x93NUMPY" and raw[6] in (1, 2, 3):
+                    at = 10 if raw[6] == 1 else 12
+                    hlen = int.from_bytes(raw[8:at], "little")
+                    m = _NPY_HEADER.match(bytes(raw[at:at + hlen]).decode("latin1"))
+                    if m:
+                        dtype = np.dtype(m.group(1))
+                        shape = tuple(int(x) for x in m.group(2).replace(" ", "").split(",") if x)
+                        count = int(np.prod(shape, dtype=np.int64)) if shape else 1
+                        if not dtype.hasobject and at + hlen + count * dtype.itemsize == info.file_size:
+                            arr = np.frombuffer(raw, dtype=dtype, count=count, offset=at + hlen).reshape(shape).copy()
+            if arr is None:
+                with zf.open(info) as f:
+                    arr = np.lib.format.read_array(f, allow_pickle=False)
+            out[info.filename[:-4] if info.filename.endswith(".npy") else info.filename] = arr
+    return out
 
 
 def _trials_in(data: bytes, strict: bool = False) -> list[int]:

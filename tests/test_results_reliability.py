@@ -495,3 +495,26 @@ def test_a_real_code_change_in_a_copy_of_the_packages_is_refused(tmp_path):
 def test_the_damage_probes_of_make_reliability(tmp_path, name):
     probe = getattr(reliability, name)(work=tmp_path)
     assert probe.passed, probe.detail
+
+
+def test_batch_reader_is_numpys():
+    """The store's own reader of a batch's arrays gives np.load's arrays (dtypes, shapes, values, writable), and
+    falls back to numpy for what it does not read itself (a Fortran-ordered array, a compressed member)."""
+    import io
+
+    from lsmarm.results import _batch_arrays
+
+    rng = np.random.default_rng(0)
+    arrs = {"t0__a": np.arange(5.0), "t0__b": rng.random((3, 4)) > 0.5, "t1__c": np.array(3, np.int64),
+            "t2__d": np.zeros((0, 2)), "t3__e": np.array([[1, 2], [3, 4]], np.int32).T, "t4__s": np.array(["ab", "c"]),
+            "t5__f": rng.random((7, 3, 2)).astype(">f4"), "t6__u": np.arange(300, dtype=np.uint16)}
+    for save in (np.savez, np.savez_compressed):
+        buf = io.BytesIO()
+        save(buf, **arrs)
+        got = _batch_arrays(buf.getvalue())
+        with np.load(io.BytesIO(buf.getvalue())) as z:
+            ref = {k: z[k] for k in z.files}
+        assert sorted(got) == sorted(ref)
+        for k in ref:
+            assert got[k].dtype == ref[k].dtype and got[k].shape == ref[k].shape and np.array_equal(got[k], ref[k]), k
+            assert got[k].flags.writeable
