@@ -56,7 +56,7 @@ mutants: install ## the mutation check: curated mutations of critical formulas, 
 demo: install ## quick chapter-5 demo: the square, parallel vs serial, reduced training
 	$(PY) -m chapters.ch5 --demo --out $(OUT) $(if $(WORKERS),--workers $(WORKERS))
 
-thesis: install ## every chapter (3-7) and the portability study at the thesis's counts, each resuming, then the top-level report figures/thesis/report.{md,json}; SCHEDULER=tcp://host:8786 runs the trials on a Dask cluster
+thesis: install ## every chapter (3-7) and the portability study at the thesis's counts, two commands at a time, each resuming, then the top-level report figures/thesis/report.{md,json}; SCHEDULER=tcp://host:8786 runs the trials on a Dask cluster
 	$(PY) -m chapters.thesis --out $(OUT) $(if $(WORKERS),--workers $(WORKERS)) $(if $(SCHEDULER),--scheduler $(SCHEDULER))
 
 sweep: install ## section 8.3's future work: 1,000 random reservoirs on the chapter-5 square (local pool, or SCHEDULER=tcp://host:8786): figures/sweep/ (rank correlations, held-out models, the best against the author's liquids, wall time and projection)

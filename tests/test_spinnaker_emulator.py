@@ -235,3 +235,43 @@ def test_backend_refuses_bad_input(square_pair):
         b.step(np.array([0, 1, 2, 600 * 2]))
     with pytest.raises(ValueError, match="core"):
         SpinnakerBackend(specs[0], code, core="gpu")
+
+
+def test_kernel_loop_and_noise_refuse_bad_arguments(square_pair):
+    """The emulator's kernel entry points name what is wrong (a direct caller gets an exception, not a crash)."""
+    from lsmarm import _kernel
+    from spinnaker import emulator as E
+
+    specs, code, theta, bias, span, ros = square_pair
+    task = ClosedLoopTask(code=code, readouts=ros, bias=bias, range_=span, start=theta[0], steps=20, mode="parallel")
+    liqs = E._ensemble(specs, code, {})
+    for lq, s in zip(liqs, (5, 6)):
+        lq.reset(TrialSetup(seed=s))
+    cores = [lq.core._c for lq in liqs]
+    grid = np.array([np.asarray(g, float) for g in code.grids])
+    coefs = [np.ascontiguousarray(c) for c, _ in ros]
+    icpts = np.array([i for _, i in ros])
+    cur = [np.zeros((20, s.n), np.int32) for s in specs]
+    args = dict(cores=cores, mode=1, grid=grid, coefs=coefs, intercepts=icpts, bias=bias, range=span, start=theta[0],
+                steps=20, column_alive=np.ones(2, bool), currents=cur, fdecay=0.9)
+    _kernel.spin_closed_loop(**args)  # the arguments as given are fine
+    for change, match in ((dict(currents=cur[:1]), "one \\(steps, n\\) array per liquid"),
+                          (dict(currents=[c[:5] for c in cur]), "currents\\[0\\] must be shaped \\(20, "),
+                          (dict(latency=21), "latency=21 is out of range"), (dict(fdecay=1.5), "fdecay=1.5"),
+                          (dict(in_drop=np.zeros((20, 2, 3), np.uint8)), "in_drop must be shaped \\(20, 2, 4\\)"),
+                          (dict(cores=[cores[0], "x"]), "cores\\[1\\] must be a SpinCore"),
+                          (dict(column_alive=np.zeros(2, bool)), "kills every liquid"),
+                          (dict(steps=0), "steps=0 is out of range")):
+        with pytest.raises(ValueError, match=match):
+            _kernel.spin_closed_loop(**{**args, **change})
+    with pytest.raises(RuntimeError, match="in use by a call"):  # one core twice in one loop
+        _kernel.spin_closed_loop(**{**args, "cores": [cores[0], cores[0]]})
+    with pytest.raises(ValueError, match="seeds must be shaped \\(S, 4\\)"):
+        _kernel.spin_kiss(np.zeros((2, 3), np.uint64), 5)
+    with pytest.raises(ValueError, match="32-bit words"):
+        _kernel.spin_kiss(np.full((1, 4), 1 << 40, np.uint64), 5)
+    ki, wi, fi = E.zig_tables()
+    with pytest.raises(ValueError, match="256 values"):
+        _kernel.spin_noise(0, 1, 0, 1, ki[:5], wi, fi, 2, 3, 0, 1)
+    with pytest.raises(ValueError, match="int32 values"):
+        _kernel.spin_noise(0, 1, 0, 1, ki, wi, fi, 2, 3, 0, 1 << 33)

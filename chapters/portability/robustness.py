@@ -27,7 +27,8 @@ CH7_COLUMNS = (1, 2)
 BACKENDS = ("native", "spinnaker")
 TRIALS = 30
 """Test trials per condition and system (the chapters run 100): the emulator's closed loop costs about
-1.5 s of CPU per 2000-step trial of five liquids (its host loop steps in Python), against 0.2 s natively."""
+0.26 s of CPU per 2000-step trial of five liquids (1.5 s when its host loop stepped in Python), against
+0.05 s natively."""
 
 
 def chapter_configs(seed: int) -> dict:
