@@ -633,7 +633,24 @@ py::tuple spin_normals(uint64_t s_hi, uint64_t s_lo, uint64_t i_hi, uint64_t i_l
     return with_state(out, g);
 }
 
-// spinn_common 7.4.1's mars_kiss64_seed (src/random.c), count outputs of every 4-word state (x, y, z, c)
+// spinn_common 7.4.1's mars_kiss64_seed (src/random.c) from a 4-word state (x, y, z, c)
+struct Kiss {
+    uint32_t x, y, z;
+    uint64_t c;
+    explicit Kiss(const uint64_t *w) : x((uint32_t)w[0]), y((uint32_t)w[1]), z((uint32_t)w[2]), c(w[3]) {}
+    inline uint32_t next() {
+        x = 314527869u * x + 1234567u;
+        y ^= y << 5;
+        y ^= y >> 7;
+        y ^= y << 22;
+        const unsigned __int128 t = (unsigned __int128)4294584393ull * z + c;
+        c = (uint64_t)(t >> 32);
+        z = (uint32_t)t;
+        return x + y + z;
+    }
+};
+
+// count outputs of every 4-word state
 py::array_t<uint32_t> spin_kiss(CArr<uint64_t> seeds, int64_t count) {
     if (seeds.ndim() != 2 || seeds.shape(1) != 4) throw py::value_error("seeds must be shaped (S, 4), got " + dims(seeds));
     if (count < 0 || count > (int64_t(1) << 36)) throw py::value_error("count=" + std::to_string(count) + " is out of range; allowed [0, 2**36]");
@@ -647,19 +664,50 @@ py::array_t<uint32_t> spin_kiss(CArr<uint64_t> seeds, int64_t count) {
     {
         py::gil_scoped_release rel;
         for (int64_t s = 0; s < S; ++s) {
-            uint32_t x = (uint32_t)sd[4 * s], y = (uint32_t)sd[4 * s + 1], z = (uint32_t)sd[4 * s + 2];
-            uint64_t c = sd[4 * s + 3];
+            Kiss g(sd + 4 * s);
             uint32_t *row = o + (size_t)s * count;
-            for (int64_t i = 0; i < count; ++i) {
-                x = 314527869u * x + 1234567u;
-                y ^= y << 5;
-                y ^= y >> 7;
-                y ^= y << 22;
-                const unsigned __int128 t = (unsigned __int128)4294584393ull * z + c;
-                c = (uint64_t)(t >> 32);
-                z = (uint32_t)t;
-                row[i] = x + y + z;
+            for (int64_t i = 0; i < count; ++i) row[i] = g.next();
+        }
+    }
+    return out;
+}
+
+// The chip's noise currents of a population (spinnaker/chip_noise.py, core_currents): core c's slice of sizes[c]
+// neurons draws from its own mars_kiss64 state, one draw per neuron per tick in neuron order; current =
+// mean + mul_k(stdev, table[u >> 16]) kept to its low 32 bits -> (ticks, sum of sizes) int32
+py::array_t<int32_t> spin_chip_noise(CArr<uint64_t> seeds, int64_t ticks, std::vector<int64_t> sizes, int64_t mean_raw,
+                                     int64_t stdev_raw, CArr<int64_t> table) {
+    if (seeds.ndim() != 2 || seeds.shape(1) != 4 || seeds.shape(0) != (py::ssize_t)sizes.size())
+        throw py::value_error("seeds must be shaped (cores, 4) with one state per entry of sizes, got " + dims(seeds));
+    if (table.ndim() != 1 || table.shape(0) != 65536) throw py::value_error("table must hold 65536 values");
+    if (ticks < 0) throw py::value_error("ticks=" + std::to_string(ticks) + " is out of range; allowed >= 0");
+    if (mean_raw < INT32_MIN || mean_raw > INT32_MAX || stdev_raw < INT32_MIN || stdev_raw > INT32_MAX)
+        throw py::value_error("mean_raw and stdev_raw must be int32 values");
+    int64_t N = 0;
+    for (int64_t n : sizes) {
+        if (n < 0) throw py::value_error("sizes must be >= 0");
+        N += n;
+    }
+    lsm::checked_mul(ticks, N, int64_t(1) << 34, "ticks x neurons");
+    for (int64_t i = 0; i < seeds.size(); ++i)
+        if (seeds.data()[i] > 0xFFFFFFFFull) throw py::value_error("seeds must be 32-bit words");
+    const int64_t *tab = table.data();
+    for (int64_t i = 0; i < 65536; ++i)
+        if (tab[i] < INT32_MIN || tab[i] > INT32_MAX) throw py::value_error("table values must be int32");
+    py::array_t<int32_t> out({(py::ssize_t)ticks, (py::ssize_t)N});
+    int32_t *o = out.mutable_data();
+    const uint64_t *sd = seeds.data();
+    {
+        py::gil_scoped_release rel;
+        int64_t col = 0;
+        for (size_t c = 0; c < sizes.size(); ++c) {
+            const int64_t n = sizes[c];
+            Kiss g(sd + 4 * c);
+            for (int64_t k = 0; k < ticks; ++k) {
+                int32_t *row = o + (size_t)k * N + col;
+                for (int64_t i = 0; i < n; ++i) row[i] = wrap32(((stdev_raw * tab[g.next() >> 16]) >> 15) + mean_raw);
             }
+            col += n;
         }
     }
     return out;
@@ -685,6 +733,10 @@ void register_spinnaker(py::module_ &m) {
     m.def("spin_normals", &spin_normals, "numpy's standard_normal(n) from PCG64 state words -> (draws, state hi, lo)",
           py::arg("state_hi"), py::arg("state_lo"), py::arg("inc_hi"), py::arg("inc_lo"), py::arg("ki"), py::arg("wi"),
           py::arg("fi"), py::arg("n"));
+    m.def("spin_chip_noise", &spin_chip_noise,
+          "the chip's noise currents: per core a mars_kiss64 state, ticks, sizes, mean_raw, stdev_raw, the 65536-entry "
+          "inverse-CDF table -> (ticks, sum of sizes) int32",
+          py::arg("seeds"), py::arg("ticks"), py::arg("sizes"), py::arg("mean_raw"), py::arg("stdev_raw"), py::arg("table"));
     m.def("spin_kiss", &spin_kiss, "mars_kiss64_seed outputs: (S, 4) states (x, y, z, c), count -> (S, count) uint32",
           py::arg("seeds"), py::arg("count"));
     m.def("spin_closed_loop", &spin_closed_loop,

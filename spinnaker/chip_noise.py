@@ -319,6 +319,18 @@ def _jump_params(n: int) -> tuple[int, int, tuple, int]:
     return A, C, tuple(res), pow(MWC_A, n, MWC_M)
 
 
+def population_currents(seeds, ticks: int, sizes, mean_raw: int, stdev_raw: int) -> np.ndarray:
+    """(ticks, sum of sizes) int32: :func:`core_currents` side by side (the cores' slices in order), made in the
+    kernel (``lsmarm._kernel.spin_chip_noise``: the same draws, table and arithmetic)."""
+    from lsmarm import _kernel
+
+    sizes = [int(n) for n in sizes]
+    if len(seeds) != len(sizes):
+        raise ValueError(f"seeds must hold one state per core ({len(sizes)}), got {len(seeds)}")
+    st = np.array([[int(v) for v in sd] for sd in seeds], dtype=np.uint64).reshape(-1, 4)
+    return _kernel.spin_chip_noise(st, int(ticks), sizes, int(mean_raw), int(stdev_raw), norminv_table())
+
+
 def core_currents(seeds, ticks: int, sizes, mean_raw: int, stdev_raw: int) -> list[np.ndarray]:
     """Per core c, (ticks, sizes[c]) int32: the NoisyCurrentSource currents of the core's slice from its
     4-word state ``seeds[c]``, raw s16.15: ``mean + mul_k(stdev, norminv_urt(kiss))``, one draw per neuron
@@ -336,5 +348,5 @@ def core_currents(seeds, ticks: int, sizes, mean_raw: int, stdev_raw: int) -> li
     return out
 
 
-__all__ = ["core_currents", "kiss_block", "kiss_jump", "kiss_sequential", "kiss_stream", "kiss_streams", "norminv_rbits", "norminv_table", "source_seed",
+__all__ = ["core_currents", "population_currents", "kiss_block", "kiss_jump", "kiss_sequential", "kiss_stream", "kiss_streams", "norminv_rbits", "norminv_table", "source_seed",
            "validate_seed"]

@@ -245,8 +245,8 @@ def trial_noise(seed: int, steps: int, n: int, sigma: float, noise: str = "pcg",
             raise ValueError("noise_sources='population' needs noise='chip' (the PCG64 noise has no sources)")
         return D.from_s1615(noise_currents(noise_generator(seed), int(steps), int(n), 0, stdev))
     sizes = [len(range(lo, min(int(n), lo + int(neurons_per_core)))) for lo in range(0, int(n), int(neurons_per_core))]
-    parts = chip_noise.core_currents(noise_seeds(seed, len(sizes), sources), int(steps), sizes, 0, stdev)
-    return D.from_s1615(np.concatenate(parts, axis=1))
+    return D.from_s1615(chip_noise.population_currents(noise_seeds(seed, len(sizes), sources), int(steps), sizes, 0,
+                                                       stdev))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -588,7 +588,7 @@ class _Liquid:
         elif self.kiss is not None:
             net = self.core.net
             sizes = [hi - lo for lo, hi in net.cores]
-            out = np.concatenate(chip_noise.core_currents(self.kiss, steps, sizes, 0, self.stdev), axis=1)
+            out = chip_noise.population_currents(self.kiss, steps, sizes, 0, self.stdev)
             self.kiss = [chip_noise.kiss_jump(s, steps * m) for s, m in zip(self.kiss, sizes)]
         else:
             out = noise_currents(self.rng, steps, self.spec.n, 0, self.stdev)

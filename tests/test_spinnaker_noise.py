@@ -63,6 +63,14 @@ def test_norminv_table_is_the_normal_quantile():
         C.norminv_rbits(40000)
 
 
+def test_population_currents_are_the_cores_side_by_side():
+    """The kernel's chip noise of a population is core_currents' slices side by side, for any stdev and mean."""
+    seeds = [C.source_seed(3, k) for k in range(3)]
+    for mean, stdev in ((0, 32768), (7, 3 * 32768 + 5), (2 ** 31 - 9, 2 ** 31 - 1)):
+        want = np.concatenate(C.core_currents(seeds, 300, [256, 256, 88], mean, stdev), axis=1)
+        assert np.array_equal(C.population_currents(seeds, 300, [256, 256, 88], mean, stdev), want)
+
+
 def test_core_currents_statistics():
     cur = C.core_currents([C.source_seed(1, 0)], 400, [256], 0, 32768)[0] / 32768.0
     assert cur.shape == (400, 256)
