@@ -1,14 +1,23 @@
-// The closed loop's host arithmetic from Python arguments, shared by the kernel's own closed loop
+// Python-facing helpers of the kernel's bindings: the closed loop's host arithmetic from Python arguments, shared by the kernel's own closed loop
 // (lsm_closed_loop, lsm_py.cpp) and the SpiNNaker emulator's (spin_closed_loop, spinnaker_core.cpp).
 #pragma once
 
 #include <pybind11/numpy.h>
 
+#include <string>
 #include <vector>
 
 #include "lsm.hpp"
 
 namespace lsm {
+
+// an array's shape as Python writes it, for error messages: (3,), (2, 4)
+inline std::string shape_str(const pybind11::array &a) {
+    std::string s = "(";
+    for (pybind11::ssize_t d = 0; d < a.ndim(); ++d)
+        s += std::to_string(a.shape(d)) + (a.ndim() == 1 || d + 1 < a.ndim() ? "," : "");
+    return s + ")";
+}
 
 // one liquid as the loop sees it: neurons, code groups, input sources
 struct LoopShape {

@@ -29,11 +29,7 @@ template <class T>
 using Arr = py::array_t<T, py::array::c_style | py::array::forcecast>;
 using I64 = py::array_t<int64_t, py::array::c_style>;
 
-std::string shape_str(const py::array &a) {
-    std::string s = "(";
-    for (py::ssize_t d = 0; d < a.ndim(); ++d) s += std::to_string(a.shape(d)) + (a.ndim() == 1 || d + 1 < a.ndim() ? "," : "");
-    return s + ")";
-}
+using lsm::shape_str;
 
 std::string num(double x) {
     char buf[32];

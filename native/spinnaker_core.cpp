@@ -394,17 +394,18 @@ struct SpinLiquid final : lsm::LoopLiquid {
     const int32_t *cur;               // (steps, n)
     int64_t n, G, latency;
     double e;
-    const uint8_t *in_drop = nullptr;   // (steps, G) of this liquid, or null
+    int64_t row;                        // the stride of in_drop and inputs between steps (L x G)
+    const uint8_t *in_drop = nullptr;   // this liquid's G entries of (steps, L, G), or null
     const uint8_t *out_drop = nullptr;  // (steps, n), or null
-    int64_t *inputs = nullptr;          // (steps, G) record of the inputs sent, or null
+    int64_t *inputs = nullptr;          // this liquid's G entries of the (steps, L, G) inputs sent, or null
     std::vector<int64_t> sent;          // (steps, G) the inputs computed per step (for the latency)
     std::vector<int64_t> now;
     std::vector<uint8_t> spk;
     std::vector<double> x;
     int64_t k = 0, lost_in = 0, lost_out = 0;
 
-    SpinLiquid(SpinCore *c, const int32_t *cu, int64_t steps, int64_t g, int64_t lat, double decay)
-        : core(c), cur(cu), n(c->size()), G(g), latency(lat), e(decay), sent((size_t)(lat ? steps : 1) * g),
+    SpinLiquid(SpinCore *c, const int32_t *cu, int64_t steps, int64_t g, int64_t lat, double decay, int64_t stride)
+        : core(c), cur(cu), n(c->size()), G(g), latency(lat), e(decay), row(stride), sent((size_t)(lat ? steps : 1) * g),
           now(g), spk(c->size()), x(c->size(), 0.0) {}
 
     int64_t size() const override { return n; }
@@ -418,14 +419,14 @@ struct SpinLiquid final : lsm::LoopLiquid {
         }
         std::copy(a, a + G, now.data());
         if (in_drop) {
-            const uint8_t *d = in_drop + (size_t)k * G;
+            const uint8_t *d = in_drop + (size_t)k * row;
             for (int64_t g = 0; g < G; ++g)
                 if (d[g] && now[g] >= 0) {
                     now[g] = -1;
                     ++lost_in;
                 }
         }
-        if (inputs) std::copy(now.begin(), now.end(), inputs + (size_t)k * G);
+        if (inputs) std::copy(now.begin(), now.end(), inputs + (size_t)k * row);
         core->tick_raw(now.data(), G, cur + (size_t)k * n, spk.data());
         if (srow) std::copy(spk.begin(), spk.end(), srow);
         if (out_drop) {
@@ -444,15 +445,11 @@ struct SpinLiquid final : lsm::LoopLiquid {
 template <class T>
 using CArr = py::array_t<T, py::array::c_style | py::array::forcecast>;
 
-std::string dims(const py::array &a) {
-    std::string s = "(";
-    for (py::ssize_t d = 0; d < a.ndim(); ++d) s += std::to_string(a.shape(d)) + (a.ndim() == 1 || d + 1 < a.ndim() ? "," : "");
-    return s + ")";
-}
+using lsm::shape_str;
 
 void need_rows(const py::array &a, int64_t steps, int64_t n, const std::string &name) {
     if (a.ndim() != 2 || a.shape(0) != steps || a.shape(1) != n)
-        throw py::value_error(name + " must be shaped (" + std::to_string(steps) + ", " + std::to_string(n) + "), got " + dims(a));
+        throw py::value_error(name + " must be shaped (" + std::to_string(steps) + ", " + std::to_string(n) + "), got " + shape_str(a));
 }
 
 // The emulator's closed loop in one call: the kernel's host arithmetic (lsm::run_closed_loop) over SpinLiquids
@@ -489,7 +486,7 @@ py::tuple spin_closed_loop(py::list cores_in, int mode, CArr<double> grid, std::
         ind = in_drop.cast<CArr<uint8_t>>();
         if (ind.ndim() != 3 || ind.shape(0) != steps || ind.shape(1) != L || ind.shape(2) != G)
             throw py::value_error("in_drop must be shaped (" + std::to_string(steps) + ", " + std::to_string(L) + ", " +
-                                  std::to_string(G) + "), got " + dims(ind));
+                                  std::to_string(G) + "), got " + shape_str(ind));
     }
     if (!out_drop.is_none()) {
         outd = out_drop.cast<std::vector<CArr<uint8_t>>>();
@@ -526,28 +523,16 @@ py::tuple spin_closed_loop(py::list cores_in, int mode, CArr<double> grid, std::
         }
         spikes = per;
     }
+    // in_drop and the inputs record are (steps, L, G): liquid l reads and writes its G entries of each row
+    const int64_t row = (int64_t)L * G;
     std::vector<SpinLiquid> liqs;
     liqs.reserve(L);
     for (int l = 0; l < L; ++l) {
-        liqs.emplace_back(cores[l], currents[l].data(), steps, G, latency, fdecay);
-    }
-    // in_drop is (steps, L, G): each liquid gets its own (steps, G) rows
-    std::vector<std::vector<uint8_t>> ind_l;
-    if (has_in) {
-        ind_l.assign(L, std::vector<uint8_t>((size_t)steps * G));
-        const uint8_t *d = ind.data();
-        for (int64_t k = 0; k < steps; ++k)
-            for (int l = 0; l < L; ++l)
-                std::copy(d + ((size_t)k * L + l) * G, d + ((size_t)k * L + l + 1) * G, ind_l[l].data() + (size_t)k * G);
-        for (int l = 0; l < L; ++l) liqs[l].in_drop = ind_l[l].data();
-    }
-    std::vector<std::vector<int64_t>> in_l;
-    if (pi) {
-        in_l.assign(L, std::vector<int64_t>((size_t)steps * G));
-        for (int l = 0; l < L; ++l) liqs[l].inputs = in_l[l].data();
-    }
-    for (int l = 0; l < L; ++l)
+        liqs.emplace_back(cores[l], currents[l].data(), steps, G, latency, fdecay, row);
+        if (has_in) liqs[l].in_drop = ind.data() + (size_t)l * G;
+        if (pi) liqs[l].inputs = pi + (size_t)l * G;
         if (!outd.empty()) liqs[l].out_drop = outd[l].data();
+    }
     std::vector<lsm::LoopLiquid *> ptrs;
     for (auto &q : liqs) ptrs.push_back(&q);
     {
@@ -559,10 +544,6 @@ py::tuple spin_closed_loop(py::list cores_in, int mode, CArr<double> grid, std::
         py::gil_scoped_release rel;
         lsm::run_closed_loop(cl, ptrs, command.mutable_data(), po, sp);
     }
-    if (pi)
-        for (int64_t k = 0; k < steps; ++k)
-            for (int l = 0; l < L; ++l)
-                std::copy(in_l[l].data() + (size_t)k * G, in_l[l].data() + (size_t)(k + 1) * G, pi + ((size_t)k * L + l) * G);
     int64_t lost[2] = {0, 0};
     for (auto &q : liqs) {
         lost[0] += q.lost_in;
@@ -652,7 +633,7 @@ struct Kiss {
 
 // count outputs of every 4-word state
 py::array_t<uint32_t> spin_kiss(CArr<uint64_t> seeds, int64_t count) {
-    if (seeds.ndim() != 2 || seeds.shape(1) != 4) throw py::value_error("seeds must be shaped (S, 4), got " + dims(seeds));
+    if (seeds.ndim() != 2 || seeds.shape(1) != 4) throw py::value_error("seeds must be shaped (S, 4), got " + shape_str(seeds));
     if (count < 0 || count > (int64_t(1) << 36)) throw py::value_error("count=" + std::to_string(count) + " is out of range; allowed [0, 2**36]");
     const int64_t S = seeds.shape(0);
     lsm::checked_mul(S, count, int64_t(1) << 36, "seeds x count");
@@ -678,7 +659,7 @@ py::array_t<uint32_t> spin_kiss(CArr<uint64_t> seeds, int64_t count) {
 py::array_t<int32_t> spin_chip_noise(CArr<uint64_t> seeds, int64_t ticks, std::vector<int64_t> sizes, int64_t mean_raw,
                                      int64_t stdev_raw, CArr<int64_t> table) {
     if (seeds.ndim() != 2 || seeds.shape(1) != 4 || seeds.shape(0) != (py::ssize_t)sizes.size())
-        throw py::value_error("seeds must be shaped (cores, 4) with one state per entry of sizes, got " + dims(seeds));
+        throw py::value_error("seeds must be shaped (cores, 4) with one state per entry of sizes, got " + shape_str(seeds));
     if (table.ndim() != 1 || table.shape(0) != 65536) throw py::value_error("table must hold 65536 values");
     if (ticks < 0) throw py::value_error("ticks=" + std::to_string(ticks) + " is out of range; allowed >= 0");
     if (mean_raw < INT32_MIN || mean_raw > INT32_MAX || stdev_raw < INT32_MIN || stdev_raw > INT32_MAX)
