@@ -88,6 +88,10 @@ class PopulationCode:
         """Total virtual input neurons G * M."""
         return self.n_groups * self.group_size
 
+    def grid_table(self) -> np.ndarray:
+        """(G, M) float64: every group's grid, one row each (what the closed loops encode on)."""
+        return np.array([np.asarray(g, dtype=np.float64) for g in self.grids])
+
     def projection(self, inhibitory: np.ndarray) -> InputProjection:
         """The input projection onto a liquid with the given (N,) inhibitory mask."""
         n = len(inhibitory)

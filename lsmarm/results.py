@@ -64,6 +64,7 @@ import sys
 import threading
 import time
 import weakref
+import zipfile
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
@@ -1184,8 +1185,6 @@ def _batch_arrays(data: bytes) -> dict[str, np.ndarray]:
     archive's bytes (each array a copy): numpy's reader parses every array's header with ``ast.literal_eval``,
     which was most of a resumed chapter's reading (113,000 arrays). Anything else (a compressed member, another
     header form) is read by ``np.load``. The batch's bytes were checked against their digest before."""
-    import zipfile
-
     out: dict[str, np.ndarray] = {}
     buf = memoryview(data)
     with zipfile.ZipFile(io.BytesIO(data)) as zf:

@@ -253,6 +253,11 @@ def kiss_streams(seeds, count: int, lane: int = 128) -> np.ndarray:
     return out[:, :count]
 
 
+def _seed_words(seeds) -> np.ndarray:
+    """(len(seeds), 4) uint64: the 4-word states (x, y, z, c)."""
+    return np.array([[int(v) for v in sd] for sd in seeds], dtype=np.uint64).reshape(-1, 4)
+
+
 def kiss_block(seeds, count: int) -> np.ndarray:
     """(len(seeds), count) uint32: the same outputs as :func:`kiss_streams`, from the kernel's loop of the C
     source (``lsmarm._kernel.spin_kiss``)."""
@@ -261,14 +266,14 @@ def kiss_block(seeds, count: int) -> np.ndarray:
     count = int(count)
     if count < 0:
         raise ValueError(f"count={count} is out of range; allowed [0, inf)")
-    st = np.array([[int(v) for v in sd] for sd in seeds], dtype=np.uint64).reshape(-1, 4)
+    st = _seed_words(seeds)
     return _kernel.spin_kiss(st, count)
 
 
 def _lane_starts(seeds, n_lanes: int, lane: int):
     """(x, y, z, c) uint64 arrays (streams x lanes, stream-major): lane j of a stream starts j * lane steps
     after its seed. Built by doubling: the lanes known so far are jumped ahead by their count x lane."""
-    st = np.array([[int(v) for v in sd] for sd in seeds], dtype=np.uint64).reshape(-1, 4)
+    st = _seed_words(seeds)
     X, Y = st[:, :1].copy(), st[:, 1:2].copy()
     W = np.array([[(int(sd[3]) << 32) + int(sd[2])] for sd in seeds], dtype=object).reshape(-1, 1)
     m = np.uint64(_M32)
@@ -327,7 +332,7 @@ def population_currents(seeds, ticks: int, sizes, mean_raw: int, stdev_raw: int)
     sizes = [int(n) for n in sizes]
     if len(seeds) != len(sizes):
         raise ValueError(f"seeds must hold one state per core ({len(sizes)}), got {len(seeds)}")
-    st = np.array([[int(v) for v in sd] for sd in seeds], dtype=np.uint64).reshape(-1, 4)
+    st = _seed_words(seeds)
     return _kernel.spin_chip_noise(st, int(ticks), sizes, int(mean_raw), int(stdev_raw), norminv_table())
 
 

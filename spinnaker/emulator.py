@@ -755,7 +755,7 @@ def _kernel_loop(specs, task, liqs, cur, latency, loss, lossy, name, record_outp
 
     checked = task.check(specs)
     L = len(specs)
-    grid = np.array([np.asarray(g, dtype=np.float64) for g in task.code.grids])
+    grid = task.code.grid_table()
     coefs = [np.ascontiguousarray(c, dtype=np.float64) for c, _ in checked.readouts]
     icpts = np.array([np.asarray(i, dtype=np.float64) for _, i in checked.readouts])
     in_drop = out_drop = None

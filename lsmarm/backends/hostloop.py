@@ -44,7 +44,7 @@ class HostLoop:
         self.bias, self.span, self.alive = checked.bias, checked.span, checked.alive
         self.readouts = checked.readouts
         self.n_out_rows = 1 if task.mode == "monolithic" else L
-        self._grid = np.array([np.asarray(g, dtype=np.float64) for g in task.code.grids])
+        self._grid = task.code.grid_table()
         self._group_base = np.arange(task.code.n_groups) * task.code.group_size
         self.command = np.zeros((checked.steps + 1, J))
         self.command[0] = checked.start

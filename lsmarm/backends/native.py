@@ -498,7 +498,7 @@ class NativeBackend(Backend):
             sem, rule, tau = _parse_options(s, opts)
             models.append((_model(s, code, sem, rule, tau), sem))
         M = code.group_size
-        grid = np.array([np.asarray(g, dtype=np.float64) for g in code.grids])
+        grid = code.grid_table()
         if grid.shape != (code.n_groups, M):
             raise ValueError(f"every group of the code must have {M} grid points")
         coefs = [np.ascontiguousarray(c) for c, _ in checked.readouts]
@@ -527,7 +527,7 @@ class NativeBackend(Backend):
         code = task.code
         sem, rule, tau = _parse_options(spec, opts)
         model = _model(spec, code, sem, rule, tau)
-        grid = np.array([np.asarray(g, dtype=np.float64) for g in code.grids])
+        grid = code.grid_table()
         coef, icpt = checked.readouts[0]
         cfgs = [_config(model, spec, st, sem, f"setups[{b}][0]") for b, st in enumerate(setups)]
         try:
