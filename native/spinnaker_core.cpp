@@ -694,6 +694,31 @@ py::array_t<int32_t> spin_chip_noise(CArr<uint64_t> seeds, int64_t ticks, std::v
     return out;
 }
 
+// Host float -> s16.15 for values already on the s16.15 grid (spinnaker/description.py, to_s1615's exact case):
+// raw = x * 2^15 when every x * 2^15 is an integer of int32's range, in one pass; None when any is not (NaN,
+// out of range, off the grid: the caller's general rounding then decides, or names the bad value)
+py::object spin_grid_s1615(py::array_t<double, py::array::c_style> values) {
+    std::vector<py::ssize_t> shape(values.shape(), values.shape() + values.ndim());
+    py::array_t<int32_t> out(shape);
+    const double *x = values.data();
+    int32_t *o = out.mutable_data();
+    const py::ssize_t n = values.size();
+    int bad = 0;
+    {
+        py::gil_scoped_release rel;
+        for (py::ssize_t i = 0; i < n; ++i) {  // (branch-free: the compiler vectorises it)
+            const double s = x[i] * 32768.0;   // exact (a power of two)
+            const bool in = (s >= -2147483648.0) & (s <= 2147483647.0);  // (a NaN fails both)
+            const double c = in ? s : 0.0;
+            const int32_t r = (int32_t)c;  // truncation; on the grid it is c itself
+            bad |= (!in) | ((double)r != c);
+            o[i] = r;
+        }
+    }
+    if (bad) return py::none();
+    return std::move(out);
+}
+
 }  // namespace
 
 void register_spinnaker(py::module_ &m) {
@@ -720,6 +745,9 @@ void register_spinnaker(py::module_ &m) {
           py::arg("seeds"), py::arg("ticks"), py::arg("sizes"), py::arg("mean_raw"), py::arg("stdev_raw"), py::arg("table"));
     m.def("spin_kiss", &spin_kiss, "mars_kiss64_seed outputs: (S, 4) states (x, y, z, c), count -> (S, count) uint32",
           py::arg("seeds"), py::arg("count"));
+    m.def("spin_grid_s1615", &spin_grid_s1615,
+          "float64 values on the s16.15 grid -> their raw int32 (the same shape), or None when any is off the grid, "
+          "out of range or NaN", py::arg("values"));
     m.def("spin_closed_loop", &spin_closed_loop,
           "the emulator's closed loop: SpinCores (reset), the host arithmetic of lsm_closed_loop, the host link "
           "(latency, dropped inputs and spikes) -> (command, outputs, spikes, inputs, lost)",

@@ -178,6 +178,12 @@ def to_s1615(values, name: str = "value") -> np.ndarray:
 
     Raises ``ValueError`` naming ``name`` for NaN or a value outside [-65536, 65535.99997]."""
     arr = np.asarray(values, dtype=np.float64)
+    if arr.size >= 4096:  # (a trial's noise: values already on the grid convert in one kernel pass)
+        from lsmarm import _kernel
+
+        raw = _kernel.spin_grid_s1615(np.ascontiguousarray(arr))
+        if raw is not None:
+            return raw
     flat = arr.reshape(-1)
     if flat.size and not (flat.min() >= S1615_MIN and flat.max() <= S1615_MAX):  # (a NaN fails too)
         bad = ~np.isfinite(flat) | (flat < S1615_MIN) | (flat > S1615_MAX)
@@ -196,7 +202,7 @@ def to_s1615(values, name: str = "value") -> np.ndarray:
 
 def from_s1615(raw) -> np.ndarray:
     """s16.15 raw -> float64 (exact)."""
-    return np.asarray(raw, dtype=np.float64) / S1615_SCALE
+    return np.multiply(raw, 1.0 / S1615_SCALE, dtype=np.float64)  # (the same bits as / 2^15, in one pass)
 
 
 def from_u032(raw) -> np.ndarray:

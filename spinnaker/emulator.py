@@ -583,8 +583,11 @@ class _Liquid:
         """(steps, N) raw currents of the next ``steps`` ticks."""
         k0 = self.k
         if self.supplied is not None:
-            rows = np.minimum(np.arange(k0, k0 + steps), self.supplied.shape[0] - 1)
-            out = self.supplied[rows]
+            if k0 + steps <= self.supplied.shape[0]:
+                out = self.supplied[k0:k0 + steps]  # (a view: the closed loop reads a whole trial's rows at once)
+            else:
+                rows = np.minimum(np.arange(k0, k0 + steps), self.supplied.shape[0] - 1)
+                out = self.supplied[rows]
         elif self.kiss is not None:
             net = self.core.net
             sizes = [hi - lo for lo, hi in net.cores]

@@ -41,6 +41,31 @@ def test_host_conversion_half_even_and_range():
         D.to_s1615([1.0, np.nan], "i_offset")
 
 
+def test_host_conversion_of_large_arrays_takes_the_kernel_pass_with_the_same_values():
+    # arrays of 4096 values or more on the s16.15 grid (a trial's noise) convert in one kernel pass; off the
+    # grid, with a NaN or out of range, the general rounding and its errors decide, as for small arrays
+    from lsmarm import _kernel
+
+    rng = np.random.default_rng(5)
+    raw = rng.integers(-2 ** 31, 2 ** 31, size=(70, 600), dtype=np.int64).astype(np.int32)
+    raw[0, :3] = [-2 ** 31, 2 ** 31 - 1, 0]
+    on = D.from_s1615(raw)
+    assert np.array_equal(on, raw.astype(np.float64) / 32768)
+    assert np.array_equal(_kernel.spin_grid_s1615(on), raw)
+    assert np.array_equal(D.to_s1615(on), raw)
+    off = on + 0.25 / 32768  # every value a quarter step off: rounded to the nearest
+    assert _kernel.spin_grid_s1615(off) is None
+    assert np.array_equal(D.to_s1615(off[1:]), raw[1:])
+    ties = np.full(5000, 2.5 / 32768)
+    assert _kernel.spin_grid_s1615(ties) is None and (D.to_s1615(ties) == 2).all()
+    for bad, name, msg in ((np.nan, "noise", "noise"), (65536.0, "noise", "s16.15 range"), (-np.inf, "noise", "noise")):
+        x = on.copy()
+        x[3, 7] = bad
+        assert _kernel.spin_grid_s1615(x) is None
+        with pytest.raises(ValueError, match=msg):
+            D.to_s1615(x, name)
+
+
 def test_chip_constants_match_spinnaker_md_examples():
     ts2, ts1 = int(D.to_s1615(2.0)), int(D.to_s1615(1.0))
     assert D.expk(-D.kdivk(ts2, int(D.to_s1615(30.0)))) == 30655  # 0.935516
