@@ -17,63 +17,122 @@ namespace {
 
 using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
-// c[j] = sqrt(c[j]), 4 lanes at a time (vsqrtpd is the IEEE square root, as sqrtsd)
-__attribute__((target("avx2"))) static void sqrt_avx2(double *c, py::ssize_t m) {
-    py::ssize_t j = 0;
-    for (; j + 4 <= m; j += 4) _mm256_storeu_pd(c + j, _mm256_sqrt_pd(_mm256_loadu_pd(c + j)));
-    for (; j < m; ++j) c[j] = std::sqrt(c[j]);
+// One block of local costs: c[j - j0] = sqrt(sum over k of (ai[k] - b[j][k])^2) for j in [j0, j1), the squares
+// summed in dimension order (starting from the first square: 0 + x = x for the x >= +0 of a square), lane-
+// parallel over j with AVX2 (vsqrtpd is the IEEE square root, as sqrtsd); bt is b transposed (d rows of m).
+static inline __attribute__((always_inline)) void costs_tail(const double *ai, const double *bt, py::ssize_t m,
+                                                             py::ssize_t d, py::ssize_t j0, py::ssize_t j,
+                                                             py::ssize_t j1, double *__restrict c) {
+    for (; j < j1; ++j) {
+        double t = ai[0] - bt[j];
+        double acc = t * t;
+        for (py::ssize_t k = 1; k < d; ++k) {
+            t = ai[k] - bt[k * m + j];
+            acc += t * t;
+        }
+        c[j - j0] = std::sqrt(acc);
+    }
 }
 
-// Row by row: the row's local costs first (sqrt of the sum of squares in dimension order, lane-parallel over
-// j: b is transposed once), then the serial recurrence cur[j] = cost[j] + min(cur[j - 1], min(prev[j],
-// prev[j - 1])), one min and one add on the chain through cur (the min of three is the same value in any
-// order: no NaN arises from finite inputs, and no -0, every cost being >= +0; so these are A[i,j] bit for
-// bit). Two rows run interleaved, row i + 1 right behind row i: two such chains at once.
+__attribute__((target("avx2"))) static void block_costs_avx2(const double *ai, const double *bt, py::ssize_t m,
+                                                             py::ssize_t d, py::ssize_t j0, py::ssize_t j1,
+                                                             double *__restrict c) {
+    py::ssize_t j = j0;
+    for (; j + 4 <= j1; j += 4) {
+        __m256d t = _mm256_sub_pd(_mm256_set1_pd(ai[0]), _mm256_loadu_pd(bt + j));
+        __m256d acc = _mm256_mul_pd(t, t);
+        for (py::ssize_t k = 1; k < d; ++k) {
+            t = _mm256_sub_pd(_mm256_set1_pd(ai[k]), _mm256_loadu_pd(bt + k * m + j));
+            acc = _mm256_add_pd(acc, _mm256_mul_pd(t, t));
+        }
+        _mm256_storeu_pd(c + (j - j0), _mm256_sqrt_pd(acc));
+    }
+    costs_tail(ai, bt, m, d, j0, j, j1, c);
+}
+
+static void block_costs_generic(const double *ai, const double *bt, py::ssize_t m, py::ssize_t d, py::ssize_t j0,
+                                py::ssize_t j1, double *__restrict c) {
+    costs_tail(ai, bt, m, d, j0, j0, j1, c);
+}
+
+template <bool AVX2>
+static inline __attribute__((always_inline)) void block_costs(const double *ai, const double *bt, py::ssize_t m,
+                                                              py::ssize_t d, py::ssize_t j0, py::ssize_t j1,
+                                                              double *__restrict c) {
+    if constexpr (AVX2)
+        block_costs_avx2(ai, bt, m, d, j0, j1, c);
+    else
+        block_costs_generic(ai, bt, m, d, j0, j1, c);
+}
+
+// A[i,j] = cost + min(A[i,j-1], min(A[i-1,j], A[i-1,j-1])): one min and one add on the chain through the row
+// (the min of three is the same value in any order: no NaN arises from finite inputs, and no -0, every cost
+// being >= +0; so these are A[i,j] bit for bit). Four rows run interleaved, each one column behind nothing:
+// row r's cell j needs row r - 1's cells j and j - 1, both just made (kept in registers), so the four chains
+// overlap; only the fourth row is stored (the next group's row above). The costs are made in blocks of
+// columns just before the chains use them, so their square roots overlap the chains of the block before.
 template <bool AVX2>
 static inline __attribute__((always_inline)) double dtw_body(const double *a, py::ssize_t n, const double *b,
                                                              py::ssize_t m, py::ssize_t d) {
-    std::vector<double> bt((size_t)(d * m)), c0(m), c1(m), prev(m), r0(m), r1(m);
+    constexpr py::ssize_t BLOCK = 256;
+    std::vector<double> bt((size_t)(d * m)), prev(m), next(m), cb(4 * BLOCK);
     for (py::ssize_t j = 0; j < m; ++j)
         for (py::ssize_t k = 0; k < d; ++k) bt[(size_t)(k * m + j)] = b[j * d + k];
-    const auto costs = [&](const double *ai, double *__restrict c) {
-        for (py::ssize_t j = 0; j < m; ++j) c[j] = 0.0;
-        for (py::ssize_t k = 0; k < d; ++k) {
-            const double x = ai[k];
-            const double *__restrict bk = bt.data() + k * m;
-            for (py::ssize_t j = 0; j < m; ++j) {
-                const double diff = x - bk[j];
-                c[j] += diff * diff;
+    double *k0 = cb.data(), *k1 = k0 + BLOCK, *k2 = k1 + BLOCK, *k3 = k2 + BLOCK;
+    // row 0: A[0,0] = cost (+ 0, which changes no cost >= +0), A[0,j] = cost + A[0,j-1]
+    for (py::ssize_t j0 = 0; j0 < m; j0 += BLOCK) {
+        const py::ssize_t j1 = std::min(m, j0 + BLOCK);
+        block_costs<AVX2>(a, bt.data(), m, d, j0, j1, k0);
+        for (py::ssize_t j = j0; j < j1; ++j) prev[j] = j == 0 ? k0[0] : k0[j - j0] + prev[j - 1];
+    }
+    py::ssize_t i = 1;
+    for (; i + 3 < n; i += 4) {  // rows i .. i + 3 from prev = row i - 1
+        const double *p = prev.data();
+        double *__restrict w = next.data();
+        double l0 = 0, l1 = 0, l2 = 0, l3 = 0;  // each row's cell j - 1
+        for (py::ssize_t j0 = 0; j0 < m; j0 += BLOCK) {
+            const py::ssize_t j1 = std::min(m, j0 + BLOCK);
+            block_costs<AVX2>(a + i * d, bt.data(), m, d, j0, j1, k0);
+            block_costs<AVX2>(a + (i + 1) * d, bt.data(), m, d, j0, j1, k1);
+            block_costs<AVX2>(a + (i + 2) * d, bt.data(), m, d, j0, j1, k2);
+            block_costs<AVX2>(a + (i + 3) * d, bt.data(), m, d, j0, j1, k3);
+            py::ssize_t j = j0;
+            if (j == 0) {  // column 0: only the cell above
+                l0 = k0[0] + p[0];
+                l1 = k1[0] + l0;
+                l2 = k2[0] + l1;
+                l3 = k3[0] + l2;
+                w[0] = l3;
+                j = 1;
+            }
+            for (; j < j1; ++j) {
+                const py::ssize_t q = j - j0;
+                const double u0 = k0[q] + std::min(l0, std::min(p[j], p[j - 1]));
+                const double u1 = k1[q] + std::min(l1, std::min(u0, l0));
+                const double u2 = k2[q] + std::min(l2, std::min(u1, l1));
+                const double u3 = k3[q] + std::min(l3, std::min(u2, l2));
+                l0 = u0;
+                l1 = u1;
+                l2 = u2;
+                l3 = u3;
+                w[j] = u3;
             }
         }
-        if (AVX2)
-            sqrt_avx2(c, m);
-        else
-            for (py::ssize_t j = 0; j < m; ++j) c[j] = std::sqrt(c[j]);
-    };
-    // row 0: A[0,0] = cost (+ 0, which changes no cost >= +0), A[0,j] = cost + A[0,j-1]
-    costs(a, c0.data());
-    prev[0] = c0[0];
-    for (py::ssize_t j = 1; j < m; ++j) prev[j] = c0[j] + prev[j - 1];
-    py::ssize_t i = 1;
-    for (; i + 1 < n; i += 2) {  // rows i and i + 1 from prev = row i - 1
-        costs(a + i * d, c0.data());
-        costs(a + (i + 1) * d, c1.data());
-        double *__restrict p = prev.data(), *__restrict u = r0.data(), *__restrict w = r1.data();
-        const double *__restrict k0 = c0.data(), *__restrict k1 = c1.data();
-        u[0] = k0[0] + p[0];
-        w[0] = k1[0] + u[0];
-        for (py::ssize_t j = 1; j < m; ++j) {
-            u[j] = k0[j] + std::min(u[j - 1], std::min(p[j], p[j - 1]));
-            w[j] = k1[j] + std::min(w[j - 1], std::min(u[j], u[j - 1]));
-        }
-        std::swap(prev, r1);
+        std::swap(prev, next);
     }
-    for (; i < n; ++i) {
-        costs(a + i * d, c0.data());
-        double *__restrict p = prev.data(), *__restrict u = r0.data();
-        u[0] = c0[0] + p[0];
-        for (py::ssize_t j = 1; j < m; ++j) u[j] = c0[j] + std::min(u[j - 1], std::min(p[j], p[j - 1]));
-        std::swap(prev, r0);
+    for (; i < n; ++i) {  // the last rows, one at a time
+        const double *p = prev.data();
+        double *__restrict w = next.data();
+        double l = 0;
+        for (py::ssize_t j0 = 0; j0 < m; j0 += BLOCK) {
+            const py::ssize_t j1 = std::min(m, j0 + BLOCK);
+            block_costs<AVX2>(a + i * d, bt.data(), m, d, j0, j1, k0);
+            for (py::ssize_t j = j0; j < j1; ++j) {
+                l = j == 0 ? k0[0] + p[0] : k0[j - j0] + std::min(l, std::min(p[j], p[j - 1]));
+                w[j] = l;
+            }
+        }
+        std::swap(prev, next);
     }
     return prev[m - 1];
 }

@@ -107,9 +107,11 @@ def _dtw_scalar(a, b):
 
 @pytest.mark.parametrize("d", [1, 2, 3, 5])
 def test_dtw_bit_for_bit_the_cell_by_cell_recurrence(rng, d):
-    """The kernel's row-interleaved DTW gives the cell-by-cell recurrence's double exactly, on odd and even
-    row counts (the interleaved pairs and the last row alone), single rows and columns, and repeated points."""
-    for n, m in [(1, 1), (1, 7), (7, 1), (2, 2), (3, 5), (4, 4), (9, 13), (16, 3)]:
+    """The kernel's row-interleaved DTW gives the cell-by-cell recurrence's double exactly, on every row count
+    modulo 4 (the groups of four interleaved rows and the last rows alone), single rows and columns, rows
+    longer than a block of costs (256 columns) or just longer, and repeated points."""
+    for n, m in [(1, 1), (1, 7), (7, 1), (2, 2), (3, 5), (4, 4), (5, 5), (6, 9), (9, 13), (16, 3), (5, 300),
+                 (6, 257), (8, 513), (11, 260), (4, 256)]:
         a, b = rng.normal(size=(n, d)), rng.normal(size=(m, d))
         b[: min(n, m) // 2] = a[: min(n, m) // 2]
         assert dtw(a, b) == _dtw_scalar(a, b)
