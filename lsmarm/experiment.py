@@ -45,7 +45,7 @@ from .encoding import PopulationCode
 from .liquid import Damage, LiquidSpec
 from .readout import RidgeAccumulator
 from .results import ResultStore, experiment_name
-from .runner import check_scheduler, check_workers, child_seeds, run_trials, using_scheduler
+from .runner import check_scheduler, check_workers, child_seeds, one_blas_thread, run_trials, using_scheduler
 
 # --------------------------------------------------------------------------------------------------
 # declared parameters
@@ -392,9 +392,7 @@ def fit_readout(tf: TeacherForcing, seed: int) -> dict[str, np.ndarray]:
 
     The accumulation runs on one BLAS thread: the runner already runs one training trial per core, and
     OpenBLAS's own threads on top of that halve the speed (the results are the same bits)."""
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_blas_thread():
         return _fit_readout(tf, seed)
 
 

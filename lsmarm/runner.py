@@ -114,10 +114,23 @@ def _die_with_parent(parent: int) -> None:
     threading.Thread(target=watch, name="lsmarm-parent-watch", daemon=True).start()
 
 
+def one_blas_thread():
+    """Limit BLAS to one thread (threadpoolctl; returned, for ``with`` or ``restore_original_limits()``).
+
+    A trial runs on one core of the pool, and BLAS's own threads, woken by any small product a trial
+    makes, spin on the cores the other trials need (a chapter-3 closed-loop trial spent 7 % of its CPU
+    time in OpenBLAS's idle threads). The products are the same with one thread: OpenBLAS splits the output
+    of a product among its threads, not the sums that make each entry."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def _init_worker(context: Any, parent: int | None = None) -> None:
     global _CONTEXT
-    if parent is not None:
+    if parent is not None:  # a pool worker: for its whole life
         _die_with_parent(parent)
+        one_blas_thread()
     _CONTEXT = context
 
 
@@ -207,7 +220,8 @@ def _dask_batch(fn: Callable, context: Any, condition: Mapping, items: Sequence[
         raise RuntimeError(f"Dask worker on {socket.gethostname()} (pid {os.getpid()}) runs other code than the "
                            f"process that owns the result store ({len(diffs)} difference(s), e.g. "
                            f"{'; '.join(diffs[:3])}): install the same revision there")
-    return {t: fn(context, condition, t, seed) for t, seed in items}
+    with one_blas_thread():
+        return {t: fn(context, condition, t, seed) for t, seed in items}
 
 
 def _identity(x: Any) -> Any:

@@ -9,7 +9,7 @@ import pytest
 
 from lsmarm.results import ResultStore
 from lsmarm.runner import check_workers, run_trials, trial_seed
-from tests.helpers.trials import noisy_trial, slow_trial
+from tests.helpers.trials import blas_threads_trial, noisy_trial, slow_trial
 
 CONDS = {"a": {"mu": 0.0}, "b": {"mu": 5.0}}
 
@@ -21,6 +21,25 @@ def test_trial_seeds_are_stable_and_distinct():
     assert trial_seed("exp", "a", 3, root=1) != trial_seed("exp", "a", 3)
     with pytest.raises(ValueError, match="trial=-1"):
         trial_seed("exp", "a", -1)
+
+
+def test_pool_workers_run_blas_on_one_thread(tmp_path):
+    # a trial runs on one core of the pool: BLAS's own threads would spin on the cores the others need
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=2, user_api="blas"):  # the parent allows two (whatever its environment)
+        res = run_trials(blas_threads_trial, ResultStore(tmp_path / "b", "exp", {"k": 1}), {}, {"c": {}}, 4,
+                         workers=2, batch_size=1, progress=False)
+    assert [int(res["c"][t]["threads"]) for t in range(4)] == [1, 1, 1, 1]
+
+
+def test_chapter_commands_default_to_one_blas_thread():
+    code = ("import os; os.environ.pop('OPENBLAS_NUM_THREADS', None); import chapters.ch5; "
+            "from threadpoolctl import threadpool_info; "
+            "print(max(i['num_threads'] for i in threadpool_info() if i['user_api'] == 'blas'))")
+    env = {k: v for k, v in __import__("os").environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    assert out.stdout.strip() == "1"
 
 
 def test_one_worker_and_two_workers_store_identical_results(tmp_path):

@@ -27,3 +27,10 @@ def pid_trial(context, condition, trial, seed):
         f.write(f"{os.getpid()} {trial}\n")
     time.sleep(context.get("sleep", 0.0))
     return {"v": np.float64(seed % 1000)}
+
+
+def blas_threads_trial(context, condition, trial, seed):
+    """The most threads any BLAS library loaded in the process that ran the trial may use."""
+    from threadpoolctl import threadpool_info
+
+    return {"threads": np.int64(max(i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"))}
