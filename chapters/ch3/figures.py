@@ -20,16 +20,11 @@ COLORS = {1: "tab:blue", 2: "tab:orange", 3: "tab:green", 4: "tab:red"}
 
 
 def _save(fig, folder: Path, name: str) -> list[Path]:
-    import matplotlib.pyplot as plt
+    from lsmarm.plotting import save_figure
 
-    folder.mkdir(parents=True, exist_ok=True)
     if not any(ax.name == "3d" for ax in fig.axes):
         fig.tight_layout()  # titles clear the tick labels of the panel above
-    out = [folder / f"{name}.png", folder / f"{name}.pdf"]
-    for p in out:
-        fig.savefig(p, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return out
+    return save_figure(fig, folder, name, dpi=110)  # (both files cropped to one tight box: one layout pass fewer)
 
 
 def _plt():
