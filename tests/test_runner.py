@@ -1,4 +1,5 @@
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -34,10 +35,9 @@ def test_pool_workers_run_blas_on_one_thread(tmp_path):
 
 
 def test_chapter_commands_default_to_one_blas_thread():
-    code = ("import os; os.environ.pop('OPENBLAS_NUM_THREADS', None); import chapters.ch5; "
-            "from threadpoolctl import threadpool_info; "
+    code = ("import chapters.ch5; from threadpoolctl import threadpool_info; "
             "print(max(i['num_threads'] for i in threadpool_info() if i['user_api'] == 'blas'))")
-    env = {k: v for k, v in __import__("os").environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}  # (a command with none set)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
     assert out.stdout.strip() == "1"
 
