@@ -236,6 +236,7 @@ struct Model {
     bool w32 = false;
     std::vector<SynRec32> rec32;
     std::vector<SynRec64> rec64;
+    std::vector<uint32_t> scode;  // the target code of each CSR slot (as the records hold it; + DCHUNK)
     bool stp = false;
     bool reset_redraw = false;  // exact: reset voltage redrawn from U[vr_lo, vr_hi) at every spike
     // exact, Brian 1.4 as it ran (lsmarm.params, refractory "brian1.4"): no hold; a neuron that spiked at
@@ -288,6 +289,15 @@ struct LoopArgs;
 
 // this step's spike list: ascending neuron indices in a buffer of padded(n) + VW slots (the vector
 // loops store whole lanes past the end), no per-step allocation or clearing
+// a synapse's STP state (u, x), the step of its last delivery (STP_NEVER before the first) and its U,
+// in one record: a delivery reads them together
+constexpr int64_t STP_NEVER = INT64_MIN / 4;
+struct StpState {
+    double u, x;
+    int64_t kl;
+    double U;
+};
+
 struct SpikeList {
     std::vector<int32_t> buf;
     int64_t cnt = 0;
@@ -317,7 +327,8 @@ struct Trial {
     const double *w = nullptr;
     const SynRec32 *rec32 = nullptr;  // the model's records or the damaged ones
     const SynRec64 *rec64 = nullptr;
-    std::vector<double> su, sx, slast;  // STP state per CSR synapse
+    std::vector<StpState> stp;          // STP state per CSR synapse
+    std::vector<int32_t> sidx;          // deliver_stp's list of a step's synapses (n_syn + DCHUNK)
     std::vector<std::vector<int32_t>> hist;  // exact: spike lists of the last d1 steps
     SpikeList spikes;                        // this step's spikes (ascending); the previous step's for bee
     avec<double> rbe, rbi;                 // spinnaker ring buffers (R x n)
@@ -372,9 +383,8 @@ struct Trial {
     bool step_bee(const int64_t *active, const double *nz, double *frow, bool *srow);
     void step_exact(const int64_t *active, const double *nz);
     void step_spinnaker(const int64_t *active, const double *nz);
-    void deliver(int32_t pre, int d, double tnow);
     void deliver_list(const int32_t *list, int64_t cnt, int d);
-    void deliver_stp(int64_t s0, int64_t s1, double *tgt, double tnow);
+    void deliver_stp(const int32_t *list, int64_t cnt, int d);
     void add_input(const int64_t *active, double *target);
     void collect_spikes();
     void feed_pass(double *frow);

@@ -90,10 +90,12 @@ void Model::build(const int64_t *pre, const int64_t *post_, const double *w_, co
         rec32.assign(S + DCHUNK, SynRec32{0, 0.0f});
     else
         rec64.assign(S + DCHUNK, SynRec64{0, 0, 0.0});
+    scode.assign(S + DCHUNK, 0);
     for (int64_t p = 0; p < n; ++p)
         for (int64_t b = p * d1; b < (p + 1) * d1; ++b)
             for (int64_t q = start[b]; q < start[b + 1]; ++q) {
                 const uint32_t code = (uint32_t)(post[q] + (inh[p] ? padded(n) : 0));
+                scode[q] = code;
                 if (w32)
                     rec32[q] = SynRec32{code, (float)w[q]};
                 else
@@ -315,9 +317,9 @@ void Trial::reset(const Model &model, const TrialConfig &cfg) {
         rec64 = rec64_eff.data();
     }
     if (model.stp) {
-        su = model.U;
-        sx.assign(model.n_syn, 1.0);
-        slast.assign(model.n_syn, -std::numeric_limits<double>::infinity());
+        stp.resize(model.n_syn);
+        for (int64_t q = 0; q < model.n_syn; ++q) stp[q] = StpState{model.U[q], 1.0, STP_NEVER, model.U[q]};
+        sidx.assign(model.n_syn + DCHUNK, 0);
     }
     spikes.buf.assign(np_ + VW, 0);
     drec32.resize(model.w32 ? model.n_syn + DCHUNK : 0);
@@ -404,20 +406,8 @@ void Trial::add_input(const int64_t *active, double *target) {
     }
 }
 
-inline void Trial::deliver(int32_t pre, int d, double tnow) {
-    const Model &m = *M;
-    const int64_t b = (int64_t)pre * m.d1 + d;
-    const int64_t s0 = m.start[b], s1 = m.start[b + 1];
-    double *tgt = m.inh[pre] ? pii() : pie();
-    if (!m.stp) {
-        for (int64_t s = s0; s < s1; ++s) tgt[m.post[s]] += w[s];
-        return;
-    }
-    deliver_stp(s0, s1, tgt, tnow);
-}
-
 // The static synapses of every spike in `list` with delay d: the same additions in the same order as
-// deliver() spike by spike, in two passes without unpredictable branches (out-degrees vary around 2,
+// a per-spike loop (pre by pre, each pre's synapses in CSR order), in two passes without unpredictable branches (out-degrees vary around 2,
 // the target array with the pre's type): copy each pre's synapse records as a fixed chunk into one
 // list, then add them in list order. R: SynRec32 or SynRec64 (the model's record type).
 template <int D1, class R>  // D1 = 1: no delays (bee), 0: any d1
@@ -484,35 +474,86 @@ void Model::build_stp_table() {
         }
 }
 
-void Trial::deliver_stp(int64_t s0, int64_t s1, double *tgt, double tnow) {
-    const Model &m = *M;
+// deliver_stp's updates of the synapses idx[0 .. c) (distinct): exps from the table where `exact` says,
+// else std::exp; the additions into sy in list order
+struct StpArgs {
+    int64_t k;
+    unsigned exact;
+    double tnow, dt;
+    const double *tab, *F, *D, *w;
+    const uint32_t *code;
+    StpState *st;
+    double *sy;
+};
+
+static LSM_INLINE void stp_one(const StpArgs &a, int32_t s, double &eF, double &eD) {
     constexpr int T = Model::STP_TABLE;
-    const bool table = !m.stp_exp.empty();
-    for (int64_t s = s0; s < s1; ++s) {
-        // Tsodyks-Markram, evaluated at delivery (thesis section 2.3.7, Table 2.2; Brian Synapses semantics)
-        const double dtl = tnow - slast[s];
-        const double Uu = m.U[s];
-        // the two exps from the model's table when dtl is exactly j dt (the same function of the same
-        // argument, so the same bits), else computed
-        const double r = dtl / m.dt;
-        const int j = (r >= 1.0 && r <= (double)T) ? (int)r : 0;
+    const StpState &z = a.st[s];
+    const int64_t j = a.k - z.kl;
+    if ((uint64_t)(j - 1) < (uint64_t)T && (a.exact >> j & 1)) {
+        eF = a.tab[(size_t)s * 2 * T + (j - 1)];
+        eD = a.tab[(size_t)s * 2 * T + T + (j - 1)];
+    } else {
+        // never delivered: dtl = inf (the exps are 0)
+        const double dtl = z.kl == STP_NEVER ? std::numeric_limits<double>::infinity() : a.tnow - (double)z.kl * a.dt;
+        eF = std::exp(-dtl / a.F[s]);
+        eD = std::exp(-dtl / a.D[s]);
+    }
+}
+
+static void stp_scalar(const StpArgs &a, const int32_t *__restrict idx, int64_t c) {
+    for (int64_t q = 0; q < c; ++q) {
+        const int32_t s = idx[q];
         double eF, eD;
-        if (table && j && dtl == (double)j * m.dt) {
-            eF = m.stp_exp[(size_t)s * 2 * T + (j - 1)];
-            eD = m.stp_exp[(size_t)s * 2 * T + T + (j - 1)];
-        } else {
-            eF = std::exp(-dtl / m.F[s]);
-            eD = std::exp(-dtl / m.D[s]);
-        }
-        double u = Uu + (su[s] - Uu) * eF;
-        double x = 1.0 + (sx[s] - 1.0) * eD;
-        tgt[m.post[s]] += w[s] * u * x;
+        stp_one(a, s, eF, eD);
+        StpState &z = a.st[s];
+        const double Uu = z.U;
+        double u = Uu + (z.u - Uu) * eF;
+        double x = 1.0 + (z.x - 1.0) * eD;
+        a.sy[a.code[s]] += a.w[s] * u * x;
         x = x * (1.0 - u);
         u = u + Uu * (1.0 - u);
-        su[s] = u;
-        sx[s] = x;
-        slast[s] = tnow;
+        z.u = u;
+        z.x = x;
+        z.kl = a.k;
     }
+}
+
+// The STP synapses of every spike in `list` with delay d at step k, spike by spike in list order and
+// each pre's synapses in CSR order (the additions into ie / ii in the order of a per-spike loop).
+// Tsodyks-Markram, evaluated at delivery (thesis section 2.3.7, Table 2.2; Brian Synapses semantics), at
+// tnow = k dt; the time since a synapse's last delivery is dtl = k dt - kl dt (doubles, as the times were).
+// Two passes, as deliver_list: the synapse indices of every spike as one list (a fixed chunk of DCHUNK
+// per spike, so no loop exit per spike to mispredict; out-degrees vary around 2), then the updates in
+// list order.
+void Trial::deliver_stp(const int32_t *list, int64_t cnt, int d) {
+    const Model &m = *M;
+    constexpr int T = Model::STP_TABLE;
+    const int64_t *__restrict start = m.start.data();
+    int32_t *__restrict idx = sidx.data();
+    const int d1 = m.d1;
+    int64_t c = 0;
+    for (int64_t q = 0; q < cnt; ++q) {
+        const int64_t b = (int64_t)list[q] * d1 + d;
+        const int32_t s0 = (int32_t)start[b];
+        const int64_t len = start[b + 1] - s0;
+        for (int j = 0; j < DCHUNK; ++j) idx[c + j] = s0 + j;
+        if (__builtin_expect(len > DCHUNK, 0))
+            for (int64_t j = DCHUNK; j < len; ++j) idx[c + j] = s0 + (int32_t)j;
+        c += len;
+    }
+    const double dt = m.dt, tnow = (double)k * dt;
+    // exact >> j & 1: the table holds this step's exps for a synapse last delivered j steps ago, i.e.
+    // dtl = k dt - (k - j) dt is exactly j dt (the table's argument, so the same bits as std::exp)
+    unsigned exact = 0;
+    if (!m.stp_exp.empty())
+        for (int j = 1; j <= T; ++j)
+            if (k >= j && tnow - (double)(k - j) * dt == (double)j * dt) exact |= 1u << j;
+    const StpArgs a{k, exact, tnow, dt, m.stp_exp.data(), m.F.data(), m.D.data(), w, m.scode.data(), stp.data(),
+                    syn.data()};
+    // (4 synapses per AVX2 vector, their records transposed in and out, was slower: 1.60-1.81 against
+    // 1.50-1.54 ms per chapter-3 bench trial)
+    stp_scalar(a, idx, c);
 }
 
 // the filter feed of the loops that do not feed it themselves: x = x * fdecay, then + 1 for this
@@ -1219,10 +1260,9 @@ void Trial::step_exact(const int64_t *active, const double *nz) {
     } else {
         run_loop(isa_level(), a, spikes, exact_avx512, exact_avx2, exact_sse2, *this);
     }
-    const double tnow = (double)k * m.dt;
     if (m.dmax == 0) {
         if (m.stp)
-            for (int32_t p : spikes) deliver(p, 0, tnow);
+            deliver_stp(spikes.begin(), spikes.size(), 0);
         else
             deliver_list(spikes.begin(), spikes.size(), 0);
     } else {
@@ -1231,7 +1271,7 @@ void Trial::step_exact(const int64_t *active, const double *nz) {
             if (k - d < 0) continue;
             const std::vector<int32_t> &h = hist[(k - d) % m.d1];
             if (m.stp)
-                for (int32_t p : h) deliver(p, d, tnow);
+                deliver_stp(h.data(), (int64_t)h.size(), d);
             else
                 deliver_list(h.data(), (int64_t)h.size(), d);
         }
