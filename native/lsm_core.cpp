@@ -533,11 +533,15 @@ void Trial::deliver_stp(const int32_t *list, int64_t cnt, int d) {
     int32_t *__restrict idx = sidx.data();
     const int d1 = m.d1;
     int64_t c = 0;
+    static_assert(DCHUNK == 8, "two 4-lane stores per chunk");
+    const __m128i I03 = _mm_set_epi32(3, 2, 1, 0), I47 = _mm_set_epi32(7, 6, 5, 4);
     for (int64_t q = 0; q < cnt; ++q) {
         const int64_t b = (int64_t)list[q] * d1 + d;
         const int32_t s0 = (int32_t)start[b];
         const int64_t len = start[b + 1] - s0;
-        for (int j = 0; j < DCHUNK; ++j) idx[c + j] = s0 + j;
+        const __m128i S0 = _mm_set1_epi32(s0);
+        _mm_storeu_si128((__m128i *)(idx + c), _mm_add_epi32(S0, I03));
+        _mm_storeu_si128((__m128i *)(idx + c + 4), _mm_add_epi32(S0, I47));
         if (__builtin_expect(len > DCHUNK, 0))
             for (int64_t j = DCHUNK; j < len; ++j) idx[c + j] = s0 + (int32_t)j;
         c += len;
