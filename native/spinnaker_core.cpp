@@ -15,6 +15,8 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <immintrin.h>
+
 #include <algorithm>
 #include <cmath>
 #include <memory>
@@ -32,6 +34,107 @@ namespace py = pybind11;
 namespace {
 
 inline int32_t wrap32(int64_t x) { return (int32_t)(uint32_t)(uint64_t)x; }
+
+// The neuron update of SpinCore::tick_raw for neurons [0, n8) (n8 a multiple of 8), 8 per AVX2 vector:
+// the same int32 results, wrap counts, spikes and spike order as the scalar loop. An int32 add or subtract
+// wraps exactly when the int64 sum does not fit in int32 (the sign test below, also for -INT32_MIN); a
+// s16.15 product p = (int64 a b) >> 15 wraps when p lies outside [-2^46, 2^46) before the shift; the
+// synaptic decay (int64 isyn * uint32 d) >> 32 is the high word of the unsigned product minus d where
+// isyn < 0. A dead neuron keeps every value (its spike byte 0), as in the scalar loop.
+struct SpinArrays {
+    int32_t *v, *tm, *is0, *is1;
+    const int32_t *ioff, *rr, *vrest, *etc, *vth, *vres, *tref, *cur;
+    const uint32_t *dc0, *dc1;
+    const uint8_t *al;
+    int64_t *wr, *ns;
+    uint8_t *spk;
+    int32_t *sl;
+};
+
+__attribute__((target("avx2"))) static inline __m256i ovf_add(__m256i a, __m256i b, __m256i s) {
+    return _mm256_srli_epi32(_mm256_andnot_si256(_mm256_xor_si256(a, b), _mm256_xor_si256(a, s)), 31);
+}
+__attribute__((target("avx2"))) static inline __m256i ovf_sub(__m256i a, __m256i b, __m256i s) {
+    return _mm256_srli_epi32(_mm256_and_si256(_mm256_xor_si256(a, b), _mm256_xor_si256(a, s)), 31);
+}
+// (int64 a b) >> 15 as int32 lanes (wrapped) and its wrap flags (1 per lane)
+__attribute__((target("avx2"))) static inline __m256i mul_s1615(__m256i a, __m256i b, __m256i &wrap) {
+    const __m256i HI = _mm256_set1_epi64x((1LL << 46) - 1), LO = _mm256_set1_epi64x(-(1LL << 46));
+    const __m256i pe = _mm256_mul_epi32(a, b);
+    const __m256i po = _mm256_mul_epi32(_mm256_srli_epi64(a, 32), _mm256_srli_epi64(b, 32));
+    const __m256i q = _mm256_blend_epi32(_mm256_srli_epi64(pe, 15), _mm256_slli_epi64(_mm256_srli_epi64(po, 15), 32), 0xAA);
+    const __m256i oe = _mm256_or_si256(_mm256_cmpgt_epi64(pe, HI), _mm256_cmpgt_epi64(LO, pe));
+    const __m256i oo = _mm256_or_si256(_mm256_cmpgt_epi64(po, HI), _mm256_cmpgt_epi64(LO, po));
+    wrap = _mm256_srli_epi32(_mm256_blend_epi32(oe, oo, 0xAA), 31);
+    return q;
+}
+// (int64 a * uint32 d) >> 32 as int32 lanes
+__attribute__((target("avx2"))) static inline __m256i decay32(__m256i a, __m256i d) {
+    const __m256i pe = _mm256_mul_epu32(a, d);
+    const __m256i po = _mm256_mul_epu32(_mm256_srli_epi64(a, 32), _mm256_srli_epi64(d, 32));
+    const __m256i hi = _mm256_blend_epi32(_mm256_srli_epi64(pe, 32), po, 0xAA);
+    return _mm256_sub_epi32(hi, _mm256_and_si256(_mm256_srai_epi32(a, 31), d));
+}
+
+__attribute__((target("avx2"))) static int64_t spin_update_avx2(const SpinArrays &A, int64_t n8) {
+    const __m256i ONE = _mm256_set1_epi32(1), ZERO = _mm256_setzero_si256();
+    int64_t nsp = 0;
+    for (int64_t i = 0; i < n8; i += 8) {
+        const __m256i alive = _mm256_cmpgt_epi32(_mm256_cvtepu8_epi32(_mm_loadl_epi64((const __m128i *)(A.al + i))), ZERO);
+        const __m256i tm = _mm256_loadu_si256((const __m256i *)(A.tm + i));
+        const __m256i run = _mm256_and_si256(alive, _mm256_cmpgt_epi32(ONE, tm));  // alive and timer <= 0
+        const __m256i is0 = _mm256_loadu_si256((const __m256i *)(A.is0 + i));
+        const __m256i is1 = _mm256_loadu_si256((const __m256i *)(A.is1 + i));
+        const __m256i v0 = _mm256_loadu_si256((const __m256i *)(A.v + i));
+        __m256i c, w;
+        const __m256i I1 = _mm256_sub_epi32(is0, is1);
+        c = ovf_sub(is0, is1, I1);
+        const __m256i io = _mm256_loadu_si256((const __m256i *)(A.ioff + i));
+        const __m256i I2 = _mm256_add_epi32(I1, io);
+        c = _mm256_add_epi32(c, ovf_add(I1, io, I2));
+        const __m256i cu = _mm256_loadu_si256((const __m256i *)(A.cur + i));
+        const __m256i I3 = _mm256_add_epi32(I2, cu);
+        c = _mm256_add_epi32(c, ovf_add(I2, cu, I3));
+        const __m256i m1 = mul_s1615(I3, _mm256_loadu_si256((const __m256i *)(A.rr + i)), w);
+        c = _mm256_add_epi32(c, w);
+        const __m256i vr = _mm256_loadu_si256((const __m256i *)(A.vrest + i));
+        const __m256i alpha = _mm256_add_epi32(m1, vr);
+        c = _mm256_add_epi32(c, ovf_add(m1, vr, alpha));
+        const __m256i diff = _mm256_sub_epi32(alpha, v0);
+        c = _mm256_add_epi32(c, ovf_sub(alpha, v0, diff));
+        const __m256i m2 = mul_s1615(_mm256_loadu_si256((const __m256i *)(A.etc + i)), diff, w);
+        c = _mm256_add_epi32(c, w);
+        const __m256i vn = _mm256_sub_epi32(alpha, m2);
+        c = _mm256_and_si256(_mm256_add_epi32(c, ovf_sub(alpha, m2, vn)), run);
+        __m256i v = _mm256_blendv_epi8(v0, vn, run);
+        // held (alive, timer > 0): timer - 1
+        __m256i t = _mm256_sub_epi32(tm, _mm256_and_si256(_mm256_andnot_si256(run, alive), ONE));
+        if (!_mm256_testz_si256(c, c)) {  // wraps (rare): add the counts to the int64 counters
+            alignas(32) int32_t cc[8];
+            _mm256_store_si256((__m256i *)cc, c);
+            for (int q = 0; q < 8; ++q) A.wr[i + q] += cc[q];
+        }
+        const __m256i vth = _mm256_loadu_si256((const __m256i *)(A.vth + i));
+        const __m256i sp = _mm256_andnot_si256(_mm256_cmpgt_epi32(vth, v), alive);  // alive and v >= v_thresh
+        v = _mm256_blendv_epi8(v, _mm256_loadu_si256((const __m256i *)(A.vres + i)), sp);
+        t = _mm256_blendv_epi8(t, _mm256_loadu_si256((const __m256i *)(A.tref + i)), sp);
+        _mm256_storeu_si256((__m256i *)(A.v + i), v);
+        _mm256_storeu_si256((__m256i *)(A.tm + i), t);
+        unsigned m = (unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(sp));
+        __builtin_memcpy(A.spk + i, &lsm::SPIKE_BYTES.b[m], 8);
+        while (m) {
+            const int q = __builtin_ctz(m);
+            A.sl[nsp++] = (int32_t)(i + q);
+            A.ns[i + q] += 1;
+            m &= m - 1;
+        }
+        const __m256i d0 = decay32(is0, _mm256_loadu_si256((const __m256i *)(A.dc0 + i)));
+        const __m256i d1 = decay32(is1, _mm256_loadu_si256((const __m256i *)(A.dc1 + i)));
+        _mm256_storeu_si256((__m256i *)(A.is0 + i), _mm256_blendv_epi8(is0, d0, alive));
+        _mm256_storeu_si256((__m256i *)(A.is1 + i), _mm256_blendv_epi8(is1, d1, alive));
+    }
+    return nsp;
+}
 
 struct Word {
     int32_t target;    // index in the population
@@ -192,9 +295,20 @@ class SpinCore {
                 rb[i] = 0;
             }
         }
-        // 2. neuron update
-        spikes_.clear();
-        for (int64_t i = 0; i < n; ++i) {
+        // 2. neuron update (AVX2: the neurons in whole vectors of 8, spin_update_avx2; the rest here)
+        int64_t i0 = 0;
+        if (lsm::isa_level() >= 1 && n >= 8) {
+            i0 = n & ~(int64_t)7;
+            spikes_.resize((size_t)i0);
+            const SpinArrays A{v_.data(), timer_.data(), isyn_[0].data(), isyn_[1].data(), i_off_.data(), r_.data(),
+                               v_rest_.data(), exp_tc_.data(), v_thresh_.data(), v_res_.data(), t_refract_.data(), cur,
+                               decay_[0].data(), decay_[1].data(), alive_.data(), wraps_.data(), nspk_.data(), spk,
+                               spikes_.data()};
+            spikes_.resize((size_t)spin_update_avx2(A, i0));
+        } else {
+            spikes_.clear();
+        }
+        for (int64_t i = i0; i < n; ++i) {
             spk[i] = 0;
             if (!alive_[i]) continue;
             if (timer_[i] <= 0) {

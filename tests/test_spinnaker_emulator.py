@@ -173,6 +173,49 @@ def test_saturation_and_wraps_agree(square_pair):
         assert np.array_equal(res[0][3][k], res[1][3][k]), k
 
 
+@pytest.mark.parametrize("n", [29, 64])
+def test_native_core_vectors_and_tail_agree(n):
+    """The C++ core's neuron update runs 8 neurons per AVX2 vector and the rest (n % 8) one by one: with n = 29
+    both parts, with n = 64 vectors only, against the numpy core tick by tick -- spikes, v, the synaptic
+    currents, timers and the wrap, saturation and spike counters, with a tiny C_m (the membrane maths wraps),
+    refractory holds, strong and negative currents and dead neurons."""
+    rng = np.random.default_rng(n)
+    S = 6 * n
+    inh, pre = rng.random(n) < 0.25, rng.integers(0, n, S)
+    spec = LiquidSpec(positions=np.zeros((n, 3)), inhibitory=inh, pre=pre, post=rng.integers(0, n, S),
+                      weight=rng.uniform(5.0, 80.0, S) * np.where(inh[pre], -1.0, 1.0),
+                      delay=rng.choice([2.0, 4.0, 6.0], S), U=np.zeros(S), D=np.zeros(S), F=np.zeros(S),
+                      params=BEE_PARAMS.replace(cm=0.05), i_offset=rng.uniform(13.0, 15.5, n),
+                      v_reset=np.full(n, 13.5))
+    c = _consts(rng.uniform(10.0, 16.0, n), rng.uniform(13.0, 15.5, n), np.full(n, 13.5))
+    d = describe([spec], constants=[c], max_expected_summed_weight=(40.0, 20.0))
+    T = 200
+    cur = noise_currents(rng, T, n, 0, int(D.to_s1615(4.0)))
+    cur[50] = np.iinfo(np.int32).max  # extreme currents: the input sum wraps
+    cur[51] = np.iinfo(np.int32).min
+    alive = rng.random(n) > 0.2
+    out = []
+    for cls in (NumpyCore, NativeCore):
+        core = cls(d, "liquid0")
+        core.reset(core.net.v_init, core.net.i_offset, core.net.v_reset, alive)
+        rows = []
+        for k in range(T):
+            spk = core.tick(np.zeros(0, np.int64), cur[k])
+            st = core.state()
+            rows.append((spk.copy(), *(np.asarray(st[key]).copy() for key in ("v", "isyn_exc", "isyn_inh", "timer"))))
+        out.append((rows, core.counters()))
+    for k, (a, b) in enumerate(zip(out[0][0], out[1][0])):
+        for x, y in zip(a, b):
+            assert np.array_equal(np.asarray(x, np.int64), np.asarray(y, np.int64)), k
+    for key in out[0][1]:
+        assert np.array_equal(out[0][1][key], out[1][1][key]), key
+    counters = out[0][1]
+    assert counters["wraps"].sum() > 0 and counters["spikes"].sum() > 0
+    spikes = np.array([r[0] for r in out[0][0]])
+    assert not spikes[:, ~alive].any() and spikes[:, alive].any()
+    assert (np.array([r[4] for r in out[0][0]]) > 0).any()  # some neurons held
+
+
 def test_ring_buffer_saturates_at_0xffff():
     """Two spikes of weight field 40000 onto one target in one tick: 0xFFFF and one saturation."""
     spec = LiquidSpec(positions=np.zeros((3, 3)), inhibitory=np.zeros(3, bool), pre=[0, 1], post=[2, 2],
