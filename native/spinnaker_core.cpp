@@ -76,6 +76,28 @@ __attribute__((target("avx2"))) static inline __m256i decay32(__m256i a, __m256i
     return _mm256_sub_epi32(hi, _mm256_and_si256(_mm256_srai_epi32(a, 31), d));
 }
 
+// The ring-buffer transfer of SpinCore::tick_raw for neurons [0, n8), 8 per vector: isyn += (int64 (int32)
+// (entry << shift) * uint32 init) >> 32, the wrap counted, the entry cleared (an empty entry adds 0, which
+// never wraps, so no test for it)
+__attribute__((target("avx2"))) static void spin_ring_avx2(uint16_t *rb, int32_t *is, const uint32_t *ini, int shift,
+                                                           int64_t *wr, int64_t n8) {
+    const __m128i SH = _mm_cvtsi32_si128(shift);
+    for (int64_t i = 0; i < n8; i += 8) {
+        const __m256i e = _mm256_sll_epi32(_mm256_cvtepu16_epi32(_mm_loadu_si128((const __m128i *)(rb + i))), SH);
+        const __m256i add = decay32(e, _mm256_loadu_si256((const __m256i *)(ini + i)));
+        const __m256i a = _mm256_loadu_si256((const __m256i *)(is + i));
+        const __m256i r = _mm256_add_epi32(a, add);
+        _mm256_storeu_si256((__m256i *)(is + i), r);
+        _mm_storeu_si128((__m128i *)(rb + i), _mm_setzero_si128());
+        const __m256i c = ovf_add(a, add, r);
+        if (!_mm256_testz_si256(c, c)) {
+            alignas(32) int32_t cc[8];
+            _mm256_store_si256((__m256i *)cc, c);
+            for (int q = 0; q < 8; ++q) wr[i + q] += cc[q];
+        }
+    }
+}
+
 __attribute__((target("avx2"))) static int64_t spin_update_avx2(const SpinArrays &A, int64_t n8) {
     const __m256i ONE = _mm256_set1_epi32(1), ZERO = _mm256_setzero_si256();
     int64_t nsp = 0;
@@ -280,12 +302,14 @@ class SpinCore {
         const int64_t n = n_;
         const uint32_t mask = (uint32_t)(slots_ - 1);
         const uint32_t slot = (uint32_t)t_ & mask;
-        // 1. ring buffers -> synaptic currents
+        // 1. ring buffers -> synaptic currents (AVX2: whole vectors of 8 neurons in spin_ring_avx2)
+        const int64_t n8 = (lsm::isa_level() >= 1) ? (n & ~(int64_t)7) : 0;
         for (int ty = 0; ty < 2; ++ty) {
             uint16_t *rb = ring_.data() + ((size_t)ty * slots_ + slot) * n;
             int32_t *is = isyn_[ty].data();
             const uint32_t *ini = init_[ty].data();
-            for (int64_t i = 0; i < n; ++i) {
+            if (n8) spin_ring_avx2(rb, is, ini, shift_[ty], wraps_.data(), n8);
+            for (int64_t i = n8; i < n; ++i) {
                 const uint32_t v = rb[i];
                 if (v > 0) {
                     const int64_t in = (int64_t)(int32_t)(v << shift_[ty]);
@@ -297,8 +321,8 @@ class SpinCore {
         }
         // 2. neuron update (AVX2: the neurons in whole vectors of 8, spin_update_avx2; the rest here)
         int64_t i0 = 0;
-        if (lsm::isa_level() >= 1 && n >= 8) {
-            i0 = n & ~(int64_t)7;
+        if (n8) {
+            i0 = n8;
             spikes_.resize((size_t)i0);
             const SpinArrays A{v_.data(), timer_.data(), isyn_[0].data(), isyn_[1].data(), i_off_.data(), r_.data(),
                                v_rest_.data(), exp_tc_.data(), v_thresh_.data(), v_res_.data(), t_refract_.data(), cur,
