@@ -690,6 +690,26 @@ py::tuple spin_closed_loop(py::list cores_in, int mode, CArr<double> grid, std::
     return py::make_tuple(command, outputs, spikes, inputs, py::array_t<int64_t>(2, lost));
 }
 
+// spin_noise's conversion for x[0, m4) (m4 a multiple of 4), 4 per AVX2 vector: z = x 32768 rounded half
+// to even (the current rounding mode's nearest, as the scalar code's shift and nearbyint; x is finite),
+// clipped to int32, current = wrap32(wrap32((stdev z) >> 15) + mean)
+__attribute__((target("avx2"))) static void noise_s1615_avx2(const double *x, int64_t m4, int64_t stdev_raw,
+                                                             int64_t mean_raw, int32_t *out) {
+    const __m256d S = _mm256_set1_pd(32768.0), LO = _mm256_set1_pd(-2147483648.0), HI = _mm256_set1_pd(2147483647.0);
+    const __m256i SD = _mm256_set1_epi64x(stdev_raw);
+    const __m128i MEAN = _mm_set1_epi32((int32_t)mean_raw);
+    const __m256i PICK = _mm256_set_epi32(7, 5, 3, 1, 6, 4, 2, 0);
+    for (int64_t i = 0; i < m4; i += 4) {
+        const __m256d v = _mm256_min_pd(_mm256_max_pd(_mm256_round_pd(_mm256_mul_pd(_mm256_loadu_pd(x + i), S),
+                                                                      _MM_FROUND_CUR_DIRECTION), LO), HI);
+        const __m256i z = _mm256_cvtepi32_epi64(_mm256_cvtpd_epi32(v));  // exact: integral, in int32
+        // (stdev z) >> 15, its low 32 bits (a logical shift gives the same low bits)
+        const __m256i p = _mm256_srli_epi64(_mm256_mul_epi32(SD, z), 15);
+        const __m128i lo = _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(p, PICK));
+        _mm_storeu_si128((__m128i *)(out + i), _mm_add_epi32(lo, MEAN));
+    }
+}
+
 // numpy's ziggurat tables and a PCG64 state from Python (checked)
 lsm::NormalStream normal_stream(uint64_t s_hi, uint64_t s_lo, uint64_t i_hi, uint64_t i_lo, const CArr<uint64_t> &ki,
                                 const CArr<double> &wi, const CArr<double> &fi) {
@@ -726,7 +746,9 @@ py::tuple spin_noise(uint64_t s_hi, uint64_t s_lo, uint64_t i_hi, uint64_t i_lo,
         for (int64_t a = 0; a < total; a += CHUNK) {
             const int64_t m = std::min(CHUNK, total - a);
             g.fill(x.data(), m);
-            for (int64_t i = 0; i < m; ++i) {
+            const int64_t m4 = lsm::isa_level() >= 1 ? (m & ~(int64_t)3) : 0;
+            if (m4) noise_s1615_avx2(x.data(), m4, stdev_raw, mean_raw, o + a);
+            for (int64_t i = m4; i < m; ++i) {
                 const double sx = x[i] * 32768.0;
                 // round half to even: the 1.5 * 2^52 shift for |sx| < 2^51 (exact there), else nearbyint
                 double v = std::fabs(sx) < 2251799813685248.0 ? (sx + 6755399441055744.0) - 6755399441055744.0
