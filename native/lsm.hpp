@@ -287,8 +287,6 @@ void check_config(const Model &model, const TrialConfig &cfg);
 
 struct LoopArgs;
 
-// this step's spike list: ascending neuron indices in a buffer of padded(n) + VW slots (the vector
-// loops store whole lanes past the end), no per-step allocation or clearing
 // a synapse's STP state (u, x), the step of its last delivery (STP_NEVER before the first) and its U,
 // in one record: a delivery reads them together
 constexpr int64_t STP_NEVER = INT64_MIN / 4;
@@ -298,6 +296,8 @@ struct StpState {
     double U;
 };
 
+// this step's spike list: ascending neuron indices in a buffer of padded(n) + VW slots (the vector
+// loops store whole lanes past the end), no per-step allocation or clearing
 struct SpikeList {
     std::vector<int32_t> buf;
     int64_t cnt = 0;

@@ -406,10 +406,11 @@ void Trial::add_input(const int64_t *active, double *target) {
     }
 }
 
-// The static synapses of every spike in `list` with delay d: the same additions in the same order as
-// a per-spike loop (pre by pre, each pre's synapses in CSR order), in two passes without unpredictable branches (out-degrees vary around 2,
-// the target array with the pre's type): copy each pre's synapse records as a fixed chunk into one
-// list, then add them in list order. R: SynRec32 or SynRec64 (the model's record type).
+// The static synapses of every spike in `list` with delay d: the same additions in the same order as a
+// per-spike loop (pre by pre, each pre's synapses in CSR order), in two passes without unpredictable
+// branches (out-degrees vary around 2, the target array with the pre's type): copy each pre's synapse
+// records as a fixed chunk into one list, then add them in list order. R: SynRec32 or SynRec64 (the
+// model's record type).
 template <int D1, class R>  // D1 = 1: no delays (bee), 0: any d1
 static inline __attribute__((always_inline)) void deliver_body(const int32_t *list, int64_t cnt, int d, int d1,
                                                                const int64_t *st, const R *rc, R *__restrict out,
