@@ -173,12 +173,24 @@ def test_saturation_and_wraps_agree(square_pair):
         assert np.array_equal(res[0][3][k], res[1][3][k]), k
 
 
+@pytest.mark.parametrize("isa", ["auto", "sse2"])
 @pytest.mark.parametrize("n", [29, 64])
-def test_native_core_vectors_and_tail_agree(n):
-    """The C++ core's neuron update runs 8 neurons per AVX2 vector and the rest (n % 8) one by one: with n = 29
-    both parts, with n = 64 vectors only, against the numpy core tick by tick -- spikes, v, the synaptic
-    currents, timers and the wrap, saturation and spike counters, with a tiny C_m (the membrane maths wraps),
-    refractory holds, strong and negative currents and dead neurons."""
+def test_native_core_vectors_and_tail_agree(n, isa):
+    """The C++ core's neuron update and ring-buffer transfer run 8 neurons per AVX2 vector and the rest (n % 8)
+    one by one (every neuron one by one without AVX2, isa="sse2"): with n = 29 both parts, with n = 64 vectors
+    only, against the numpy core tick by tick -- spikes, v, the synaptic currents, timers and the wrap,
+    saturation and spike counters, with a tiny C_m (the membrane maths wraps), refractory holds, strong and
+    negative currents and dead neurons."""
+    from lsmarm import _kernel
+
+    _kernel.lsm_set_isa(isa)
+    try:
+        _core_agrees_with_numpy(n)
+    finally:
+        _kernel.lsm_set_isa("auto")
+
+
+def _core_agrees_with_numpy(n):
     rng = np.random.default_rng(n)
     S = 6 * n
     inh, pre = rng.random(n) < 0.25, rng.integers(0, n, S)
