@@ -236,7 +236,6 @@ struct Model {
     bool w32 = false;
     std::vector<SynRec32> rec32;
     std::vector<SynRec64> rec64;
-    std::vector<uint32_t> scode;  // the target code of each CSR slot (as the records hold it; + DCHUNK)
     bool stp = false;
     bool reset_redraw = false;  // exact: reset voltage redrawn from U[vr_lo, vr_hi) at every spike
     // exact, Brian 1.4 as it ran (lsmarm.params, refractory "brian1.4"): no hold; a neuron that spiked at

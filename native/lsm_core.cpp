@@ -90,12 +90,10 @@ void Model::build(const int64_t *pre, const int64_t *post_, const double *w_, co
         rec32.assign(S + DCHUNK, SynRec32{0, 0.0f});
     else
         rec64.assign(S + DCHUNK, SynRec64{0, 0, 0.0});
-    scode.assign(S + DCHUNK, 0);
     for (int64_t p = 0; p < n; ++p)
         for (int64_t b = p * d1; b < (p + 1) * d1; ++b)
             for (int64_t q = start[b]; q < start[b + 1]; ++q) {
                 const uint32_t code = (uint32_t)(post[q] + (inh[p] ? padded(n) : 0));
-                scode[q] = code;
                 if (w32)
                     rec32[q] = SynRec32{code, (float)w[q]};
                 else
@@ -475,48 +473,38 @@ void Model::build_stp_table() {
         }
 }
 
-// deliver_stp's updates of the synapses idx[0 .. c) (distinct): exps from the table where `exact` says,
-// else std::exp; the additions into sy in list order
-struct StpArgs {
-    int64_t k;
-    unsigned exact;
-    double tnow, dt;
-    const double *tab, *F, *D, *w;
-    const uint32_t *code;
-    StpState *st;
-    double *sy;
-};
-
-static LSM_INLINE void stp_one(const StpArgs &a, int32_t s, double &eF, double &eD) {
+// deliver_stp's updates of the synapses idx[0 .. c) (distinct), in list order: the exps from the table
+// where `exact` says, else std::exp; each synapse's target code and weight from its delivery record (the
+// model's or the damaged ones; R: SynRec32 or SynRec64)
+template <class R>
+static void stp_updates(const Model &m, const int32_t *__restrict idx, int64_t c, int64_t k, unsigned exact,
+                        const R *__restrict rc, StpState *__restrict st, double *__restrict sy) {
     constexpr int T = Model::STP_TABLE;
-    const StpState &z = a.st[s];
-    const int64_t j = a.k - z.kl;
-    if ((uint64_t)(j - 1) < (uint64_t)T && (a.exact >> j & 1)) {
-        eF = a.tab[(size_t)s * 2 * T + (j - 1)];
-        eD = a.tab[(size_t)s * 2 * T + T + (j - 1)];
-    } else {
-        // never delivered: dtl = inf (the exps are 0)
-        const double dtl = z.kl == STP_NEVER ? std::numeric_limits<double>::infinity() : a.tnow - (double)z.kl * a.dt;
-        eF = std::exp(-dtl / a.F[s]);
-        eD = std::exp(-dtl / a.D[s]);
-    }
-}
-
-static void stp_scalar(const StpArgs &a, const int32_t *__restrict idx, int64_t c) {
+    const double *__restrict tab = m.stp_exp.data();
+    const double dt = m.dt, tnow = (double)k * dt;
     for (int64_t q = 0; q < c; ++q) {
         const int32_t s = idx[q];
+        StpState &z = st[s];
+        const int64_t j = k - z.kl;
         double eF, eD;
-        stp_one(a, s, eF, eD);
-        StpState &z = a.st[s];
+        if ((uint64_t)(j - 1) < (uint64_t)T && (exact >> j & 1)) {
+            eF = tab[(size_t)s * 2 * T + (j - 1)];
+            eD = tab[(size_t)s * 2 * T + T + (j - 1)];
+        } else {
+            // never delivered: dtl = inf (the exps are 0)
+            const double dtl = z.kl == STP_NEVER ? std::numeric_limits<double>::infinity() : tnow - (double)z.kl * dt;
+            eF = std::exp(-dtl / m.F[s]);
+            eD = std::exp(-dtl / m.D[s]);
+        }
         const double Uu = z.U;
         double u = Uu + (z.u - Uu) * eF;
         double x = 1.0 + (z.x - 1.0) * eD;
-        a.sy[a.code[s]] += a.w[s] * u * x;
+        sy[rc[s].code] += rc[s].weight() * u * x;
         x = x * (1.0 - u);
         u = u + Uu * (1.0 - u);
         z.u = u;
         z.x = x;
-        z.kl = a.k;
+        z.kl = k;
     }
 }
 
@@ -554,11 +542,12 @@ void Trial::deliver_stp(const int32_t *list, int64_t cnt, int d) {
     if (!m.stp_exp.empty())
         for (int j = 1; j <= T; ++j)
             if (k >= j && tnow - (double)(k - j) * dt == (double)j * dt) exact |= 1u << j;
-    const StpArgs a{k, exact, tnow, dt, m.stp_exp.data(), m.F.data(), m.D.data(), w, m.scode.data(), stp.data(),
-                    syn.data()};
     // (4 synapses per AVX2 vector, their records transposed in and out, was slower: 1.60-1.81 against
     // 1.50-1.54 ms per chapter-3 bench trial)
-    stp_scalar(a, idx, c);
+    if (m.w32)
+        stp_updates(m, idx, c, k, exact, rec32, stp.data(), syn.data());
+    else
+        stp_updates(m, idx, c, k, exact, rec64, stp.data(), syn.data());
 }
 
 // the filter feed of the loops that do not feed it themselves: x = x * fdecay, then + 1 for this

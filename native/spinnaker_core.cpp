@@ -76,6 +76,14 @@ __attribute__((target("avx2"))) static inline __m256i decay32(__m256i a, __m256i
     return _mm256_sub_epi32(hi, _mm256_and_si256(_mm256_srai_epi32(a, 31), d));
 }
 
+// 8 lanes' wrap counts c added to the int64 counters wr[0 .. 8) (wraps are rare: nothing to do mostly)
+__attribute__((target("avx2"))) static inline void add_wraps(int64_t *wr, __m256i c) {
+    if (_mm256_testz_si256(c, c)) return;
+    alignas(32) int32_t cc[8];
+    _mm256_store_si256((__m256i *)cc, c);
+    for (int q = 0; q < 8; ++q) wr[q] += cc[q];
+}
+
 // The ring-buffer transfer of SpinCore::tick_raw for neurons [0, n8), 8 per vector: isyn += (int64 (int32)
 // (entry << shift) * uint32 init) >> 32, the wrap counted, the entry cleared (an empty entry adds 0, which
 // never wraps, so no test for it)
@@ -89,12 +97,7 @@ __attribute__((target("avx2"))) static void spin_ring_avx2(uint16_t *rb, int32_t
         const __m256i r = _mm256_add_epi32(a, add);
         _mm256_storeu_si256((__m256i *)(is + i), r);
         _mm_storeu_si128((__m128i *)(rb + i), _mm_setzero_si128());
-        const __m256i c = ovf_add(a, add, r);
-        if (!_mm256_testz_si256(c, c)) {
-            alignas(32) int32_t cc[8];
-            _mm256_store_si256((__m256i *)cc, c);
-            for (int q = 0; q < 8; ++q) wr[i + q] += cc[q];
-        }
+        add_wraps(wr + i, ovf_add(a, add, r));
     }
 }
 
@@ -131,11 +134,7 @@ __attribute__((target("avx2"))) static int64_t spin_update_avx2(const SpinArrays
         __m256i v = _mm256_blendv_epi8(v0, vn, run);
         // held (alive, timer > 0): timer - 1
         __m256i t = _mm256_sub_epi32(tm, _mm256_and_si256(_mm256_andnot_si256(run, alive), ONE));
-        if (!_mm256_testz_si256(c, c)) {  // wraps (rare): add the counts to the int64 counters
-            alignas(32) int32_t cc[8];
-            _mm256_store_si256((__m256i *)cc, c);
-            for (int q = 0; q < 8; ++q) A.wr[i + q] += cc[q];
-        }
+        add_wraps(A.wr + i, c);
         const __m256i vth = _mm256_loadu_si256((const __m256i *)(A.vth + i));
         const __m256i sp = _mm256_andnot_si256(_mm256_cmpgt_epi32(vth, v), alive);  // alive and v >= v_thresh
         v = _mm256_blendv_epi8(v, _mm256_loadu_si256((const __m256i *)(A.vres + i)), sp);

@@ -130,6 +130,25 @@ def test_exact_stp_matches_reference_1000_steps(brian_era_spec, code3, rule):
     np.testing.assert_array_equal(r2.v, ref_v)
 
 
+def test_exact_stp_with_damage_matches_reference(brian_era_spec, code3):
+    """STP delivery takes each synapse's weight from the trial's delivery records: cut synapses deliver 0 and
+    dead neurons stay silent, as the numpy reference computes them (v bit for bit)."""
+    spec = brian_era_spec
+    T = 300
+    act = arm_inputs(code3, T)
+    rng = np.random.default_rng(8)
+    dmg = Damage(synapse_alive=drop_synapses(spec, 0.3, rng), neuron_alive=kill_neurons(spec, 40, rng))
+    c, noise = constants_and_noise(spec, 6, T)
+    resets = draw_resets(6, T, spec.n, spec.params.v_reset)
+    ref_spk, ref_v = step_trial(spec, code3, act, c, noise, damage=dmg, reset_draws=resets)
+    b = NativeBackend(spec, code3)
+    b.reset(TrialSetup(seed=6, constants=c, noise=noise, reset_draws=resets, damage=dmg))
+    r = b.run(act, record_v=True)
+    assert ref_spk.mean() > 0.01
+    np.testing.assert_array_equal(r.spikes, ref_spk)
+    np.testing.assert_array_equal(r.v, ref_v)
+
+
 def test_exact_without_stp_and_fixed_reset(bee_spec, code):
     spec = bee_spec.replace(semantics="exact", delay=np.full(bee_spec.n_synapses, 2.0))  # 1 step delays
     T = 300
