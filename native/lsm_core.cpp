@@ -597,7 +597,11 @@ void Trial::advance(const int64_t *active, double *frow, bool *srow) {
             fed = step_bee(active, nz, frow, srow);
             break;
         case EXACT:
+            // its loops feed the filter (not the rows)
             step_exact(active, nz);
+            if (frow) std::copy(fx.data(), fx.data() + M->n, frow);
+            if (srow) spike_row(srow);
+            fed = true;
             break;
         default:
             step_spinnaker(active, nz);
@@ -766,12 +770,15 @@ inline int64_t bee_body(const LoopArgs &a) {
     return cnt;
 }
 
+// (exact_body and b14_body also feed the membrane filter: feed_pass's x = x * fdecay, then + 1 where the
+// neuron spiked, the same operations on every padded lane, so the same values)
 template <int W, class Sink = FlagSink, bool ALL = false>
 inline int64_t exact_body(const LoopArgs &a) {
     int64_t cnt = 0;
     // local copies: the lane stores (memcpy) may alias anything, so members of `a` would be reloaded
     // (no v_reset or tref here: exact resets and holds after delivery, in step_exact)
     double *const __restrict v_ = a.v, *const __restrict t_ = a.t, *const __restrict ie_ = a.ie, *const __restrict ii_ = a.ii;
+    double *const __restrict fx_ = a.fx;
     const double *const io_ = a.io, *const nz_ = a.nz;
     const int64_t *const am_ = a.am;
     const int64_t np = a.np;
@@ -779,7 +786,8 @@ inline int64_t exact_body(const LoopArgs &a) {
     typedef typename L::d d;
     typedef typename L::m m;
     const d PMM = L::bc(a.c[0]), PME = L::bc(a.c[1]), PMI = L::bc(a.c[2]), PMC = L::bc(a.c[3]), PEE = L::bc(a.c[4]),
-            PII = L::bc(a.c[5]), VTH = L::bc(a.vth), VREST = L::bc(a.vrest), ZERO = L::bc(0.0);
+            PII = L::bc(a.c[5]), VTH = L::bc(a.vth), VREST = L::bc(a.vrest), ZERO = L::bc(0.0),
+            FD = L::bc(a.fdecay), ONE = L::bc(1.0);
     for (int64_t i = 0; i < np; i += W) {
         const m al = ALL ? L::ones() : L::ldm(am_ + i);
         const d v0 = L::ld(v_ + i), e = L::ld(ie_ + i), h = L::ld(ii_ + i), t0 = L::ld(t_ + i);
@@ -791,17 +799,20 @@ inline int64_t exact_body(const LoopArgs &a) {
         L::st(t_ + i, al ? ZERO : t0);
         L::st(ie_ + i, al ? e * PEE : e);
         L::st(ii_ + i, al ? h * PII : h);
+        const d x = L::ld(fx_ + i) * FD;
+        L::st(fx_ + i, spk ? x + ONE : x);
         Sink::put(a, i, spk, cnt);
     }
     return cnt;
 }
 
 // "exact" with Brian 1.4's refractoriness as it ran (step_exact): every live neuron integrates, a spike
-// needs v > v_thresh and next_allowed (the timer array) <= t; an allowed spike sets next_allowed = t + gap
+// needs v > v_thresh and next_allowed (the timer array) <= t; an allowed spike sets next_allowed = t + gap.
 template <int W, class Sink = FlagSink, bool ALL = false>
 inline int64_t b14_body(const LoopArgs &a) {
     int64_t cnt = 0;
     double *const __restrict v_ = a.v, *const __restrict t_ = a.t, *const __restrict ie_ = a.ie, *const __restrict ii_ = a.ii;
+    double *const __restrict fx_ = a.fx;
     const double *const io_ = a.io, *const nz_ = a.nz;
     const int64_t *const am_ = a.am;
     const int64_t np = a.np;
@@ -809,7 +820,8 @@ inline int64_t b14_body(const LoopArgs &a) {
     typedef typename L::d d;
     typedef typename L::m m;
     const d PMM = L::bc(a.c[0]), PME = L::bc(a.c[1]), PMI = L::bc(a.c[2]), PMC = L::bc(a.c[3]), PEE = L::bc(a.c[4]),
-            PII = L::bc(a.c[5]), VTH = L::bc(a.vth), VREST = L::bc(a.vrest), TS = L::bc(a.ts), NEXT = L::bc(a.ts + a.gap);
+            PII = L::bc(a.c[5]), VTH = L::bc(a.vth), VREST = L::bc(a.vrest), TS = L::bc(a.ts), NEXT = L::bc(a.ts + a.gap),
+            FD = L::bc(a.fdecay), ONE = L::bc(1.0);
     for (int64_t i = 0; i < np; i += W) {
         const m al = ALL ? L::ones() : L::ldm(am_ + i);
         const d v0 = L::ld(v_ + i), e = L::ld(ie_ + i), h = L::ld(ii_ + i), t0 = L::ld(t_ + i);
@@ -819,6 +831,8 @@ inline int64_t b14_body(const LoopArgs &a) {
         L::st(ie_ + i, al ? e * PEE : e);
         L::st(ii_ + i, al ? h * PII : h);
         L::st(t_ + i, spk ? NEXT : t0);
+        const d x = L::ld(fx_ + i) * FD;
+        L::st(fx_ + i, spk ? x + ONE : x);
         Sink::put(a, i, spk, cnt);
     }
     return cnt;
@@ -1193,10 +1207,46 @@ LoopArgs Trial::loop_args(const double *nz, double *frow, bool *srow) {
     return a;
 }
 
+// the spiking lanes' offsets of each 4-lane mask (bit q = lane q), packed to the front, and their count
+struct Compress4 {
+    alignas(16) int32_t idx[16][4];
+    int cnt[16];
+    Compress4() {
+        for (int m = 0; m < 16; ++m) {
+            int c = 0;
+            for (int q = 0; q < 4; ++q) idx[m][q] = 0;
+            for (int q = 0; q < 4; ++q)
+                if (m >> q & 1) idx[m][c++] = q;
+            cnt[m] = c;
+        }
+    }
+};
+static const Compress4 COMPRESS4;
+
+// the same list as the scalar loop (the flags are 0 or all ones): 4 flags per step, their indices written
+// 4 at a time (the lanes past the count are overwritten by the next store; out has padded(n) entries and i
+// + 4 <= padded(n))
+__attribute__((target("avx2"))) static int64_t collect_avx2(const int64_t *__restrict f, int64_t np_,
+                                                             int32_t *__restrict out) {
+    int64_t cnt = 0;
+    for (int64_t i = 0; i < np_; i += 4) {
+        const int m = _mm256_movemask_pd(_mm256_castsi256_pd(_mm256_loadu_si256((const __m256i *)(f + i))));
+        const __m128i ix = _mm_add_epi32(_mm_set1_epi32((int32_t)i), _mm_load_si128((const __m128i *)COMPRESS4.idx[m]));
+        _mm_storeu_si128((__m128i *)(out + cnt), ix);
+        cnt += COMPRESS4.cnt[m];
+    }
+    return cnt;
+}
+
 void Trial::collect_spikes() {
     const int64_t np_ = padded(M->n);
     int32_t *out = spikes.buf.data();
     const int64_t *f = sflag.data();
+    static_assert(VW % 4 == 0, "collect_avx2 takes 4 lanes at a time");
+    if (isa_level() >= 1) {
+        spikes.cnt = collect_avx2(f, np_, out);
+        return;
+    }
     int64_t cnt = 0;
     for (int64_t i = 0; i < np_; ++i) {
         out[cnt] = (int32_t)i;
