@@ -293,10 +293,15 @@ def _floor_fn(case: str, trials: int = 1, threads: int = 1) -> Callable:
 # the physical limit: counts x unit costs
 
 
+STP_UNIT = "stp_update"
+"""The unit cost of one delivery through a Tsodyks-Markram synapse (``_kernel.unit_stp``)."""
+
+
 def trial_counts(spec, code, spikes: np.ndarray, active: np.ndarray | None, filtered: bool = True,
                  readout_outputs: int = 0, gram_rows: int = 0, targets: int = 0) -> dict:
     """What one trial of one liquid does, counted: ``draws`` and ``updates`` (steps x neurons), ``deliveries``
-    (every spike's out-synapses: ``spikes.sum(0) @ out-degree``), ``inputs`` (the synapses of every active
+    (every spike's out-synapses: ``spikes.sum(0) @ out-degree``; ``stp`` instead when the liquid's synapses are
+    Tsodyks-Markram ones, each delivery an update of u and x besides the add), ``inputs`` (the synapses of every active
     input's projection), ``macs``: the membrane filter (steps x neurons, when ``filtered``), a readout of
     ``readout_outputs`` outputs (steps x neurons x outputs) and a training trial's accumulation of ``gram_rows``
     rows (X'X's upper triangle, N (N + 1) / 2 per row, and X'y, N x ``targets`` per row).
@@ -306,16 +311,19 @@ def trial_counts(spec, code, spikes: np.ndarray, active: np.ndarray | None, filt
     T, N = spikes.shape
     outdeg = np.bincount(np.asarray(spec.pre), minlength=N)
     deliveries = int(spikes.sum(0).astype(np.int64) @ outdeg.astype(np.int64))
+    stp = deliveries if getattr(spec, "stp", False) else 0
     inputs = 0
     if active is not None and code is not None:
         fan = np.diff(code.projection(spec.inhibitory).start)
         a = np.asarray(active).ravel()
         inputs = int(fan[a[a >= 0]].sum())
     macs = T * N * (int(bool(filtered)) + int(readout_outputs)) + int(gram_rows) * (N * (N + 1) // 2 + N * int(targets))
-    return {"draws": T * N, "updates": T * N, "deliveries": deliveries, "inputs": inputs, "macs": macs}
+    return {"draws": T * N, "updates": T * N, "deliveries": deliveries - stp, "inputs": inputs, "macs": macs,
+            "stp": stp}
 
 
-COUNT_UNITS = {"draws": "draw", "updates": "update", "deliveries": "delivery", "inputs": "input", "macs": "mac"}
+COUNT_UNITS = {"draws": "draw", "updates": "update", "deliveries": "delivery", "inputs": "input", "macs": "mac",
+               "stp": STP_UNIT}
 """Which unit cost each count is charged at."""
 
 
@@ -347,11 +355,33 @@ def _count_closed(ctx, L, mode, steps) -> tuple:
     return _sum_counts(parts), [(s, spk, act) for s, spk in zip(specs, res.spikes)]
 
 
+def _count_ch3(ctx) -> tuple:
+    """Counts of one chapter-3 bench trial (seed 0), stepped through the host loop on the native backend (the
+    same spikes as the kernel's torque loop) to have every step's active inputs; a readout of 2 outputs. The
+    arm (two RK4 substeps of the planar dynamics per step, a few hundred operations) is left out."""
+    from .backends.hostloop import HostLoop
+    from .backends.protocol import TrialSetup
+
+    spec, task = ctx.chapter3()
+    loop = HostLoop([spec], task)
+    sim = _native()(spec, task.code)
+    sim.reset(TrialSetup(seed=0))
+    act, spk = [], []
+    for k in range(task.steps):
+        a = loop.active(k)[0]
+        act.append(a)
+        spk.append(np.asarray(sim.step(a), dtype=bool))
+        loop.step(k, [sim.read_filter()])
+    act, spk = np.array(act), np.array(spk)
+    return trial_counts(spec, task.code, spk, act, True, readout_outputs=2), [(spec, spk, act)]
+
+
 LIMITS: dict = {
     "open_loop_1000": lambda ctx: _count_open(ctx, ctx.specs(1)[0]),
     "open_loop_1000_spikes": lambda ctx: _count_open(ctx, ctx.specs(1)[0], filtered=False),
     "closed_single_1000": lambda ctx: _count_closed(ctx, 1, "single", 1000),
     "closed_parallel5_2000": lambda ctx: _count_closed(ctx, 5, "parallel", 2000),
+    "closed_ch3_250": _count_ch3,
     "train_trial_1000": lambda ctx: _count_open(ctx, ctx.specs(1)[0], gram_rows=999, targets=4),
     **{f"scale_open_{n}": (lambda ctx, n=n: _count_open(ctx, ctx.maass(n))) for n in SCALE_NEURONS},
     **{f"scale_parallel_{L}": (lambda ctx, L=L: _count_closed(ctx, L, "parallel", 2000)) for L in SCALE_LIQUIDS},
@@ -359,6 +389,7 @@ LIMITS: dict = {
 """case -> counts(ctx) returning (counts of one trial, [(spec, spike raster, active inputs)] of its liquids)."""
 
 UNITS = ("draw", "update", "delivery", "input", "mac")
+"""The unit costs every limit row has; a case whose liquid has STP synapses also has :data:`STP_UNIT`."""
 MAC_SIDE = 512
 
 
@@ -375,7 +406,8 @@ def _wall(_result) -> None:
 
 
 def unit_fns(ctx, rasters: list, seed: int = 0) -> dict:
-    """{unit: (callable, units per call)} of the unit costs of :data:`UNITS` and ``numpy_draw``. A callable
+    """{unit: (callable, units per call)} of the unit costs of :data:`UNITS`, ``numpy_draw`` and, when the first
+    liquid has STP synapses, :data:`STP_UNIT` (its synapses and that trial's spikes). A callable
     returns None (timed from outside) or the seconds its work took, timed in the kernel (the argument checks
     left out). ``rasters`` [(spec, spikes, active)]: the delivery units run over the first liquid's out-lists
     with that trial's spikes and over the input projection with its active inputs."""
@@ -409,7 +441,7 @@ def unit_fns(ctx, rasters: list, seed: int = 0) -> dict:
         for _ in range(draws // (rows * n)):
             _kernel.lsm_draw_noise(next(counter), rows, n, 1.0)
 
-    return {
+    units = {
         "draw": (kernel_draws, draws),
         "update": (lambda: _kernel.unit_update(v0, io, noise, vr, 1000, 2.0 / 30.0, 2.0 / 30.0, 15.0, 2,
                                                0.513, 0.716)[0], n * 1000),
@@ -418,11 +450,20 @@ def unit_fns(ctx, rasters: list, seed: int = 0) -> dict:
         "mac": (lambda: _wall(A @ B), MAC_SIDE ** 3),
         "numpy_draw": (lambda: _wall(rng.standard_normal(draws)), draws),
     }
+    if getattr(spec, "stp", False):
+        order = np.argsort(np.asarray(spec.pre), kind="stable")
+        tm = [np.asarray(getattr(spec, k), np.float64)[order] for k in ("U", "D", "F")]
+        steps, pres = np.nonzero(np.asarray(spk))
+        per_call = max(int(np.diff(rec[0])[pres].sum()), 1)
+        reps = max(1, 200_000 // per_call)
+        units[STP_UNIT] = (lambda: _kernel.unit_stp(*rec, *tm, pres.astype(np.int64), steps.astype(np.int64),
+                                                    float(spec.params.dt), N, reps)[0], per_call * reps)
+    return units
 
 
 def limit_ms(counts: dict, unit_ns: dict) -> float:
-    """The physical limit of a trial: sum of counts x unit costs (ns), in ms."""
-    return sum(float(counts[c]) * float(unit_ns[u]) for c, u in COUNT_UNITS.items()) / 1e6
+    """The physical limit of a trial: sum of counts x unit costs (ns), in ms (a count of 0 needs no unit cost)."""
+    return sum(float(counts[c]) * float(unit_ns[u]) for c, u in COUNT_UNITS.items() if counts.get(c, 0)) / 1e6
 
 
 # --------------------------------------------------------------------------------------------------
@@ -580,7 +621,7 @@ def _run_benchmarks(backends, cases, runs, slow_runs) -> list:
                     records.append({"case": case, "backend": "limit", "ms_per_trial": lim, "min": None, "max": None,
                                     "runs": n_runs, "floor_ratio": None, "counts": counts, "unit_ns": unit_ns,
                                     "note": "counts x unit costs: " + ", ".join(
-                                        f"{u} {unit_ns[u]:.3g} ns" for u in UNITS)})
+                                        f"{u} {unit_ns[u]:.3g} ns" for u in (*UNITS, STP_UNIT) if u in unit_ns)})
             else:
                 rec = _record(case, be, _time(fn, n_runs))
             if case in TARGETS_MS:

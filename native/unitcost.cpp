@@ -5,13 +5,18 @@
 //                 in AVX2 where the CPU has it, else scalar.
 //   unit_deliver: the scattered adds acc[post[j]] += weight[j] of every synapse of every listed spike, in
 //                 order (a compressed out-list per neuron, as the kernel delivers).
-// Both return (seconds, result array): the result lets a test check the work against numpy bit for bit.
+//   unit_stp:     the same delivery through Tsodyks-Markram synapses (thesis section 2.3.7): per synapse the
+//                 decays of u and x since its last update looked up in a per-synapse table (the kernel's
+//                 table of 4 steps; a gap outside 1..4 steps is clamped into it, so no exp is ever called),
+//                 u and x updated, acc[post] += weight u x, the state written back.
+// All return (seconds, result array): the result lets a test check the work against numpy bit for bit.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 
 #include <immintrin.h>
 
 #include <algorithm>
+#include <cmath>
 #include <chrono>
 #include <cstdint>
 #include <stdexcept>
@@ -65,6 +70,14 @@ void update_pass_base(int64_t n, double *v, double *t, double *ie, double *ii, c
                       const double *vr, double leak, double gain, double thresh, double hold, double de, double di) {
     update_pass<0>(n, v, t, ie, ii, io, nz, vr, leak, gain, thresh, hold, de, di);
 }
+
+// one synapse's Tsodyks-Markram state (the kernel's StpState layout: u, x, last step, U)
+struct Tm {
+    double u, x;
+    int64_t kl;
+    double U;
+};
+constexpr int TM_TABLE = 4;
 
 using Clock = std::chrono::steady_clock;
 using F64 = py::array_t<double, py::array::c_style | py::array::forcecast>;
@@ -151,4 +164,76 @@ void register_unitcost(py::module_ &m) {
         py::arg("start"), py::arg("post"), py::arg("weight"), py::arg("spikes"), py::arg("n"), py::arg("reps") = 1,
         "Bench unit cost: `reps` times, acc[post[j]] += weight[j] for j in start[i]..start[i+1] of every i in "
         "`spikes`, in order; returns (seconds, (n,) acc).");
+
+    m.def(
+        "unit_stp",
+        [](I64 start, I64 post, F64 weight, F64 U, F64 D, F64 F, I64 spikes, I64 steps, double dt, int64_t n,
+           int64_t reps) {
+            const int64_t pre_n = start.size() - 1, S = post.size();
+            need(start.ndim() == 1 && pre_n >= 1, "start must be a (neurons + 1,) array");
+            need(weight.size() == S && U.size() == S && D.size() == S && F.size() == S,
+                 "post, weight, U, D and F must have the same length");
+            need(spikes.size() == steps.size(), "spikes and steps must have the same length");
+            need(n >= 1, "n must be >= 1");
+            need(dt > 0, "dt must be > 0");
+            need(reps >= 1 && reps <= (int64_t)1 << 20, "reps must be in [1, 2**20]");
+            const int64_t *ps = start.data(), *pp = post.data(), *sp = spikes.data(), *sk = steps.data();
+            const double *pw = weight.data(), *pU = U.data(), *pD = D.data(), *pF = F.data();
+            need(ps[0] == 0 && ps[pre_n] == S, "start must run from 0 to len(post)");
+            for (int64_t i = 0; i < pre_n; ++i) need(ps[i] <= ps[i + 1], "start must not decrease");
+            for (int64_t j = 0; j < S; ++j) {
+                need(pp[j] >= 0 && pp[j] < n, "post must be in [0, n)");
+                need(pD[j] > 0 && pF[j] > 0, "D and F must be > 0");
+            }
+            for (py::ssize_t s = 0; s < spikes.size(); ++s) need(sp[s] >= 0 && sp[s] < pre_n, "spikes must be in [0, neurons)");
+            const int64_t T = TM_TABLE, nsp = spikes.size();
+            std::vector<double> tab((size_t)S * 2 * T);
+            for (int64_t j = 0; j < S; ++j)
+                for (int64_t q = 1; q <= T; ++q) {
+                    tab[(size_t)j * 2 * T + q - 1] = std::exp(-(double)q * dt / pF[j]);
+                    tab[(size_t)j * 2 * T + T + q - 1] = std::exp(-(double)q * dt / pD[j]);
+                }
+            std::vector<Tm> st((size_t)S);
+            for (int64_t j = 0; j < S; ++j) st[(size_t)j] = Tm{pU[j], 1.0, -T, pU[j]};
+            // the updates as one flat list (synapse, step), made before the clock starts: the timed loop is the
+            // update alone
+            std::vector<int64_t> js, ks;
+            for (int64_t s = 0; s < nsp; ++s)
+                for (int64_t j = ps[sp[s]]; j < ps[sp[s] + 1]; ++j) {
+                    js.push_back(j);
+                    ks.push_back(sk[s]);
+                }
+            const int64_t C = (int64_t)js.size();
+            const int64_t *pj = js.data(), *pk = ks.data();
+            std::vector<double> acc(n, 0.0);
+            double seconds;
+            {
+                py::gil_scoped_release rel;
+                const auto t0 = Clock::now();
+                for (int64_t r = 0; r < reps; ++r)
+                    for (int64_t q = 0; q < C; ++q) {
+                        const int64_t j = pj[q], k = pk[q];
+                        Tm &z = st[(size_t)j];
+                        const int64_t g = std::min(std::max(k - z.kl, (int64_t)1), T);
+                        const double eF = tab[(size_t)j * 2 * T + g - 1], eD = tab[(size_t)j * 2 * T + T + g - 1];
+                        const double Uu = z.U;
+                        double u = Uu + (z.u - Uu) * eF;
+                        double x = 1.0 + (z.x - 1.0) * eD;
+                        acc[pp[j]] += pw[j] * u * x;
+                        x = x * (1.0 - u);
+                        u = u + Uu * (1.0 - u);
+                        z.u = u;
+                        z.x = x;
+                        z.kl = k;
+                    }
+                seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+            }
+            return py::make_tuple(seconds, py::array_t<double>((py::ssize_t)n, acc.data()));
+        },
+        py::arg("start"), py::arg("post"), py::arg("weight"), py::arg("U"), py::arg("D"), py::arg("F"), py::arg("spikes"),
+        py::arg("steps"), py::arg("dt"), py::arg("n"), py::arg("reps") = 1,
+        "Bench unit cost: `reps` times, every synapse j in start[i]..start[i+1] of every spike i (at step steps[s]) "
+        "through its Tsodyks-Markram state (u, x decayed by exp(-g dt / F), exp(-g dt / D), g the steps since its "
+        "last update clamped to [1, 4]; acc[post[j]] += weight[j] u x; then x *= 1 - u, u += U (1 - u)), in order; "
+        "returns (seconds, (n,) acc).");
 }

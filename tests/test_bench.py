@@ -1,6 +1,7 @@
 """make bench's report: the records every row must carry (the numbers are not asserted)."""
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -99,6 +100,54 @@ def test_unit_deliver_adds_every_listed_spike_s_synapses_in_order():
         _kernel.unit_deliver(start, post, weight, fired, 3, 1)
     with pytest.raises(ValueError, match="spikes must be"):
         _kernel.unit_deliver(start, post, weight, np.array([4]), 4, 1)
+
+
+def test_unit_stp_is_the_numpy_tsodyks_markram_update_bit_for_bit():
+    from lsmarm import _kernel
+
+    spec = _tiny_spec()
+    start, post, weight = bench._csr(spec.pre, spec.post, spec.weight, 4)
+    U, D, F = np.array([0.5, 0.05, 0.3, 0.2, 0.6]), np.array([1.1, 125.0, 0.7, 3.0, 50.0]), np.array([0.05, 120.0, 2.0, 9.0, 1.0])
+    fired, steps = np.array([0, 3, 3, 2, 0, 1, 3]), np.array([0, 0, 1, 1, 2, 2, 9])
+    dt, reps = 2.0, 2
+    seconds, acc = _kernel.unit_stp(start, post, weight, U, D, F, fired, steps, dt, 4, reps)
+    u, x, kl = U.copy(), np.ones(5), np.full(5, -4)
+    ref = np.zeros(4)
+    for _ in range(reps):
+        for i, k in zip(fired, steps):
+            for j in np.nonzero(spec.pre == i)[0]:  # in creation order (the CSR order of a pre)
+                g = min(max(k - kl[j], 1), 4)
+                # math.exp: the C library's exp, as the kernel's std::exp (numpy's may differ in the last bit)
+                uj = U[j] + (u[j] - U[j]) * math.exp(-float(g) * dt / F[j])
+                xj = 1.0 + (x[j] - 1.0) * math.exp(-float(g) * dt / D[j])
+                ref[spec.post[j]] += spec.weight[j] * uj * xj
+                x[j], u[j], kl[j] = xj * (1.0 - uj), uj + U[j] * (1.0 - uj), k
+    assert seconds >= 0 and np.array_equal(acc, ref)
+    with pytest.raises(ValueError, match="D and F must be > 0"):
+        _kernel.unit_stp(start, post, weight, U, D, 0 * F, fired, steps, dt, 4, 1)
+    with pytest.raises(ValueError, match="spikes and steps"):
+        _kernel.unit_stp(start, post, weight, U, D, F, fired, steps[:3], dt, 4, 1)
+
+
+def test_chapter3_limit_counts_every_delivery_as_an_stp_update():
+    ctx = bench.Context()
+    counts, rasters = bench.LIMITS["closed_ch3_250"](ctx)
+    (spec, spk, act), = rasters
+    assert spec.stp and spk.shape == (250, 600) and act.shape == (250, 6)
+    assert counts["draws"] == counts["updates"] == 250 * 600
+    assert counts["deliveries"] == 0
+    assert counts["stp"] == int(spk.sum(0) @ np.bincount(spec.pre, minlength=600)) > 0
+    assert counts["inputs"] > 0 and counts["macs"] == 250 * 600 * (1 + 2)
+    # the host loop's spikes are the kernel's torque loop's (the same trial, seed 0)
+    from lsmarm.backends.protocol import TrialSetup
+
+    spec2, task = ctx.chapter3()
+    res = bench._native().closed_loop([spec2], task, [TrialSetup(seed=0)], record_spikes=True)
+    assert np.array_equal(np.asarray(res.spikes[0], bool), spk)
+    units = bench.unit_fns(ctx, rasters)
+    assert bench.STP_UNIT in units and units[bench.STP_UNIT][1] > 0
+    unit = {u: 1.0 for u in (*bench.UNITS, bench.STP_UNIT)}
+    assert bench.limit_ms(counts, unit) == sum(counts.values()) / 1e6
 
 
 def test_bench_limit_and_scaling_rows(tmp_path):
