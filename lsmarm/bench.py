@@ -9,11 +9,13 @@ it writes), in the same binary (:func:`lsmarm.backends.native.floor_ms`).
 
 The physical limit of a case (a ``limit`` row, :data:`LIMITS`): per trial, the counts of what it has to do
 (Gaussian draws, neuron updates, synaptic deliveries including the input projection's, multiply-adds of the
-membrane filter, the readout and a training trial's X'X and X'y), counted on one trial of the case, times the
+membrane filter, the readout and a training trial's X'X and X'y; for a liquid with Tsodyks-Markram synapses,
+chapter 3's, its deliveries are STP updates), counted on one trial of the case, times the
 unit cost of each, timed interleaved with the case's trials in the same run: a draw of the kernel's own
 noise generator, one neuron of a branch-free AVX2 LIF pass (``_kernel.unit_update``), one scattered synaptic
-add (``_kernel.unit_deliver`` over the liquid's out-lists and a trial's spikes) and one multiply-add of a
-512 x 512 BLAS matrix product (one thread). ``limit_ratio`` is the native row over its limit: how close to what
+add (``_kernel.unit_deliver`` over the liquid's out-lists and a trial's spikes), one multiply-add of a
+512 x 512 BLAS matrix product (one thread) and one STP update (``_kernel.unit_stp``: u and x decayed from a
+per-synapse table, the weighted add, the state written back, over that trial's updates as one flat list). ``limit_ratio`` is the native row over its limit: how close to what
 the machine can do the case runs. ``numpy_draw_ratio`` is the native row over what numpy takes to draw the
 trial's Gaussian numbers (``standard_normal``, timed alongside: issue #22's yardstick).
 
