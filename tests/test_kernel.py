@@ -252,15 +252,20 @@ def _require_isa(isa: str) -> None:
 
 @pytest.mark.parametrize("isa", ["avx2", "avx512"])
 def test_instruction_sets_identical(bee_spec, brian_era_spec, code, code3, isa):
-    """The ``isa`` paths give the SSE2 paths' bits: open loop in every semantics, and a closed loop."""
+    """The ``isa`` paths give the SSE2 paths' bits: open loop in every semantics (exact with the one-step hold
+    and with Brian 1.4's rule), and a closed loop."""
+    from lsmarm.liquid import brian_era_liquid
+
     _require_isa(isa)
     isas = ("sse2", isa)
+    b14_spec = brian_era_liquid(refractory="brian1.4")
     out = {}
     try:
         for isa in isas:
             _kernel.lsm_set_isa(isa)
             for name, spec, cd, act in (("bee", bee_spec, code, teacher_inputs(code, 200)),
                                         ("exact", brian_era_spec, code3, arm_inputs(code3, 200)),
+                                        ("b14", b14_spec, code3, arm_inputs(code3, 200)),
                                         ("spinnaker", bee_spec, code, teacher_inputs(code, 200))):
                 b = NativeBackend(spec, cd, semantics=name if name == "spinnaker" else None)
                 b.reset(TrialSetup(seed=1))
@@ -271,7 +276,7 @@ def test_instruction_sets_identical(bee_spec, brian_era_spec, code, code3, isa):
     finally:
         _kernel.lsm_set_isa("auto")
     for isa in isas[1:]:
-        for name in ("bee", "exact", "spinnaker"):
+        for name in ("bee", "exact", "b14", "spinnaker"):
             np.testing.assert_array_equal(out["sse2", name].spikes, out[isa, name].spikes)
             np.testing.assert_array_equal(out["sse2", name].v, out[isa, name].v)
             np.testing.assert_array_equal(out["sse2", name].filtered, out[isa, name].filtered)
