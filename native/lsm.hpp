@@ -386,7 +386,7 @@ struct Trial {
     void deliver_stp(const int32_t *list, int64_t cnt, int d);
     void add_input(const int64_t *active, double *target);
     void collect_spikes();
-    void feed_pass(double *frow);
+    void feed_pass();
     struct LoopArgs loop_args(const double *nz, double *frow, bool *srow);
 };
 

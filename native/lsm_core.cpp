@@ -552,13 +552,12 @@ void Trial::deliver_stp(const int32_t *list, int64_t cnt, int d) {
 
 // the filter feed of the loops that do not feed it themselves: x = x * fdecay, then + 1 for this
 // step's spikes (the values of the AVX-512 bee loop's x * fdecay, + 1 where it spiked)
-void Trial::feed_pass(double *frow) {
+void Trial::feed_pass() {
     const int64_t np_ = padded(M->n);
     const double e = M->fdecay;
     double *__restrict x = fx.data();
     for (int64_t i = 0; i < np_; ++i) x[i] = x[i] * e;
     for (int32_t i : spikes) x[i] = x[i] + 1.0;
-    if (frow) std::copy(x, x + M->n, frow);
 }
 
 void Trial::read_all(double *out) const { std::copy(fx.begin(), fx.begin() + M->n, out); }
@@ -591,24 +590,23 @@ void Trial::advance(const int64_t *active, double *frow, bool *srow) {
     const double *nz = nullptr;
     // noise is drawn for every neuron each step; drawing it first changes no value
     noise_row(nz);
-    bool fed = false;  // the loop fed the filter
+    bool fed = false;   // the loop fed the filter
+    bool rows = false;  // and wrote frow and srow
     switch (M->sem) {
         case BEE:
-            fed = step_bee(active, nz, frow, srow);
+            fed = rows = step_bee(active, nz, frow, srow);
             break;
         case EXACT:
-            // its loops feed the filter (not the rows)
-            step_exact(active, nz);
-            if (frow) std::copy(fx.data(), fx.data() + M->n, frow);
-            if (srow) spike_row(srow);
+            step_exact(active, nz);  // its loops feed the filter
             fed = true;
             break;
         default:
             step_spinnaker(active, nz);
             break;
     }
-    if (!fed) {
-        feed_pass(frow);
+    if (!fed) feed_pass();
+    if (!rows) {
+        if (frow) std::copy(fx.data(), fx.data() + M->n, frow);
         if (srow) spike_row(srow);
     }
     ++k;

@@ -13,6 +13,8 @@
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 
+#include "lsm.hpp"
+
 #include <immintrin.h>
 
 #include <algorithm>
@@ -70,14 +72,6 @@ void update_pass_base(int64_t n, double *v, double *t, double *ie, double *ii, c
                       const double *vr, double leak, double gain, double thresh, double hold, double de, double di) {
     update_pass<0>(n, v, t, ie, ii, io, nz, vr, leak, gain, thresh, hold, de, di);
 }
-
-// one synapse's Tsodyks-Markram state (the kernel's StpState layout: u, x, last step, U)
-struct Tm {
-    double u, x;
-    int64_t kl;
-    double U;
-};
-constexpr int TM_TABLE = 4;
 
 using Clock = std::chrono::steady_clock;
 using F64 = py::array_t<double, py::array::c_style | py::array::forcecast>;
@@ -186,15 +180,16 @@ void register_unitcost(py::module_ &m) {
                 need(pD[j] > 0 && pF[j] > 0, "D and F must be > 0");
             }
             for (py::ssize_t s = 0; s < spikes.size(); ++s) need(sp[s] >= 0 && sp[s] < pre_n, "spikes must be in [0, neurons)");
-            const int64_t T = TM_TABLE, nsp = spikes.size();
+            const int64_t T = lsm::Model::STP_TABLE, nsp = spikes.size();
             std::vector<double> tab((size_t)S * 2 * T);
             for (int64_t j = 0; j < S; ++j)
                 for (int64_t q = 1; q <= T; ++q) {
                     tab[(size_t)j * 2 * T + q - 1] = std::exp(-(double)q * dt / pF[j]);
                     tab[(size_t)j * 2 * T + T + q - 1] = std::exp(-(double)q * dt / pD[j]);
                 }
-            std::vector<Tm> st((size_t)S);
-            for (int64_t j = 0; j < S; ++j) st[(size_t)j] = Tm{pU[j], 1.0, -T, pU[j]};
+            // the kernel's record of a synapse's state (u, x, last step, U)
+            std::vector<lsm::StpState> st((size_t)S);
+            for (int64_t j = 0; j < S; ++j) st[(size_t)j] = lsm::StpState{pU[j], 1.0, -T, pU[j]};
             // the updates as one flat list (synapse, step), made before the clock starts: the timed loop is the
             // update alone
             std::vector<int64_t> js, ks;
@@ -213,7 +208,7 @@ void register_unitcost(py::module_ &m) {
                 for (int64_t r = 0; r < reps; ++r)
                     for (int64_t q = 0; q < C; ++q) {
                         const int64_t j = pj[q], k = pk[q];
-                        Tm &z = st[(size_t)j];
+                        lsm::StpState &z = st[(size_t)j];
                         const int64_t g = std::min(std::max(k - z.kl, (int64_t)1), T);
                         const double eF = tab[(size_t)j * 2 * T + g - 1], eD = tab[(size_t)j * 2 * T + T + g - 1];
                         const double Uu = z.U;
